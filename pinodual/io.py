@@ -1,0 +1,88 @@
+"""Atomic file and folder writes: a reader never sees a half-written result."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from pinodual.exceptions import ResultsError
+
+__all__ = ["INCOMPLETE_MARKER", "atomic_dir", "atomic_write_bytes", "atomic_write_text"]
+
+INCOMPLETE_MARKER = "INCOMPLETE"
+"""Name of the file that marks a results folder whose writing was interrupted."""
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename.
+
+    Raises:
+        ResultsError: The folder does not exist or is not writable. Nothing is
+            left behind in that case.
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise ResultsError(f"cannot write {target}: folder {folder} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise ResultsError(f"cannot write {target}: {exc.strerror}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise ResultsError(f"cannot write {target}: {exc.strerror}") from None
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write UTF-8 ``text`` atomically (see :func:`atomic_write_bytes`)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+@contextmanager
+def atomic_dir(path: str | Path) -> Iterator[Path]:
+    """Build a folder under a temporary name and rename it to ``path`` at the end.
+
+    The body writes into the yielded folder. On success the previous ``path``
+    (if any) is replaced as a whole. If the body raises or is interrupted, the
+    temporary folder keeps an ``INCOMPLETE`` marker file and its hidden name, and
+    the previous ``path`` is left untouched.
+
+    Raises:
+        ResultsError: The parent folder cannot be created or written.
+    """
+    target = Path(path)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial",
+                                    dir=target.parent))
+    except OSError as exc:
+        raise ResultsError(f"cannot create {target}: {exc.strerror}") from None
+    marker = tmp / INCOMPLETE_MARKER
+    marker.write_text("this folder was not completely written\n")
+    try:
+        yield tmp
+        marker.unlink()
+        if target.exists():
+            old = target.with_name(f".{target.name}.old")
+            if old.exists():
+                shutil.rmtree(old)
+            os.replace(target, old)
+            os.replace(tmp, target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, target)
+    except OSError as exc:
+        raise ResultsError(f"cannot write {target}: {exc.strerror}") from None
