@@ -56,6 +56,7 @@ def dh_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.f
 
     Returns:
         The pose of DH frame ``i`` in DH frame ``i-1``.
+
     """
     ct, st = math.cos(theta), math.sin(theta)
     ca, sa = math.cos(alpha), math.sin(alpha)
@@ -82,6 +83,7 @@ class DHJoint:
         upper: Upper position limit [rad].
         velocity: Velocity limit [rad/s], or ``None`` when unknown.
         effort: Effort limit [N m], or ``None`` when unknown.
+
     """
 
     a: float
@@ -125,6 +127,7 @@ class DHTable:
     Attributes:
         joints: The joints, joint 1 first.
         name: A short name used in generated models.
+
     """
 
     joints: tuple[DHJoint, ...]
@@ -162,12 +165,13 @@ class DHTable:
         Returns:
             ``n + 1`` 4x4 transforms; entry ``i`` is the pose of DH frame ``i``
             in the base frame 0 (entry 0 is the identity).
+
         """
         qa = np.asarray(q, dtype=float).reshape(-1)
         if qa.shape != (self.n,):
             raise DHTableError(f"q must have {self.n} entries, got {qa.shape[0]}", self._source)
         frames = [np.eye(4)]
-        for joint, theta in zip(self.joints, qa):
+        for joint, theta in zip(self.joints, qa, strict=True):
             frames.append(frames[-1] @ joint.transform(float(theta)))
         return frames
 
@@ -179,6 +183,7 @@ class DHTable:
             DHTableError: The file is missing, unreadable, not TOML, or any entry
                 is missing, unknown, not a finite number, or out of range. The
                 message names the file, the joint index and the problem.
+
         """
         src = str(path)
         p = Path(path)
@@ -272,7 +277,7 @@ def _parse_joint(row: Mapping[str, Any], index: int, src: str) -> DHJoint:
             raise DHTableError(f"'{key}' must be finite, got {value!r}", src, index)
         values[key] = float(value)
     try:
-        return DHJoint(**values)  # type: ignore[arg-type]
+        return DHJoint(**values)
     except DHTableError as exc:
         raise DHTableError(exc.problem, src, index) from None
 
@@ -318,6 +323,7 @@ def baxter_table(limits: bool = True) -> DHTable:
     Returns:
         A 7-joint table named ``"baxter"``; ``a``, ``alpha`` and ``d`` are the
         printed values, all theta offsets are zero.
+
     """
     joints = []
     for i, (a, alpha, d) in enumerate(_TABLE1):

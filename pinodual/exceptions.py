@@ -23,6 +23,7 @@ class DHTableError(PinodualError, ValueError):
         source: File the table came from, or ``None`` for tables built in code.
         joint: Zero-based joint index the problem concerns, or ``None``.
         problem: Description of the problem alone.
+
     """
 
     def __init__(self, problem: str, source: str | None = None, joint: int | None = None):
@@ -45,6 +46,7 @@ class ConfigError(PinodualError, ValueError):
         source: File the configuration came from, or ``None``.
         key: Dotted key path of the offending entry, or ``None``.
         problem: Description of the problem alone.
+
     """
 
     def __init__(self, problem: str, source: str | None = None, key: str | None = None):
@@ -70,6 +72,7 @@ class FrameNotFound(ModelError, KeyError):
     Attributes:
         frame: The name that was asked for.
         frames: The frame names the model does have.
+
     """
 
     def __init__(self, frame: str, frames: Sequence[str]):

@@ -23,6 +23,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     Raises:
         ResultsError: The folder does not exist or is not writable. Nothing is
             left behind in that case.
+
     """
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
@@ -62,6 +63,7 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
 
     Raises:
         ResultsError: The parent folder cannot be created or written.
+
     """
     target = Path(path)
     try:

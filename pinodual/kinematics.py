@@ -39,6 +39,7 @@ def load_model_from_string(text: str | bytes, source: str = "<string>") -> pin.M
     Raises:
         ModelError: The text is too large, declares a DOCTYPE or entities, is not
             well-formed XML, has no ``<robot>`` root, or Pinocchio rejects it.
+
     """
     raw = text.encode("utf-8") if isinstance(text, str) else bytes(text)
     if len(raw) > MAX_URDF_BYTES:
@@ -71,6 +72,7 @@ def load_model(path: str | Path) -> pin.Model:
 
     Raises:
         ModelError: The file is missing, unreadable, or not a valid URDF.
+
     """
     p = Path(path)
     try:
@@ -91,6 +93,7 @@ def frame_id(model: pin.Model, name: str) -> int:
 
     Raises:
         FrameNotFound: No such frame; the error lists the frames the model has.
+
     """
     if not model.existFrame(name):
         raise FrameNotFound(name, [f.name for f in model.frames])

@@ -62,6 +62,7 @@ class DualArm:
         q0: Start configuration of the experiments, shape (nq,) [rad].
         a_idx: Velocity indices of arm A's joints (``a_*``), in order.
         b_idx: Velocity indices of arm B's joints (``b_*``), in order.
+
     """
 
     def __init__(self, model: pin.Model, q0: Sequence[float] | None = None) -> None:
@@ -70,6 +71,7 @@ class DualArm:
         Raises:
             ModelError: A frame is missing, a joint is not one-dimensional, or
                 arm A or arm B has no joints.
+
         """
         missing = [n for n in FRAMES.values() if not model.existFrame(n)]
         if missing:
@@ -83,7 +85,9 @@ class DualArm:
             joint = model.joints[j]
             name = model.names[j]
             if joint.nq != 1 or joint.nv != 1:
-                raise ModelError(f"joint '{name}' has nq={joint.nq}; only 1-DoF joints are supported")
+                raise ModelError(
+                    f"joint '{name}' has nq={joint.nq}; only 1-DoF joints are supported"
+                )
             if name.startswith("a_"):
                 a_idx.append(joint.idx_v)
             elif name.startswith("b_"):
@@ -121,6 +125,7 @@ class DualArm:
             a_offset: Arm A's base position in the world [m].
             a_rpy: Arm A's base roll-pitch-yaw in the world [rad].
             table: DH table of both arms (default: Table 1 with Baxter's limits).
+
         """
         t = table if table is not None else baxter_table()
         text = dual_arm_urdf(t, offset=offset, rpy=rpy, a_offset=a_offset, a_rpy=a_rpy)
@@ -136,6 +141,7 @@ class DualArm:
 
         Raises:
             ModelError: The file cannot be loaded or lacks what is needed.
+
         """
         return cls(load_model(path), q0=q0)
 

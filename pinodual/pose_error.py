@@ -26,7 +26,9 @@ def _rotation(R: NDArray[np.float64], what: str) -> NDArray[np.float64]:
     return Ra
 
 
-def orientation_error(R: NDArray[np.float64], R_desired: NDArray[np.float64]) -> NDArray[np.float64]:
+def orientation_error(
+    R: NDArray[np.float64], R_desired: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Eq. (10)/(11): ``0.5 * sum_i (R e_i) x (R_desired e_i)`` [rad-like, 3-vector].
 
     Both rotations are expressed in the same frame F (for the relative task,

@@ -97,6 +97,7 @@ class ArmPlacement:
         offset: Base position in the world [m].
         rpy: Base orientation in the world, roll-pitch-yaw [rad].
         colour: RGBA colour of the links.
+
     """
 
     table: DHTable
@@ -280,6 +281,7 @@ def dual_arm_urdf(
         rpy: Arm B's base orientation in the world, roll-pitch-yaw [rad].
         a_offset: Arm A's base position in the world [m].
         a_rpy: Arm A's base orientation in the world, roll-pitch-yaw [rad].
+
     """
     t = table if table is not None else baxter_table()
     arms = [

@@ -45,7 +45,7 @@ def dh_frames(rows, q, T_base=None) -> list[np.ndarray]:
     """World poses of DH frames 0..n; rows are (a, alpha, d, theta_offset)."""
     T = np.eye(4) if T_base is None else T_base.copy()
     out = [T]
-    for (a, alpha, d, off), th in zip(rows, q):
+    for (a, alpha, d, off), th in zip(rows, q, strict=True):
         T = T @ rot_z(th + off) @ trans(0, 0, d) @ trans(a, 0, 0) @ rot_x(alpha)
         out.append(T)
     return out

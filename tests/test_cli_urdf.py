@@ -17,7 +17,8 @@ def test_help_lists_commands():
 
 
 def test_console_script_is_same_program():
-    exe = shutil.which("pinodual", path=str(Path(sys.executable).parent)) or shutil.which("pinodual")
+    bindir = str(Path(sys.executable).parent)
+    exe = shutil.which("pinodual", path=bindir) or shutil.which("pinodual")
     if exe is None:
         pytest.skip("console script not on PATH (package not installed)")
     a = subprocess.run([exe, "--help"], capture_output=True, text=True)

@@ -11,7 +11,7 @@ from pinodual.dh import MAX_JOINTS
 def test_baxter_table_is_table1_as_printed():
     t = baxter_table()
     assert t.n == 7
-    for j, (a, alpha, d, off) in zip(t.joints, BAXTER_ROWS):
+    for j, (a, alpha, d, off) in zip(t.joints, BAXTER_ROWS, strict=True):
         assert (j.a, j.alpha, j.d, j.theta_offset) == (a, alpha, d, off)
 
 
@@ -19,7 +19,7 @@ def test_forward_matches_reference(rng):
     t = baxter_table()
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, 7)
-        for A, B in zip(t.forward(q), dh_frames(BAXTER_ROWS, q)):
+        for A, B in zip(t.forward(q), dh_frames(BAXTER_ROWS, q), strict=True):
             np.testing.assert_allclose(A, B, atol=1e-14)
 
 

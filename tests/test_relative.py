@@ -1,4 +1,4 @@
-"""The relative Jacobian (eqs. 2-3) and task errors (eqs. 10-11) against independent computations."""
+"""The relative Jacobian (eqs. 2-3) and task errors (eqs. 10-11), checked independently."""
 
 import numpy as np
 import pinocchio as pin
@@ -109,7 +109,7 @@ def test_small_step_along_pseudo_inverse_reduces_relative_error(rng):
         target = pin.SE3(pin.exp3(rng.uniform(-0.2, 0.2, 3)) @ T.rotation,
                          T.translation + rng.uniform(-0.05, 0.05, 3))
 
-        def err(qq):
+        def err(qq, target=target):
             Tq = arm.relative_placement(qq)
             return np.concatenate([target.translation - Tq.translation,
                                    orientation_error(Tq.rotation, target.rotation)])

@@ -1,0 +1,180 @@
+"""Neural incremental PID (NI-PID), eqs. (5)-(8) of the paper.
+
+One neuron per error component ``j`` (the paper's six controllers per task are
+``NIPID(dim=6, ...)``). At step ``t``, with ``e = e_j(t)``::
+
+    y1 = e(t)                          "integral" input
+    y2 = e(t) - e(t-1)                 "proportional" input
+    y3 = e(t) - 2 e(t-1) + e(t-2)      "derivative" input
+    omega_m = w_m(t-1) / sum_n |w_n(t-1)|                        (7)
+    u(t) = u(t-1) + K_PID * sum_m omega_m y_m                    (5)
+    w_m(t) = w_m(t-1) + eta_m * e(t) * u(t) * y_m(t)             (8)
+
+with ``eta_1 = eta_i``, ``eta_2 = eta_p``, ``eta_3 = eta_d``, and at the start
+``e(t-1) = e(t-2) = 0``, ``u(t-1) = 0``. The controller is incremental and
+per-sample: ``dt`` does not enter the equations, so ``K_PID`` is a gain per
+step and its effect in continuous time scales with ``1/dt`` (see
+docs/reproduction.md).
+
+Options beyond the literal equations (all off by default):
+
+- ``history="first"`` starts the history at ``e(t-1) = e(t-2) = e(0)``, which
+  removes the first-step kick of y2 and y3;
+- ``u_max`` clamps |u_j| (anti-windup of the accumulated command), and the
+  clamped value is what is stored as u(t-1);
+- ``gain`` may be a vector (one K_PID per component).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pinodual.exceptions import GainError
+
+__all__ = ["NIPID"]
+
+
+def _finite_scalar(value: float, name: str, positive: bool = False) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v < 0 or (positive and v == 0):
+        kind = "positive" if positive else "non-negative"
+        raise GainError(f"{name} must be finite and {kind}, got {value!r}")
+    return v
+
+
+class NIPID:
+    """Neural incremental PID gain provider (eqs. 5-8), vectorised over components.
+
+    Args:
+        dim: Number of error components (one neuron each).
+        gain: K_PID, a positive scalar or a vector of ``dim`` positive values.
+        eta_i: Learning rate of w1 (the integral input y1).
+        eta_p: Learning rate of w2 (the proportional input y2).
+        eta_d: Learning rate of w3 (the derivative input y3).
+        weights: Initial raw weights, shape (dim, 3), columns [w1, w2, w3]. When
+            ``None``, drawn uniformly in [0, 1) from
+            ``numpy.random.default_rng(seed)``.
+        seed: Seed of the initial weights when ``weights`` is ``None``.
+        history: ``"zero"`` (the paper: e(t-1) = e(t-2) = 0 at the start) or
+            ``"first"`` (both set to the first error).
+        u_max: Optional bound on |u| per component (anti-windup); ``None`` for
+            the literal equations.
+
+    Raises:
+        GainError: A rate or gain is negative or not finite, ``weights`` has the
+            wrong shape or is not finite, or ``history`` is unknown.
+
+    """
+
+    def __init__(
+        self,
+        dim: int,
+        gain: ArrayLike,
+        eta_i: float,
+        eta_p: float,
+        eta_d: float,
+        weights: ArrayLike | None = None,
+        seed: int | None = None,
+        history: Literal["zero", "first"] = "zero",
+        u_max: float | None = None,
+    ) -> None:
+        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+            raise GainError(f"dim must be a positive integer, got {dim!r}")
+        self.dim = int(dim)
+        K = np.array(gain, dtype=float)
+        if K.ndim == 0:
+            K = np.full(self.dim, float(K))
+        if K.shape != (self.dim,) or not np.all(np.isfinite(K)) or np.any(K <= 0):
+            raise GainError(f"gain must be a positive scalar or {self.dim} positive values")
+        self.gain = K
+        self.eta = np.array(
+            [_finite_scalar(eta_i, "eta_i"), _finite_scalar(eta_p, "eta_p"),
+             _finite_scalar(eta_d, "eta_d")]
+        )
+        if history not in ("zero", "first"):
+            raise GainError(f"history must be 'zero' or 'first', got {history!r}")
+        self.history = history
+        self.u_max = None if u_max is None else _finite_scalar(u_max, "u_max", positive=True)
+        self.seed = seed
+        if weights is None:
+            w0 = np.random.default_rng(seed).uniform(0.0, 1.0, size=(self.dim, 3))
+        else:
+            w0 = np.array(weights, dtype=float)
+            if w0.shape != (self.dim, 3):
+                raise GainError(f"weights must have shape ({self.dim}, 3), got {w0.shape}")
+            if not np.all(np.isfinite(w0)):
+                raise GainError("weights must be finite")
+        self._w0 = w0.copy()
+        self._w = w0.copy()
+        self._e1 = np.zeros(self.dim)
+        self._e2 = np.zeros(self.dim)
+        self._u = np.zeros(self.dim)
+        self._y = np.zeros((self.dim, 3))
+        self._started = False
+
+    @property
+    def weights(self) -> NDArray[np.float64]:
+        """Current raw weights w(t), shape (dim, 3), columns [w1, w2, w3] (a copy)."""
+        return self._w.copy()
+
+    @property
+    def u(self) -> NDArray[np.float64]:
+        """Last command u(t), shape (dim,) (a copy)."""
+        return self._u.copy()
+
+    def weights_view(self) -> NDArray[np.float64]:
+        """The live weight array (read it, do not write it); for loggers."""
+        return self._w
+
+    def reset(self) -> None:
+        """Back to the initial weights, zero history and u(t-1) = 0."""
+        self._w[:] = self._w0
+        self._e1[:] = 0.0
+        self._e2[:] = 0.0
+        self._u[:] = 0.0
+        self._started = False
+
+    def __call__(self, error: ArrayLike, dt: float) -> NDArray[np.float64]:
+        """One NI-PID step: returns u(t) for the error e(t). ``dt`` [s] is not used.
+
+        Raises:
+            GainError: The error has the wrong shape, or sum_n |w_n| = 0 for a
+                component (the normalisation of eq. 7 is undefined).
+
+        """
+        e = np.asarray(error, dtype=float)
+        if e.shape != (self.dim,):
+            raise GainError(f"error must have shape ({self.dim},), got {e.shape}")
+        if not self._started:
+            self._started = True
+            if self.history == "first":
+                self._e1[:] = e
+                self._e2[:] = e
+        y = self._y
+        y[:, 0] = e
+        np.subtract(e, self._e1, out=y[:, 1])
+        y[:, 2] = e - 2.0 * self._e1 + self._e2
+        norm = np.abs(self._w).sum(axis=1)
+        if not np.all(norm > 0.0):
+            bad = np.flatnonzero(~(norm > 0.0)).tolist()
+            raise GainError(
+                f"NI-PID weights sum to zero for component(s) {bad}: eq. (7) cannot normalise"
+            )
+        inc = np.einsum("ij,ij->i", self._w, y) / norm
+        u = self._u + self.gain * inc
+        if self.u_max is not None:
+            np.clip(u, -self.u_max, self.u_max, out=u)
+        self._w += self.eta * (e * u)[:, None] * y
+        self._e2[:] = self._e1
+        self._e1[:] = e
+        self._u[:] = u
+        return u
+
+    def __repr__(self) -> str:
+        return (
+            f"NIPID(dim={self.dim}, gain={self.gain.tolist()}, eta_i={self.eta[0]}, "
+            f"eta_p={self.eta[1]}, eta_d={self.eta[2]}, seed={self.seed})"
+        )

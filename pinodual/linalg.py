@@ -1,0 +1,66 @@
+"""Pseudo-inverses and null-space projectors for the task-priority stack.
+
+All pseudo-inverses come from one rank-revealing SVD ``J = U diag(s) V^T``:
+singular values below ``rcond * s_max`` (or below ``1e-12`` absolute) count as
+zero, so an exact (undamped) pseudo-inverse is finite at every configuration.
+With damping ``lam > 0`` the damped least-squares inverse
+``V diag(s / (s^2 + lam^2)) U^T`` is used instead; its norm is at most
+``1 / (2 lam)``, which bounds the joint velocity of each level.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["DEFAULT_RCOND", "PseudoInverse", "pseudo_inverse"]
+
+DEFAULT_RCOND = 1e-8
+"""Relative singular-value threshold of the rank decision."""
+
+_ABS_TOL = 1e-12
+
+
+class PseudoInverse(NamedTuple):
+    """Result of :func:`pseudo_inverse`.
+
+    Attributes:
+        pinv: The (damped) pseudo-inverse, shape (n, m) for J of shape (m, n).
+        row_basis: Orthonormal basis of J's row space, shape (rank, n);
+            ``I - row_basis.T @ row_basis`` is the exact null-space projector.
+        rank: Numerical rank of J.
+
+    """
+
+    pinv: NDArray[np.float64]
+    row_basis: NDArray[np.float64]
+    rank: int
+
+
+def pseudo_inverse(
+    J: NDArray[np.float64], damping: float = 0.0, rcond: float = DEFAULT_RCOND
+) -> PseudoInverse:
+    """Rank-revealing (optionally damped) pseudo-inverse of ``J`` (m x n).
+
+    Args:
+        J: The matrix.
+        damping: Damping lam >= 0 of damped least squares; 0 for the exact
+            Moore-Penrose pseudo-inverse.
+        rcond: Relative threshold below which singular values count as zero.
+
+    """
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    if s.size == 0:
+        return PseudoInverse(np.zeros(J.shape[::-1]), np.zeros((0, J.shape[1])), 0)
+    tol = max(rcond * s[0], _ABS_TOL)
+    keep = s > tol
+    rank = int(np.count_nonzero(keep))
+    if damping > 0.0:
+        inv = s / (s * s + damping * damping)
+    else:
+        inv = np.zeros_like(s)
+        inv[keep] = 1.0 / s[keep]
+    pinv = (Vt.T * inv) @ U.T
+    return PseudoInverse(pinv, Vt[:rank], rank)

@@ -1,0 +1,240 @@
+"""The kinematic integrator: ``q_{k+1} = integrate(q_k, qdot_k dt)`` at a fixed step.
+
+At each sample k = 0..N (``t_k = k dt``, ``N = round(duration / dt)``) the stack
+is evaluated at ``q_k``; the sample records ``t_k``, ``q_k``, the commanded
+``qdot_k`` and every task's error and command. Between samples the joints move
+by ``pin.integrate(model, q_k, qdot_k dt)``. So there are N + 1 samples, from
+t = 0 to t = duration, and the last one holds the final state.
+
+Joint limits (see docs/reliability.md): with ``velocity_limits=True`` a qdot
+that exceeds the model's velocity limits is scaled down as a whole (its
+direction, hence the task priorities, is kept); with
+``position_limits="clamp"`` the integrated q is clamped into the model's
+position range. Each sample records whether a limit was active.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from pinodual.exceptions import DimensionError, PinodualError
+from pinodual.gains.nipid import NIPID
+from pinodual.io import atomic_write_bytes, atomic_write_text
+from pinodual.model import DualArm
+from pinodual.stack import TaskStack
+
+__all__ = ["Result", "simulate"]
+
+_PROGRESS_MIN_STEPS = 20_000
+
+
+@dataclass
+class Result:
+    """A simulated run, one row per sample (see the module docstring).
+
+    Attributes:
+        t: Sample times [s], shape (N+1,).
+        q: Configurations [rad], shape (N+1, nq).
+        qdot: Commanded joint velocities [rad/s], shape (N+1, nv).
+        errors: Task name -> errors, shape (N+1, dim) [m, rad].
+        commands: Task name -> gain-provider commands u, shape (N+1, dim).
+        weights: Task name -> NI-PID raw weights after each step, shape (N+1, dim, 3),
+            for tasks whose gain is an :class:`~pinodual.NIPID`.
+        position_limited: Per sample, whether the position clamp acted, shape (N+1,).
+        velocity_scaled: Per sample, whether qdot was scaled to the velocity limits.
+        dt: Step [s].
+        diverged: True if the run stopped early on a non-finite velocity.
+        metadata: Free-form information saved with the result.
+
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    qdot: NDArray[np.float64]
+    errors: dict[str, NDArray[np.float64]]
+    commands: dict[str, NDArray[np.float64]]
+    weights: dict[str, NDArray[np.float64]]
+    position_limited: NDArray[np.bool_]
+    velocity_scaled: NDArray[np.bool_]
+    dt: float
+    diverged: bool = False
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def columns(self) -> tuple[list[str], NDArray[np.float64]]:
+        """Column names and the (N+1, ncol) table written by :meth:`to_csv`.
+
+        Columns: ``t``; per task ``e<name>0..`` then; ``q0..``; ``qdot0..``; per
+        task ``u<name>0..``; per NI-PID task ``w<name><j>_<m>`` (component j,
+        weight m = 1, 2, 3); ``position_limited``, ``velocity_scaled`` (0/1).
+        """
+        names = ["t"]
+        blocks: list[NDArray[np.float64]] = [self.t[:, None]]
+        for tn, e in self.errors.items():
+            names += [f"e{tn}{i}" for i in range(e.shape[1])]
+            blocks.append(e)
+        names += [f"q{i}" for i in range(self.q.shape[1])]
+        blocks.append(self.q)
+        names += [f"qdot{i}" for i in range(self.qdot.shape[1])]
+        blocks.append(self.qdot)
+        for tn, u in self.commands.items():
+            names += [f"u{tn}{i}" for i in range(u.shape[1])]
+            blocks.append(u)
+        for tn, w in self.weights.items():
+            names += [f"w{tn}{j}_{m + 1}" for j in range(w.shape[1]) for m in range(3)]
+            blocks.append(w.reshape(w.shape[0], -1))
+        names += ["position_limited", "velocity_scaled"]
+        blocks.append(self.position_limited[:, None].astype(float))
+        blocks.append(self.velocity_scaled[:, None].astype(float))
+        return names, np.hstack(blocks)
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write every sample as CSV (full float precision, ``repr`` round-trip)."""
+        names, table = self.columns()
+        lines = [",".join(names)]
+        fmt = ",".join(["%.17g"] * table.shape[1])
+        lines += [fmt % tuple(row) for row in table]
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+    def to_npz(self, path: str | Path) -> None:
+        """Write the arrays as a compressed ``.npz`` (keys: t, q, qdot, e_<task>, ...)."""
+        import io
+
+        arrays: dict[str, NDArray[Any]] = {"t": self.t, "q": self.q, "qdot": self.qdot,
+                                           "position_limited": self.position_limited,
+                                           "velocity_scaled": self.velocity_scaled,
+                                           "dt": np.array(self.dt)}
+        for tn, e in self.errors.items():
+            arrays[f"e_{tn}"] = e
+        for tn, u in self.commands.items():
+            arrays[f"u_{tn}"] = u
+        for tn, w in self.weights.items():
+            arrays[f"w_{tn}"] = w
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
+        atomic_write_bytes(path, buf.getvalue())
+
+
+def _progress(total: int, enabled: bool | None, desc: str) -> Any:
+    if enabled is None:
+        enabled = total >= _PROGRESS_MIN_STEPS and sys.stderr.isatty()
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False)
+
+
+def simulate(
+    arm: DualArm,
+    stack: TaskStack,
+    q0: Sequence[float] | NDArray[np.float64] | None = None,
+    duration: float = 10.0,
+    dt: float = 0.01,
+    position_limits: Literal["clamp", "none"] = "clamp",
+    velocity_limits: bool = False,
+    progress: bool | None = None,
+    reset: bool = True,
+) -> Result:
+    """Integrate the stack's joint velocity from ``q0`` for ``duration`` [s] at step ``dt`` [s].
+
+    Args:
+        arm: The model.
+        stack: The task stack.
+        q0: Start configuration [rad]; ``arm.q0`` when ``None``.
+        duration: Simulated time [s], > 0.
+        dt: Integration step [s], > 0 and <= duration.
+        position_limits: ``"clamp"`` to keep q inside the model's limits, ``"none"``.
+        velocity_limits: Scale qdot down to the model's velocity limits.
+        progress: Show a progress bar; ``None`` shows one for long runs on a terminal.
+        reset: Reset the stack's gain providers first.
+
+    Returns:
+        The :class:`Result`. A non-finite velocity ends the run early with
+        ``diverged=True`` (the arrays stop at the last finite sample).
+
+    Raises:
+        DimensionError: Bad ``q0``, ``duration``, ``dt`` or option.
+
+    """
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise DimensionError(f"duration must be a finite number > 0 [s], got {duration!r}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= duration):
+        raise DimensionError(f"dt must be a finite number in (0, duration] [s], got {dt!r}")
+    if position_limits not in ("clamp", "none"):
+        raise DimensionError(f"position_limits must be 'clamp' or 'none', got {position_limits!r}")
+    model = arm.model
+    q = arm.check_q(np.asarray(arm.q0 if q0 is None else q0, dtype=float)).copy()
+    n_steps = round(duration / dt)
+    n = n_steps + 1
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    vmax = model.velocityLimit.copy()
+    if reset:
+        stack.reset()
+    t_arr: NDArray[np.float64] = np.arange(n, dtype=float) * dt
+    Q = np.empty((n, model.nq))
+    QD = np.empty((n, model.nv))
+    E = {task.name: np.empty((n, task.dim)) for task in stack.tasks}
+    U = {task.name: np.empty((n, task.dim)) for task in stack.tasks}
+    nipid = {task.name: task.gain for task in stack.tasks if isinstance(task.gain, NIPID)}
+    W = {name: np.empty((n, g.dim, 3)) for name, g in nipid.items()}
+    pos_lim = np.zeros(n, dtype=bool)
+    vel_lim = np.zeros(n, dtype=bool)
+    bar = _progress(n, progress, "simulate")
+    diverged = False
+    last = n
+    try:
+        for k in range(n):
+            tk = float(t_arr[k])
+            qdot = stack.velocity(q, tk, dt)
+            if not np.all(np.isfinite(qdot)):
+                diverged = True
+                last = k
+                break
+            if velocity_limits:
+                ratio = float(np.max(np.abs(qdot) / vmax))
+                if ratio > 1.0:
+                    qdot = qdot / ratio
+                    vel_lim[k] = True
+            Q[k] = q
+            QD[k] = qdot
+            for level, task in enumerate(stack.tasks):
+                E[task.name][k] = stack.errors[level]
+                U[task.name][k] = stack.commands[level]
+            for name, g in nipid.items():
+                W[name][k] = g.weights_view()
+            if k < n - 1:
+                q = pin.integrate(model, q, qdot * dt)
+                if position_limits == "clamp":
+                    clipped = np.clip(q, lower, upper)
+                    if not np.array_equal(clipped, q):
+                        pos_lim[k + 1] = True
+                        q = clipped
+            if bar is not None:
+                bar.update(1)
+    except PinodualError:
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    sl = slice(0, last)
+    return Result(
+        t=t_arr[sl],
+        q=Q[sl],
+        qdot=QD[sl],
+        errors={k: v[sl] for k, v in E.items()},
+        commands={k: v[sl] for k, v in U.items()},
+        weights={k: v[sl] for k, v in W.items()},
+        position_limited=pos_lim[sl],
+        velocity_scaled=vel_lim[sl],
+        dt=float(dt),
+        diverged=diverged,
+    )

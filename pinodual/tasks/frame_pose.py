@@ -1,0 +1,64 @@
+"""The secondary task: pose of arm A's end effector {2} in its base frame {1}."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pinodual.gains.provider import GainProvider
+from pinodual.model import DualArm
+from pinodual.pose_error import orientation_error
+from pinodual.tasks.targets import TargetLike, as_trajectory
+from pinodual.tasks.task import Mode, Task, mode_rows
+
+__all__ = ["FramePoseTask"]
+
+
+class FramePoseTask(Task):
+    """Pose T_12 of arm A's end effector in arm A's base.
+
+    Error (in frame {1}): ``e_k = [t* - t_12; orientation_error(R_12, R*)]``.
+    Jacobian: ``J_k = [J_A, 0]`` (twist of {2}'s origin, in {1} axes).
+    Feed-forward: the target's velocity in {1}.
+
+    Args:
+        arm: The dual-arm model.
+        target: T*_12 as ``pin.SE3`` or a trajectory, expressed in frame {1}.
+        gain: Gain provider.
+        mode: ``"pose"``, ``"position"`` or ``"orientation"``.
+        name: Name in results.
+
+    """
+
+    def __init__(
+        self,
+        arm: DualArm,
+        target: TargetLike,
+        gain: GainProvider,
+        mode: Mode = "pose",
+        name: str = "k",
+    ) -> None:
+        rows = mode_rows(mode)
+        super().__init__(name, rows.stop - rows.start, gain)
+        self.arm = arm
+        self.mode = mode
+        self.rows = rows
+        self.target = as_trajectory(target)
+        self._e = np.empty(6)
+
+    def error(self, q: NDArray[np.float64], t: float) -> NDArray[np.float64]:
+        """e_k in frame {1} [m, rad]."""
+        T = self.arm.absolute_placement(q)
+        Td = self.target(t).pose
+        e = self._e
+        e[:3] = Td.translation - T.translation
+        e[3:] = orientation_error(T.rotation, Td.rotation)
+        return e[self.rows].copy()
+
+    def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """[J_A, 0] rows for this mode, shape (dim, nv)."""
+        return self.arm.absolute_jacobian(q)[self.rows]
+
+    def feedforward(self, t: float) -> NDArray[np.float64]:
+        """Target twist in {1} for this mode."""
+        return np.asarray(self.target(t).velocity, dtype=float)[self.rows].copy()

@@ -1,0 +1,149 @@
+"""Task targets: constant poses and time-varying trajectories.
+
+A trajectory is any callable ``t -> TargetSample`` (``t`` in [s]); the sample
+holds the desired pose and its velocity ``[v; w]`` (m/s, rad/s), both in the
+task's frame (frame {2} for the relative task, {1} for arm A's task). The
+velocity is the task's feed-forward term xdot_d of eq. (4).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import NamedTuple, Protocol, TypeAlias, runtime_checkable
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from pinodual.exceptions import DimensionError
+
+__all__ = [
+    "ConstantPose",
+    "SinusoidalPose",
+    "TargetLike",
+    "TargetSample",
+    "Trajectory",
+    "as_trajectory",
+]
+
+
+class TargetSample(NamedTuple):
+    """Desired pose and velocity at one instant.
+
+    Attributes:
+        pose: Desired pose in the task frame.
+        velocity: Desired twist [v; w] in the task frame [m/s, rad/s], shape (6,).
+
+    """
+
+    pose: pin.SE3
+    velocity: NDArray[np.float64]
+
+
+@runtime_checkable
+class Trajectory(Protocol):
+    """A time-varying target: ``trajectory(t)`` gives the TargetSample at ``t`` [s]."""
+
+    def __call__(self, t: float) -> TargetSample:
+        """The target at time ``t`` [s]."""
+        ...
+
+
+class ConstantPose:
+    """A fixed target pose with zero velocity."""
+
+    def __init__(self, pose: pin.SE3) -> None:
+        """Hold ``pose`` (copied) in the task frame."""
+        self.pose = pose.copy()
+        self._sample = TargetSample(self.pose, np.zeros(6))
+
+    def __call__(self, t: float) -> TargetSample:
+        """The same pose at every ``t`` [s]."""
+        return self._sample
+
+    def __repr__(self) -> str:
+        return f"ConstantPose(t={self.pose.translation.tolist()})"
+
+
+class SinusoidalPose:
+    """Translation oscillating about a centre pose; orientation fixed.
+
+    ``t*(t) = centre.translation + amplitude * sin(2 pi f t + phase)``, with
+    ``amplitude`` a 3-vector [m] in the task frame (its direction is the axis of
+    the motion), ``f`` in [Hz] and ``phase`` in [rad]. The velocity is the exact
+    derivative ``amplitude * 2 pi f cos(2 pi f t + phase)``.
+    """
+
+    def __init__(
+        self,
+        centre: pin.SE3,
+        amplitude: Sequence[float],
+        frequency: float,
+        phase: float = 0.0,
+    ) -> None:
+        """See the class docstring; raises DimensionError for a bad amplitude."""
+        amp = np.asarray(amplitude, dtype=float)
+        if amp.shape != (3,) or not np.all(np.isfinite(amp)):
+            raise DimensionError(f"amplitude must be 3 finite values [m], got {amplitude!r}")
+        if not math.isfinite(frequency) or frequency < 0:
+            raise DimensionError(f"frequency must be finite and >= 0 [Hz], got {frequency!r}")
+        self.centre = centre.copy()
+        self.amplitude = amp
+        self.frequency = float(frequency)
+        self.phase = float(phase)
+        self._omega = 2.0 * math.pi * self.frequency
+        self._pose = centre.copy()
+        self._vel = np.zeros(6)
+
+    def __call__(self, t: float) -> TargetSample:
+        """The target at ``t`` [s] (the returned objects are reused between calls)."""
+        arg = self._omega * t + self.phase
+        self._pose.translation = self.centre.translation + self.amplitude * math.sin(arg)
+        self._vel[:3] = self.amplitude * (self._omega * math.cos(arg))
+        return TargetSample(self._pose, self._vel)
+
+    def __repr__(self) -> str:
+        return (
+            f"SinusoidalPose(centre={self.centre.translation.tolist()}, "
+            f"amplitude={self.amplitude.tolist()}, frequency={self.frequency})"
+        )
+
+
+TargetLike: TypeAlias = "pin.SE3 | Trajectory | Callable[[float], object]"
+
+
+class _CallableTrajectory:
+    def __init__(self, fn: Callable[[float], object]) -> None:
+        self.fn = fn
+
+    def __call__(self, t: float) -> TargetSample:
+        out = self.fn(t)
+        if isinstance(out, TargetSample):
+            return out
+        if isinstance(out, pin.SE3):
+            return TargetSample(out, np.zeros(6))
+        if isinstance(out, tuple) and len(out) == 2 and isinstance(out[0], pin.SE3):
+            vel = np.asarray(out[1], dtype=float)
+            if vel.shape != (6,):
+                raise DimensionError(f"target velocity must have shape (6,), got {vel.shape}")
+            return TargetSample(out[0], vel)
+        raise DimensionError(
+            "a target callable must return pin.SE3, (pin.SE3, velocity) or TargetSample, "
+            f"got {type(out).__name__}"
+        )
+
+
+def as_trajectory(target: TargetLike) -> Trajectory:
+    """Turn a pose, a trajectory or a callable into a :class:`Trajectory`.
+
+    A callable may return a ``pin.SE3`` (zero feed-forward velocity), a pair
+    ``(pin.SE3, velocity)`` or a :class:`TargetSample`.
+    """
+    if isinstance(target, pin.SE3):
+        return ConstantPose(target)
+    if isinstance(target, (ConstantPose, SinusoidalPose)):
+        return target
+    if callable(target):
+        return _CallableTrajectory(target)
+    raise DimensionError(f"target must be a pin.SE3 or a callable, got {type(target).__name__}")

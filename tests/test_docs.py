@@ -1,0 +1,19 @@
+"""The code blocks of the documentation run as written."""
+
+import re
+
+import pytest
+
+DOCS_WITH_CODE = ["docs/api.md"]
+
+
+def _blocks(text):
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+@pytest.mark.parametrize("doc", DOCS_WITH_CODE)
+def test_python_blocks_run(root, doc):
+    blocks = _blocks((root / doc).read_text())
+    assert blocks, f"{doc} has no python blocks"
+    for block in blocks:
+        exec(compile(block, doc, "exec"), {"__name__": "__doc_example__"})

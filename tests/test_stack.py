@@ -1,0 +1,140 @@
+"""Task-priority stack: strict priority, the two projections, and the integrator."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pinodual import (
+    DimensionError,
+    DualArm,
+    FixedGain,
+    FramePoseTask,
+    PostureTask,
+    RelativePoseTask,
+    SinusoidalPose,
+    TaskStack,
+    pseudo_inverse,
+    simulate,
+)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return DualArm.baxter(offset=(0, -0.5, 0))
+
+
+def _targets(arm, q):
+    return arm.relative_placement(q), arm.absolute_placement(q)
+
+
+def _stack(arm, q_star, levels, projection, damping=0.0):
+    T23, T12 = _targets(arm, q_star)
+    tasks = [RelativePoseTask(arm, T23, FixedGain(1.0)), FramePoseTask(arm, T12, FixedGain(1.0))]
+    tasks.append(PostureTask(arm, q_star + 0.3, FixedGain(0.5)))
+    return TaskStack(tasks[:levels], projection=projection, damping=damping)
+
+
+@pytest.mark.parametrize("projection", ["paper", "siciliano"])
+def test_strict_priority_at_random_configurations(arm, rng, projection):
+    for _ in range(50):
+        q = rng.uniform(arm.model.lowerPositionLimit, arm.model.upperPositionLimit)
+        q_star = q + rng.uniform(-0.5, 0.5, 14)
+        v1 = _stack(arm, q_star, 1, projection).velocity(q, 0.0, 0.01)
+        v2 = _stack(arm, q_star, 2, projection).velocity(q, 0.0, 0.01)
+        v3 = _stack(arm, q_star, 3, projection).velocity(q, 0.0, 0.01)
+        J1 = arm.relative_jacobian(q)
+        J2 = arm.absolute_jacobian(q)
+        scale = 1.0 + np.abs(J1 @ v1).max()
+        np.testing.assert_allclose(J1 @ v2, J1 @ v1, atol=1e-10 * scale)
+        np.testing.assert_allclose(J1 @ v3, J1 @ v1, atol=1e-10 * scale)
+        # three levels: the posture level must not change level 2 either
+        np.testing.assert_allclose(J2 @ v3, J2 @ v2, atol=1e-9 * (1 + np.abs(J2 @ v2).max()))
+        # and the lower levels do act
+        assert np.linalg.norm(v3 - v2) > 1e-6
+
+
+def _run(arm, q_star, projection, duration=15.0):
+    stack = _stack(arm, q_star, 2, projection)
+    return simulate(arm, stack, q0=arm.q0, duration=duration, dt=0.01)
+
+
+def test_siciliano_reaches_primary_and_compatible_secondary_exactly(arm, rng):
+    q_star = arm.q0 + rng.uniform(-0.25, 0.25, 14)
+    res = _run(arm, q_star, "siciliano")
+    assert np.linalg.norm(res.errors["R"][-1]) < 1e-6
+    assert np.linalg.norm(res.errors["k"][-1]) < 1e-6
+
+
+def test_paper_projection_on_the_same_case(arm, rng):
+    """The paper's form keeps the primary task exact; its secondary task, which ignores what
+    the primary level already does to it, is recorded here (docs/api.md reports it)."""
+    q_star = arm.q0 + rng.uniform(-0.25, 0.25, 14)
+    res = _run(arm, q_star, "paper")
+    assert np.linalg.norm(res.errors["R"][-1]) < 1e-6
+    final_k = np.linalg.norm(res.errors["k"][-1])
+    assert np.isfinite(final_k)
+    print(f"paper projection, compatible secondary target: final |e_k| = {final_k:.3e}")
+
+
+def test_simulate_fixed_gain_converges_on_reachable_relative_target(arm):
+    T23 = arm.relative_placement(arm.q0)
+    target = pin.SE3(T23.rotation, T23.translation + np.array([0.0, 0.0, 0.2]))
+    stack = TaskStack([RelativePoseTask(arm, target, FixedGain(2.0))])
+    res = simulate(arm, stack, duration=10.0, dt=0.01)
+    assert np.linalg.norm(res.errors["R"][-1, :3]) < 1e-4
+    assert res.t[-1] == pytest.approx(10.0)
+    assert res.q.shape == (1001, 14)
+    # the recorded error is the error at the recorded q
+    T = arm.relative_placement(res.q[-1])
+    np.testing.assert_allclose(res.errors["R"][-1, :3], target.translation - T.translation,
+                               atol=1e-15)
+
+
+def test_feedforward_tracks_a_sinusoid(arm):
+    T12 = arm.absolute_placement(arm.q0)
+    traj = SinusoidalPose(T12, amplitude=(0, 0.1, 0), frequency=0.2)
+    stack = TaskStack([FramePoseTask(arm, traj, FixedGain(5.0), mode="position")])
+    res = simulate(arm, stack, duration=10.0, dt=0.005)
+    # with the exact feed-forward the tracking error decays to the discretisation floor
+    assert np.abs(res.errors["k"][-500:]).max() < 1e-3
+
+
+def test_modes_select_rows(arm):
+    T23 = arm.relative_placement(arm.q0)
+    for mode, dim in (("pose", 6), ("position", 3), ("orientation", 3)):
+        task = RelativePoseTask(arm, T23, FixedGain(1.0), mode=mode)
+        assert task.dim == dim
+        assert task.jacobian(arm.q0).shape == (dim, 14)
+    with pytest.raises(DimensionError, match="mode must be one of"):
+        RelativePoseTask(arm, T23, FixedGain(1.0), mode="twist")
+
+
+def test_stack_validation(arm):
+    T23 = arm.relative_placement(arm.q0)
+    task = RelativePoseTask(arm, T23, FixedGain(1.0))
+    with pytest.raises(DimensionError):
+        TaskStack([])
+    with pytest.raises(DimensionError):
+        TaskStack([task, RelativePoseTask(arm, T23, FixedGain(1.0))])
+    with pytest.raises(DimensionError, match="projection must be one of"):
+        TaskStack([task], projection="greedy")
+    with pytest.raises(DimensionError):
+        RelativePoseTask(arm, T23, gain=1.0)
+    with pytest.raises(DimensionError):
+        simulate(arm, TaskStack([task]), duration=-1.0)
+    with pytest.raises(DimensionError):
+        simulate(arm, TaskStack([task]), duration=1.0, dt=0.0)
+
+
+def test_pseudo_inverse_matches_numpy_and_is_finite_at_rank_loss(rng):
+    J = rng.normal(size=(6, 14))
+    np.testing.assert_allclose(pseudo_inverse(J).pinv, np.linalg.pinv(J), atol=1e-12)
+    J[5] = J[4]  # rank 5
+    pi = pseudo_inverse(J)
+    assert pi.rank == 5
+    assert np.all(np.isfinite(pi.pinv))
+    np.testing.assert_allclose(J @ pi.pinv @ J, J, atol=1e-12)
+    lam = 0.1
+    dls = pseudo_inverse(J, damping=lam).pinv
+    np.testing.assert_allclose(dls, J.T @ np.linalg.inv(J @ J.T + lam**2 * np.eye(6)), atol=1e-10)
+    assert np.linalg.norm(dls, 2) <= 1 / (2 * lam) + 1e-12
