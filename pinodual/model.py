@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from pinodual._kernels import all_finite
 from pinodual.dh import DHTable, baxter_table
 from pinodual.exceptions import DimensionError, ModelError
 from pinodual.kinematics import frame_id, load_model, load_model_from_string
@@ -105,7 +106,18 @@ class DualArm:
             self.q0 = self.check_q(np.asarray(q0, dtype=float))
         self.q0.setflags(write=False)
         self._q = np.full(model.nq, np.nan)
-        self._JR = np.zeros((6, model.nv))
+        self._qkey = b""
+        # World quantities refreshed by forward(); constant for bases fixed to the world.
+        self.H_w1 = np.eye(4)
+        self.H_w2 = np.eye(4)
+        self.H_w3 = np.eye(4)
+        self.H_w4 = np.eye(4)
+        self.J2 = np.zeros((6, model.nv))
+        self.J3 = np.zeros((6, model.nv))
+        self._moving_bases = any(
+            model.frames[self._fid[k]].parentJoint != 0 for k in (1, 4)
+        )
+        self._read_bases()
 
     # -- construction ----------------------------------------------------
     @classmethod
@@ -165,14 +177,48 @@ class DualArm:
             raise DimensionError("q must be finite")
         return qa
 
+    def _read_bases(self) -> None:
+        if self._moving_bases:
+            pin.framesForwardKinematics(self.model, self.data, pin.neutral(self.model))
+        else:
+            pin.updateFramePlacements(self.model, self.data)
+        self.H_w1 = np.array(self.data.oMf[self._fid[1]].homogeneous)
+        self.H_w4 = np.array(self.data.oMf[self._fid[4]].homogeneous)
+
     def forward(self, q: NDArray[np.float64]) -> None:
-        """Run forward kinematics and joint Jacobians at ``q`` (cached until q changes)."""
-        if np.array_equal(q, self._q):
-            return
-        qa = self.check_q(q)
-        pin.computeJointJacobians(self.model, self.data, qa)
-        pin.updateFramePlacements(self.model, self.data)
+        """Run forward kinematics and joint Jacobians at ``q`` (cached until q changes).
+
+        Afterwards the world placements ``H_w1`` .. ``H_w4`` (4x4) of frames
+        {1}..{4} and the ``LOCAL_WORLD_ALIGNED`` Jacobians ``J2`` (of {2}) and
+        ``J3`` (of {3}), 6 x nv, [v; w] in world axes at the frame origins, hold
+        the values at q (read them, do not write them).
+
+        Raises:
+            DimensionError: q has the wrong shape or is not finite.
+
+        """
+        if type(q) is np.ndarray and q.dtype == np.float64:
+            key = q.tobytes()
+            if key == self._qkey:
+                return
+            if q.shape != self._q.shape or not all_finite(q):
+                self.check_q(q)
+            qa = q
+        else:
+            qa = self.check_q(q)
+            key = qa.tobytes()
+        model, data = self.model, self.data
+        fid = self._fid
+        pin.computeJointJacobians(model, data, qa)
+        self.H_w2 = pin.updateFramePlacement(model, data, fid[2]).homogeneous
+        self.H_w3 = pin.updateFramePlacement(model, data, fid[3]).homogeneous
+        self.J2 = pin.getFrameJacobian(model, data, fid[2], pin.LOCAL_WORLD_ALIGNED)
+        self.J3 = pin.getFrameJacobian(model, data, fid[3], pin.LOCAL_WORLD_ALIGNED)
+        if self._moving_bases:
+            self.H_w1 = pin.updateFramePlacement(model, data, fid[1]).homogeneous
+            self.H_w4 = pin.updateFramePlacement(model, data, fid[4]).homogeneous
         self._q[:] = qa
+        self._qkey = key
 
     def placement(self, q: NDArray[np.float64], frame: str | int) -> pin.SE3:
         """World placement of ``frame`` (a name, or a paper frame number 1..4)."""
@@ -183,24 +229,22 @@ class DualArm:
             fid = self._fid[frame]
         else:
             fid = frame_id(self.model, str(frame))
-        return self.data.oMf[fid].copy()
+        return pin.updateFramePlacement(self.model, self.data, fid).copy()
 
     def relative_placement(self, q: NDArray[np.float64]) -> pin.SE3:
         """T_23: frame {3} (``b_ee``) in frame {2} (``a_ee``)."""
         self.forward(q)
-        return self.data.oMf[self._fid[2]].actInv(self.data.oMf[self._fid[3]])
+        return pin.SE3(self.H_w2).actInv(pin.SE3(self.H_w3))
 
     def absolute_placement(self, q: NDArray[np.float64]) -> pin.SE3:
         """T_12: frame {2} (``a_ee``) in frame {1} (``a_base``)."""
         self.forward(q)
-        return self.data.oMf[self._fid[1]].actInv(self.data.oMf[self._fid[2]])
+        return pin.SE3(self.H_w1).actInv(pin.SE3(self.H_w2))
 
     # -- Jacobians ----------------------------------------------------------
     def _world_jacobian(self, k: int) -> NDArray[np.float64]:
         """6 x nv Jacobian of paper frame k at its origin, world axes (LOCAL_WORLD_ALIGNED)."""
-        return np.asarray(
-            pin.getFrameJacobian(self.model, self.data, self._fid[k], pin.LOCAL_WORLD_ALIGNED)
-        )
+        return self.J2 if k == 2 else self.J3
 
     def jacobian_a(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """J_A: 6 x nA Jacobian of arm A, twist [v; w] of {2}'s origin in {1} axes.
@@ -209,14 +253,14 @@ class DualArm:
         expressed in frame {1}.
         """
         self.forward(q)
-        R_1w = self.data.oMf[self._fid[1]].rotation.T
+        R_1w = self.H_w1[:3, :3].T
         J = self._world_jacobian(2)[:, self.a_idx]
         return np.vstack((R_1w @ J[:3], R_1w @ J[3:]))
 
     def jacobian_b(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """J_B: 6 x nB Jacobian of arm B, twist [v; w] of {3}'s origin in {4} axes."""
         self.forward(q)
-        R_4w = self.data.oMf[self._fid[4]].rotation.T
+        R_4w = self.H_w4[:3, :3].T
         J = self._world_jacobian(3)[:, self.b_idx]
         return np.vstack((R_4w @ J[:3], R_4w @ J[3:]))
 
@@ -231,12 +275,11 @@ class DualArm:
         base placements, so rotated bases are handled.
         """
         self.forward(q)
-        oMf = self.data.oMf
-        R_w1, R_w2, R_w4 = (oMf[self._fid[k]].rotation for k in (1, 2, 4))
+        R_w1, R_w2, R_w4 = (H[:3, :3] for H in (self.H_w1, self.H_w2, self.H_w4))
         R_2w = R_w2.T
         R_21 = R_2w @ R_w1
         R_24 = R_2w @ R_w4
-        t_23 = R_2w @ (oMf[self._fid[3]].translation - oMf[self._fid[2]].translation)
+        t_23 = R_2w @ (self.H_w3[:3, 3] - self.H_w2[:3, 3])
         JA = self.jacobian_a(q)
         JB = self.jacobian_b(q)
         psi_Omega_21 = np.zeros((6, 6))

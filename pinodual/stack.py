@@ -27,14 +27,17 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual._kernels import stack_solve
 from pinodual.exceptions import DimensionError, GainError
 from pinodual.linalg import DEFAULT_RCOND, pseudo_inverse
 from pinodual.tasks.task import Task
 
-__all__ = ["PROJECTIONS", "Projection", "TaskStack"]
+__all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
 
 Projection = Literal["paper", "siciliano"]
 PROJECTIONS: tuple[Projection, ...] = ("paper", "siciliano")
+Solver = Literal["fast", "svd"]
+SOLVERS: tuple[Solver, ...] = ("fast", "svd")
 
 
 class TaskStack:
@@ -45,6 +48,11 @@ class TaskStack:
         projection: ``"paper"`` or ``"siciliano"`` (see the module docstring).
         damping: Damping of the pseudo-inverses (0: exact SVD pseudo-inverse).
         rcond: Relative singular-value threshold of the rank decision.
+        solver: ``"fast"`` (default): compiled Gram-Schmidt solution of the same
+            equations, falling back to the SVD whenever a (projected) Jacobian has
+            an infinity-norm condition number above 1e6; ``"svd"``: always the
+            rank-revealing SVD of :mod:`pinodual.linalg`. Both give the same qdot
+            to rounding error (tested to 1e-12).
 
     Attributes:
         errors: Per level, the error of the last :meth:`velocity` call.
@@ -62,6 +70,7 @@ class TaskStack:
         projection: Projection = "paper",
         damping: float = 0.0,
         rcond: float = DEFAULT_RCOND,
+        solver: Solver = "fast",
     ) -> None:
         if len(tasks) == 0:
             raise DimensionError("a task stack needs at least one task")
@@ -72,14 +81,28 @@ class TaskStack:
             raise DimensionError(
                 f"projection must be one of {', '.join(PROJECTIONS)}, got {projection!r}"
             )
+        if solver not in SOLVERS:
+            raise DimensionError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
         if not np.isfinite(damping) or damping < 0:
             raise GainError(f"damping must be finite and >= 0, got {damping!r}")
         self.tasks = list(tasks)
         self.projection = projection
         self.damping = float(damping)
         self.rcond = float(rcond)
+        self.solver = solver
         self.errors: list[NDArray[np.float64]] = [np.zeros(t.dim) for t in self.tasks]
         self.commands: list[NDArray[np.float64]] = [np.zeros(t.dim) for t in self.tasks]
+        self.fallbacks = 0
+        self._offsets = np.cumsum([0] + [t.dim for t in self.tasks]).astype(np.int64)
+        self._J: NDArray[np.float64] | None = None
+        self._r = np.zeros(int(self._offsets[-1]))
+        self._slices = [
+            slice(int(a), int(b))
+            for a, b in zip(self._offsets[:-1], self._offsets[1:], strict=True)
+        ]
+        self._levels = [(task, sl, self._r[sl]) for task, sl in zip(self.tasks, self._slices,
+                                                                     strict=True)]
+        self._siciliano = projection == "siciliano"
 
     def reset(self) -> None:
         """Reset every task (and its gain provider)."""
@@ -90,26 +113,52 @@ class TaskStack:
         """Joint velocity qdot [rad/s] at configuration ``q`` and time ``t`` [s].
 
         Calls every task's gain provider once (stateful providers advance by one
-        step of ``dt`` [s]).
+        step of ``dt`` [s]). ``errors`` and ``commands`` then hold this step's
+        values (buffers that the next call may overwrite).
         """
-        qdot: NDArray[np.float64] | None = None
+        J_all = self._J
+        errors, commands = self.errors, self.commands
+        k = 0
+        for task, sl, r in self._levels:
+            e, J, xd = task.terms(q, t)
+            if J_all is None:
+                J_all = self._J = np.zeros((self._r.shape[0], J.shape[1]))
+                self._Qa = np.zeros((J.shape[1], J.shape[1]))
+                self._qdot = np.zeros(J.shape[1])
+            u = task.gain(e, dt)
+            J_all[sl] = J
+            np.add(xd, u, out=r)
+            errors[k] = e
+            commands[k] = u
+            k += 1
+        r_all = self._r
+        assert J_all is not None  # a stack has at least one task
+        if self.solver == "fast":
+            solved = stack_solve(J_all, r_all, self._offsets, self._siciliano,
+                                 self.damping, self._qdot, self._Qa)
+            if solved == len(self.tasks):
+                return self._qdot.copy()
+            self.fallbacks += 1
+        return self._solve_svd(J_all, r_all)
+
+    def _solve_svd(
+        self, J_all: NDArray[np.float64], r_all: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """The specification of :meth:`velocity`: rank-revealing SVD at every level."""
+        n = J_all.shape[1]
+        qdot = np.zeros(n)
         N: NDArray[np.float64] | None = None
         last = len(self.tasks) - 1
-        for k, task in enumerate(self.tasks):
-            e = task.error(q, t)
-            J = task.jacobian(q)
-            if qdot is None:
-                qdot = np.zeros(J.shape[1])
-            r = task.feedforward(t) + task.gain(e, dt)
-            self.errors[k] = e
-            self.commands[k] = r - task.feedforward(t)
+        for k, sl in enumerate(self._slices):
+            J = J_all[sl]
+            r = r_all[sl]
             if self.projection == "paper":
                 pi = pseudo_inverse(J, self.damping, self.rcond)
                 step = pi.pinv @ r
                 qdot += step if N is None else N @ step
                 if k < last:
                     if N is None:
-                        N = np.eye(J.shape[1]) - pi.row_basis.T @ pi.row_basis
+                        N = np.eye(n) - pi.row_basis.T @ pi.row_basis
                     else:
                         basis = pseudo_inverse(J @ N, 0.0, self.rcond).row_basis
                         N = N - basis.T @ basis
@@ -118,9 +167,8 @@ class TaskStack:
                 pi = pseudo_inverse(JN, self.damping, self.rcond)
                 qdot += pi.pinv @ (r - J @ qdot)
                 if k < last:
-                    base = np.eye(J.shape[1]) if N is None else N
+                    base = np.eye(n) if N is None else N
                     N = base - pi.row_basis.T @ pi.row_basis
-        assert qdot is not None
         return qdot
 
     def __repr__(self) -> str:

@@ -32,6 +32,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual._kernels import nipid_step
 from pinodual.exceptions import GainError
 
 __all__ = ["NIPID"]
@@ -113,6 +114,8 @@ class NIPID:
         self._e2 = np.zeros(self.dim)
         self._u = np.zeros(self.dim)
         self._y = np.zeros((self.dim, 3))
+        self._shape = (self.dim,)
+        self._u_max = 0.0 if self.u_max is None else self.u_max
         self._started = False
 
     @property
@@ -145,33 +148,50 @@ class NIPID:
                 component (the normalisation of eq. 7 is undefined).
 
         """
-        e = np.asarray(error, dtype=float)
-        if e.shape != (self.dim,):
+        e = error if type(error) is np.ndarray and error.dtype == np.float64 else (
+            np.asarray(error, dtype=float))
+        if e.shape != self._shape:
             raise GainError(f"error must have shape ({self.dim},), got {e.shape}")
         if not self._started:
             self._started = True
             if self.history == "first":
                 self._e1[:] = e
                 self._e2[:] = e
-        y = self._y
-        y[:, 0] = e
-        np.subtract(e, self._e1, out=y[:, 1])
-        y[:, 2] = e - 2.0 * self._e1 + self._e2
+        bad = nipid_step(self._w, self._e1, self._e2, self._u, self.gain, self.eta, e,
+                         self._u_max, self._y)
+        if bad >= 0:
+            raise GainError(
+                f"NI-PID weights sum to zero for component(s) [{bad}]: "
+                "eq. (7) cannot normalise"
+            )
+        return self._u.copy()
+
+    def reference_step(self, error: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Eqs. (5)-(8) in plain numpy, the specification of :meth:`__call__`.
+
+        Advances the same state; kept for documentation and for tests.
+        """
+        e = np.asarray(error, dtype=float)
+        if not self._started:
+            self._started = True
+            if self.history == "first":
+                self._e1[:] = e
+                self._e2[:] = e
+        y = np.stack([e, e - self._e1, e - 2.0 * self._e1 + self._e2], axis=1)
         norm = np.abs(self._w).sum(axis=1)
         if not np.all(norm > 0.0):
             bad = np.flatnonzero(~(norm > 0.0)).tolist()
             raise GainError(
                 f"NI-PID weights sum to zero for component(s) {bad}: eq. (7) cannot normalise"
             )
-        inc = np.einsum("ij,ij->i", self._w, y) / norm
-        u = self._u + self.gain * inc
+        u = self._u + self.gain * (self._w * y).sum(axis=1) / norm
         if self.u_max is not None:
-            np.clip(u, -self.u_max, self.u_max, out=u)
+            u = np.clip(u, -self.u_max, self.u_max)
         self._w += self.eta * (e * u)[:, None] * y
         self._e2[:] = self._e1
         self._e1[:] = e
         self._u[:] = u
-        return u
+        return u.copy()
 
     def __repr__(self) -> str:
         return (

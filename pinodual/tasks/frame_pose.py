@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual._kernels import frame_terms
 from pinodual.gains.provider import GainProvider
 from pinodual.model import DualArm
 from pinodual.pose_error import orientation_error
 from pinodual.tasks.targets import TargetLike, as_trajectory
-from pinodual.tasks.task import Mode, Task, mode_rows
+from pinodual.tasks.task import Mode, Task, TaskTerms, mode_rows
 
 __all__ = ["FramePoseTask"]
 
@@ -45,6 +46,10 @@ class FramePoseTask(Task):
         self.rows = rows
         self.target = as_trajectory(target)
         self._e = np.empty(6)
+        self._e6 = np.empty(6)
+        self._J6 = np.zeros((6, arm.nv))
+        self._full = mode == "pose"
+        self._fast = hasattr(self.target, "sample_arrays")
 
     def error(self, q: NDArray[np.float64], t: float) -> NDArray[np.float64]:
         """e_k in frame {1} [m, rad]."""
@@ -62,3 +67,21 @@ class FramePoseTask(Task):
     def feedforward(self, t: float) -> NDArray[np.float64]:
         """Target twist in {1} for this mode."""
         return np.asarray(self.target(t).velocity, dtype=float)[self.rows].copy()
+
+    def terms(self, q: NDArray[np.float64], t: float) -> TaskTerms:
+        """Error, Jacobian and feed-forward in one compiled pass (buffers reused)."""
+        arm = self.arm
+        arm.forward(q)
+        target = self.target
+        if self._fast:
+            Hd, velocity = target.sample_arrays(t)  # type: ignore[attr-defined]
+        else:
+            sample = target(t)
+            Hd, velocity = sample.pose.homogeneous, np.asarray(sample.velocity, dtype=float)
+        frame_terms(
+            arm.H_w1, arm.H_w2, arm.J2, Hd, self._e6, self._J6
+        )
+        if self._full:
+            return TaskTerms(self._e6, self._J6, velocity)
+        rows = self.rows
+        return TaskTerms(self._e6[rows], self._J6[rows], velocity[rows])

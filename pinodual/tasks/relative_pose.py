@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual._kernels import relative_terms
 from pinodual.gains.provider import GainProvider
 from pinodual.model import DualArm
 from pinodual.pose_error import orientation_error
 from pinodual.tasks.targets import TargetLike, as_trajectory
-from pinodual.tasks.task import Mode, Task, mode_rows
+from pinodual.tasks.task import Mode, Task, TaskTerms, mode_rows
 
 __all__ = ["RelativePoseTask"]
 
@@ -46,6 +47,10 @@ class RelativePoseTask(Task):
         self.rows = rows
         self.target = as_trajectory(target)
         self._e = np.empty(6)
+        self._e6 = np.empty(6)
+        self._J6 = np.zeros((6, arm.nv))
+        self._full = mode == "pose"
+        self._fast = hasattr(self.target, "sample_arrays")
 
     def error(self, q: NDArray[np.float64], t: float) -> NDArray[np.float64]:
         """e_R in frame {2} [m, rad]."""
@@ -63,3 +68,21 @@ class RelativePoseTask(Task):
     def feedforward(self, t: float) -> NDArray[np.float64]:
         """Target twist [d/dt t*_23; w*_23] in {2} for this mode."""
         return np.asarray(self.target(t).velocity, dtype=float)[self.rows].copy()
+
+    def terms(self, q: NDArray[np.float64], t: float) -> TaskTerms:
+        """Error, Jacobian and feed-forward in one compiled pass (buffers reused)."""
+        arm = self.arm
+        arm.forward(q)
+        target = self.target
+        if self._fast:
+            Hd, velocity = target.sample_arrays(t)  # type: ignore[attr-defined]
+        else:
+            sample = target(t)
+            Hd, velocity = sample.pose.homogeneous, np.asarray(sample.velocity, dtype=float)
+        relative_terms(
+            arm.H_w2, arm.H_w3, arm.J2, arm.J3, Hd, self._e6, self._J6
+        )
+        if self._full:
+            return TaskTerms(self._e6, self._J6, velocity)
+        rows = self.rows
+        return TaskTerms(self._e6[rows], self._J6[rows], velocity[rows])

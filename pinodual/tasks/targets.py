@@ -57,10 +57,15 @@ class ConstantPose:
         """Hold ``pose`` (copied) in the task frame."""
         self.pose = pose.copy()
         self._sample = TargetSample(self.pose, np.zeros(6))
+        self._arrays = (np.array(self.pose.homogeneous), np.zeros(6))
 
     def __call__(self, t: float) -> TargetSample:
         """The same pose at every ``t`` [s]."""
         return self._sample
+
+    def sample_arrays(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The target at ``t`` as (4x4 homogeneous pose, 6-vector velocity); buffers reused."""
+        return self._arrays
 
     def __repr__(self) -> str:
         return f"ConstantPose(t={self.pose.translation.tolist()})"
@@ -93,15 +98,26 @@ class SinusoidalPose:
         self.frequency = float(frequency)
         self.phase = float(phase)
         self._omega = 2.0 * math.pi * self.frequency
-        self._pose = centre.copy()
+        self._H = np.array(centre.homogeneous)
+        self._c = np.array(centre.translation)
         self._vel = np.zeros(6)
 
-    def __call__(self, t: float) -> TargetSample:
-        """The target at ``t`` [s] (the returned objects are reused between calls)."""
+    def sample_arrays(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The target at ``t`` as (4x4 homogeneous pose, 6-vector velocity); buffers reused."""
         arg = self._omega * t + self.phase
-        self._pose.translation = self.centre.translation + self.amplitude * math.sin(arg)
-        self._vel[:3] = self.amplitude * (self._omega * math.cos(arg))
-        return TargetSample(self._pose, self._vel)
+        s, c = math.sin(arg), math.cos(arg)
+        amp = self.amplitude
+        H, v, ctr = self._H, self._vel, self._c
+        w = self._omega * c
+        for i in range(3):
+            H[i, 3] = ctr[i] + amp[i] * s
+            v[i] = amp[i] * w
+        return H, v
+
+    def __call__(self, t: float) -> TargetSample:
+        """The target at ``t`` [s]."""
+        H, v = self.sample_arrays(t)
+        return TargetSample(pin.SE3(H.copy()), v.copy())
 
     def __repr__(self) -> str:
         return (

@@ -15,7 +15,7 @@ only implements these three methods.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from pinodual.exceptions import DimensionError
 from pinodual.gains.provider import GainProvider
 
-__all__ = ["MODES", "Mode", "Task", "mode_rows"]
+__all__ = ["MODES", "Mode", "Task", "TaskTerms", "mode_rows"]
 
 Mode = Literal["pose", "position", "orientation"]
 MODES: tuple[Mode, ...] = ("pose", "position", "orientation")
@@ -38,6 +38,21 @@ def mode_rows(mode: str) -> slice:
     if mode == "orientation":
         return slice(3, 6)
     raise DimensionError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+
+
+class TaskTerms(NamedTuple):
+    """What the stack needs from a task at one step.
+
+    Attributes:
+        error: e, shape (dim,).
+        jacobian: J, shape (dim, nv).
+        feedforward: xdot_d, shape (dim,).
+
+    """
+
+    error: NDArray[np.float64]
+    jacobian: NDArray[np.float64]
+    feedforward: NDArray[np.float64]
 
 
 class Task(ABC):
@@ -76,6 +91,15 @@ class Task(ABC):
     def feedforward(self, t: float) -> NDArray[np.float64]:
         """Desired task rate xdot_d at time ``t`` [s]; zero unless a subclass says otherwise."""
         return self._zeros
+
+    def terms(self, q: NDArray[np.float64], t: float) -> TaskTerms:
+        """Error, Jacobian and feed-forward at ``q`` and ``t`` [s], for the stack.
+
+        The default calls :meth:`error`, :meth:`jacobian` and :meth:`feedforward`.
+        Built-in tasks override it to compute all three in one pass into buffers
+        that the next call overwrites; copy them to keep them.
+        """
+        return TaskTerms(self.error(q, t), self.jacobian(q), self.feedforward(t))
 
     def reset(self) -> None:
         """Reset the task's state (its gain provider's by default)."""

@@ -1,0 +1,397 @@
+"""Compiled (numba) kernels of the control step; exact re-statements of the numpy code.
+
+Each kernel computes the same quantity as a documented numpy reference in the
+module named beside it, to rounding error (tested to 1e-12 in
+``tests/test_kernels.py``); they exist only to remove Python overhead from the
+step (see docs/performance.md). Arrays are written in place into buffers the
+caller owns. Small dense products are written as loops: for 3x3 to 14x14
+matrices that is faster than a BLAS call and needs no SciPy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "COND_LIMIT",
+    "all_finite",
+    "frame_terms",
+    "nipid_step",
+    "relative_terms",
+    "stack_solve",
+]
+
+COND_LIMIT = 1e6
+"""Largest infinity-norm condition number the fast solver accepts; above it the
+stack falls back to the rank-revealing SVD (pinodual.linalg)."""
+
+_jit = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+@_jit
+def all_finite(x: np.ndarray) -> bool:
+    """Return True if every entry of the 1-D array ``x`` is finite."""
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@_jit
+def _vee_skew_part(Rd: np.ndarray, R: np.ndarray, out: np.ndarray, o: int) -> None:
+    # out[o:o+3] = 0.5 * vee(Rd R^T - R Rd^T)  (= eq. 10, see pose_error.orientation_error)
+    M = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += Rd[i, k] * R[j, k]
+            M[i, j] = s
+    out[o + 0] = 0.5 * (M[2, 1] - M[1, 2])
+    out[o + 1] = 0.5 * (M[0, 2] - M[2, 0])
+    out[o + 2] = 0.5 * (M[1, 0] - M[0, 1])
+
+
+@_jit
+def relative_terms(
+    H_w2: np.ndarray, H_w3: np.ndarray, J2: np.ndarray, J3: np.ndarray, Hd: np.ndarray,
+    e: np.ndarray, J: np.ndarray,
+) -> None:
+    """e_R and J_R (model.DualArm.relative_jacobian) from world data.
+
+    H_w2, H_w3 are the 4x4 world placements of {2}, {3}; J2, J3 their
+    LOCAL_WORLD_ALIGNED Jacobians; Hd the desired T*_23. J_R =
+    blkdiag(R_2w)(J3 - J2) + [S(t_23) R_2w J2_w; 0], which equals eq. (2).
+    """
+    R_w2 = H_w2[:3, :3]
+    p_w2 = H_w2[:3, 3]
+    R_w3 = H_w3[:3, :3]
+    p_w3 = H_w3[:3, 3]
+    Rd = Hd[:3, :3]
+    td = Hd[:3, 3]
+    nv = J2.shape[1]
+    t = np.zeros(3)
+    R23 = np.zeros((3, 3))
+    for i in range(3):
+        s = 0.0
+        for k in range(3):
+            s += R_w2[k, i] * (p_w3[k] - p_w2[k])
+        t[i] = s
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += R_w2[k, i] * R_w3[k, j]
+            R23[i, j] = s
+    for i in range(3):
+        e[i] = td[i] - t[i]
+    _vee_skew_part(Rd, R23, e, 3)
+    # A = R_2w J2_w (3 x nv), then J rows
+    A = np.zeros((3, nv))
+    for i in range(3):
+        for c in range(nv):
+            s_lin = 0.0
+            s_ang = 0.0
+            s_a = 0.0
+            for k in range(3):
+                r = R_w2[k, i]
+                s_lin += r * (J3[k, c] - J2[k, c])
+                s_ang += r * (J3[k + 3, c] - J2[k + 3, c])
+                s_a += r * J2[k + 3, c]
+            J[i, c] = s_lin
+            J[i + 3, c] = s_ang
+            A[i, c] = s_a
+    # += S(t) A
+    for c in range(nv):
+        J[0, c] += -t[2] * A[1, c] + t[1] * A[2, c]
+        J[1, c] += t[2] * A[0, c] - t[0] * A[2, c]
+        J[2, c] += -t[1] * A[0, c] + t[0] * A[1, c]
+
+
+@_jit
+def frame_terms(
+    H_w1: np.ndarray, H_w2: np.ndarray, J2: np.ndarray, Hd: np.ndarray,
+    e: np.ndarray, J: np.ndarray,
+) -> None:
+    """e_k and J_k = [J_A, 0] (model.DualArm.absolute_jacobian) from world data.
+
+    H_w1, H_w2: 4x4 world placements of {1}, {2}; J2: LOCAL_WORLD_ALIGNED
+    Jacobian of {2}; Hd: the desired T*_12.
+    """
+    R_w1 = H_w1[:3, :3]
+    p_w1 = H_w1[:3, 3]
+    R_w2 = H_w2[:3, :3]
+    p_w2 = H_w2[:3, 3]
+    Rd = Hd[:3, :3]
+    td = Hd[:3, 3]
+    nv = J2.shape[1]
+    t = np.zeros(3)
+    R12 = np.zeros((3, 3))
+    for i in range(3):
+        s = 0.0
+        for k in range(3):
+            s += R_w1[k, i] * (p_w2[k] - p_w1[k])
+        t[i] = s
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += R_w1[k, i] * R_w2[k, j]
+            R12[i, j] = s
+    for i in range(3):
+        e[i] = td[i] - t[i]
+    _vee_skew_part(Rd, R12, e, 3)
+    for i in range(3):
+        for c in range(nv):
+            s_lin = 0.0
+            s_ang = 0.0
+            for k in range(3):
+                r = R_w1[k, i]
+                s_lin += r * J2[k, c]
+                s_ang += r * J2[k + 3, c]
+            J[i, c] = s_lin
+            J[i + 3, c] = s_ang
+
+
+@_jit
+def nipid_step(
+    w: np.ndarray, e1: np.ndarray, e2: np.ndarray, u: np.ndarray, gain: np.ndarray,
+    eta: np.ndarray, e: np.ndarray, u_max: float, y: np.ndarray,
+) -> int:
+    """One step of eqs. (5)-(8) in place (gains.nipid.NIPID).
+
+    Returns the first component whose weights sum to zero, or -1.
+    """
+    dim = e.shape[0]
+    for j in range(dim):
+        if not (abs(w[j, 0]) + abs(w[j, 1]) + abs(w[j, 2]) > 0.0):
+            return j
+    for j in range(dim):
+        ej = e[j]
+        y0 = ej
+        y1 = ej - e1[j]
+        y2 = ej - 2.0 * e1[j] + e2[j]
+        y[j, 0] = y0
+        y[j, 1] = y1
+        y[j, 2] = y2
+        norm = abs(w[j, 0]) + abs(w[j, 1]) + abs(w[j, 2])
+        inc = (w[j, 0] * y0 + w[j, 1] * y1 + w[j, 2] * y2) / norm
+        uj = u[j] + gain[j] * inc
+        if u_max > 0.0:
+            if uj > u_max:
+                uj = u_max
+            elif uj < -u_max:
+                uj = -u_max
+        a = ej * uj
+        w[j, 0] += eta[0] * a * y0
+        w[j, 1] += eta[1] * a * y1
+        w[j, 2] += eta[2] * a * y2
+        e2[j] = e1[j]
+        e1[j] = ej
+        u[j] = uj
+    return -1
+
+
+@_jit
+def _orthonormalise(
+    rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray
+) -> bool:
+    """Gram-Schmidt (two passes) of ``rows`` against Qa[:ka], then among themselves.
+
+    Writes B = rows projected off span(Qa[:ka]) (i.e. rows @ N), and B = C Q with
+    C lower triangular (m x m) and Q (m x n) orthonormal rows. Returns False when
+    C's infinity-norm condition number exceeds COND_LIMIT (near rank loss).
+    """
+    m, n = rows.shape
+    for i in range(m):
+        for c in range(n):
+            B[i, c] = rows[i, c]
+        for _ in range(2):
+            for j in range(ka):
+                s = 0.0
+                for c in range(n):
+                    s += B[i, c] * Qa[j, c]
+                for c in range(n):
+                    B[i, c] -= s * Qa[j, c]
+    for i in range(m):
+        for j in range(m):
+            C[i, j] = 0.0
+        for c in range(n):
+            Q[i, c] = B[i, c]
+        for _ in range(2):
+            for j in range(i):
+                s = 0.0
+                for c in range(n):
+                    s += Q[i, c] * Q[j, c]
+                C[i, j] += s
+                for c in range(n):
+                    Q[i, c] -= s * Q[j, c]
+        rho = 0.0
+        for c in range(n):
+            rho += Q[i, c] * Q[i, c]
+        rho = math.sqrt(rho)
+        C[i, i] = rho
+        if rho == 0.0:
+            return False
+        for c in range(n):
+            Q[i, c] /= rho
+    # infinity-norm condition number of C (lower triangular), via its inverse
+    Ci = np.zeros((m, m))
+    for i in range(m):
+        Ci[i, i] = 1.0 / C[i, i]
+        for j in range(i):
+            s = 0.0
+            for k in range(j, i):
+                s += C[i, k] * Ci[k, j]
+            Ci[i, j] = -s / C[i, i]
+    nC = 0.0
+    nCi = 0.0
+    for i in range(m):
+        a = 0.0
+        b = 0.0
+        for j in range(i + 1):
+            a += abs(C[i, j])
+            b += abs(Ci[i, j])
+        nC = max(nC, a)
+        nCi = max(nCi, b)
+    return nC * nCi <= COND_LIMIT
+
+
+@_jit
+def _lower_solve(C: np.ndarray, r: np.ndarray, z: np.ndarray) -> None:
+    m = r.shape[0]
+    for i in range(m):
+        s = r[i]
+        for j in range(i):
+            s -= C[i, j] * z[j]
+        z[i] = s / C[i, i]
+
+
+@_jit
+def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray) -> bool:
+    """X = B^T (B B^T + lam^2 I)^{-1} r by Cholesky; False if not positive definite."""
+    m, n = B.shape
+    G = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = 0.0
+            for c in range(n):
+                s += B[i, c] * B[j, c]
+            G[i, j] = s
+        G[i, i] += lam * lam
+    L = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = G[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if s <= 0.0:
+                    return False
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    z = np.zeros(m)
+    _lower_solve(L, r, z)
+    y = np.zeros(m)
+    for i in range(m - 1, -1, -1):
+        s = z[i]
+        for k in range(i + 1, m):
+            s -= L[k, i] * y[k]
+        y[i] = s / L[i, i]
+    for c in range(n):
+        s = 0.0
+        for i in range(m):
+            s += B[i, c] * y[i]
+        x[c] = s
+    return True
+
+
+@_jit
+def stack_solve(
+    J_all: np.ndarray, r_all: np.ndarray, offsets: np.ndarray, siciliano: bool,
+    damping: float, qdot: np.ndarray, Qa: np.ndarray,
+) -> int:
+    """Strict-priority joint velocity (stack.TaskStack, SVD reference in stack.py).
+
+    Levels are rows offsets[k]:offsets[k+1] of J_all / r_all. Returns the number
+    of levels solved: fewer than the number of levels means a (projected)
+    Jacobian was too ill-conditioned here and the caller must use the SVD path.
+    """
+    n = J_all.shape[1]
+    L = offsets.shape[0] - 1
+    for c in range(n):
+        qdot[c] = 0.0
+    ka = 0
+    x = np.zeros(n)
+    for k in range(L):
+        o0 = offsets[k]
+        o1 = offsets[k + 1]
+        m = o1 - o0
+        J = J_all[o0:o1]
+        r = r_all[o0:o1]
+        last = k == L - 1
+        Q = np.zeros((m, n))
+        C = np.zeros((m, m))
+        B = np.zeros((m, n))
+        if ka + m > n and not last:
+            return k
+        if siciliano:
+            rhs = np.zeros(m)
+            for i in range(m):
+                s = r[i]
+                for c in range(n):
+                    s -= J[i, c] * qdot[c]
+                rhs[i] = s
+            ok = _orthonormalise(J, Qa, ka, Q, C, B)
+            if damping > 0.0:
+                if not _dls(B, rhs, damping, x):
+                    return k
+                if not ok and not last:
+                    return k
+            else:
+                if not ok:
+                    return k
+                z = np.zeros(m)
+                _lower_solve(C, rhs, z)
+                for c in range(n):
+                    s = 0.0
+                    for i in range(m):
+                        s += Q[i, c] * z[i]
+                    x[c] = s
+        else:
+            if damping > 0.0:
+                if not _dls(J, r, damping, x):
+                    return k
+            else:
+                Qj = np.zeros((m, n))
+                Cj = np.zeros((m, m))
+                Bj = np.zeros((m, n))
+                if not _orthonormalise(J, Qa, 0, Qj, Cj, Bj):
+                    return k
+                z = np.zeros(m)
+                _lower_solve(Cj, r, z)
+                for c in range(n):
+                    s = 0.0
+                    for i in range(m):
+                        s += Qj[i, c] * z[i]
+                    x[c] = s
+            # project onto the null space of the levels above: x -= Qa^T Qa x
+            for j in range(ka):
+                s = 0.0
+                for c in range(n):
+                    s += Qa[j, c] * x[c]
+                for c in range(n):
+                    x[c] -= s * Qa[j, c]
+            if not last:
+                if not _orthonormalise(J, Qa, ka, Q, C, B):
+                    return k
+        for c in range(n):
+            qdot[c] += x[c]
+        if not last:
+            for i in range(m):
+                for c in range(n):
+                    Qa[ka + i, c] = Q[i, c]
+            ka += m
+    return L
