@@ -157,11 +157,12 @@ def frame_terms(
 @_jit
 def nipid_step(
     w: np.ndarray, e1: np.ndarray, e2: np.ndarray, u: np.ndarray, gain: np.ndarray,
-    eta: np.ndarray, e: np.ndarray, u_max: float, y: np.ndarray,
+    eta: np.ndarray, e: np.ndarray, u_max: float, y: np.ndarray, s1: float, s3: float,
 ) -> int:
     """One step of eqs. (5)-(8) in place (gains.nipid.NIPID).
 
-    Returns the first component whose weights sum to zero, or -1.
+    ``s1`` and ``s3`` scale the inputs y1 and y3 (1 and 1 for the paper's
+    equations). Returns the first component whose weights sum to zero, or -1.
     """
     dim = e.shape[0]
     for j in range(dim):
@@ -169,9 +170,9 @@ def nipid_step(
             return j
     for j in range(dim):
         ej = e[j]
-        y0 = ej
+        y0 = s1 * ej
         y1 = ej - e1[j]
-        y2 = ej - 2.0 * e1[j] + e2[j]
+        y2 = s3 * (ej - 2.0 * e1[j] + e2[j])
         y[j, 0] = y0
         y[j, 1] = y1
         y[j, 2] = y2

@@ -61,12 +61,15 @@ class DualArm:
         model: The Pinocchio model.
         data: Pinocchio data used by this object's computations.
         q0: Start configuration of the experiments, shape (nq,) [rad].
+        urdf: The URDF text the model was built from (for visual geometry), or None.
         a_idx: Velocity indices of arm A's joints (``a_*``), in order.
         b_idx: Velocity indices of arm B's joints (``b_*``), in order.
 
     """
 
-    def __init__(self, model: pin.Model, q0: Sequence[float] | None = None) -> None:
+    def __init__(
+        self, model: pin.Model, q0: Sequence[float] | None = None, urdf: bytes | None = None
+    ) -> None:
         """Wrap a Pinocchio model that has frames {1}..{4} and ``a_``/``b_`` joints.
 
         Raises:
@@ -96,6 +99,7 @@ class DualArm:
         if not a_idx or not b_idx:
             raise ModelError("the model needs joints named a_* (arm A) and b_* (arm B)")
         self.model = model
+        self.urdf = urdf
         self.data = model.createData()
         self.a_idx = np.array(a_idx, dtype=int)
         self.b_idx = np.array(b_idx, dtype=int)
@@ -145,7 +149,7 @@ class DualArm:
         q0 = None
         if t.n == 7 and table is None:
             q0 = list(BAXTER_Q0_ARM) * 2
-        return cls(model, q0=q0)
+        return cls(model, q0=q0, urdf=text)
 
     @classmethod
     def from_urdf(cls, path: str | Path, q0: Sequence[float] | None = None) -> DualArm:
@@ -155,7 +159,8 @@ class DualArm:
             ModelError: The file cannot be loaded or lacks what is needed.
 
         """
-        return cls(load_model(path), q0=q0)
+        text = Path(path).read_bytes() if Path(path).is_file() else None
+        return cls(load_model(path), q0=q0, urdf=text)
 
     # -- basic queries ----------------------------------------------------
     @property

@@ -12,7 +12,7 @@ from pinodual import dual_arm_urdf, single_arm_urdf
 def test_help_lists_commands():
     proc = run_cli("--help")
     assert proc.returncode == 0
-    for cmd in ("urdf",):
+    for cmd in ("urdf", "run", "reproduce", "view", "animate"):
         assert cmd in proc.stdout
 
 

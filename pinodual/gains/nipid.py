@@ -22,7 +22,14 @@ Options beyond the literal equations (all off by default):
   removes the first-step kick of y2 and y3;
 - ``u_max`` clamps |u_j| (anti-windup of the accumulated command), and the
   clamped value is what is stored as u(t-1);
-- ``gain`` may be a vector (one K_PID per component).
+- ``gain`` may be a vector (one K_PID per component);
+- ``inputs="time-scaled"`` uses ``y1 = e(t) dt``, so that
+  ``u = K (omega_1 * integral(e dt) + omega_2 * e + omega_3 * (e(t) - e(t-1)))``:
+  the integral action no longer grows as 1/dt and K_PID is a gain in [1/s]
+  comparable with the classic K. y3 stays the plain second difference: scaling
+  it by 1/dt as well would make the loop algebraically unstable once
+  K omega_3 > 1, since in a velocity-resolved loop de/dt = -u (see
+  docs/reproduction.md).
 """
 
 from __future__ import annotations
@@ -63,6 +70,7 @@ class NIPID:
             ``"first"`` (both set to the first error).
         u_max: Optional bound on |u| per component (anti-windup); ``None`` for
             the literal equations.
+        inputs: ``"paper"`` (y1 = e, eq. 6) or ``"time-scaled"`` (y1 = e dt).
 
     Raises:
         GainError: A rate or gain is negative or not finite, ``weights`` has the
@@ -81,6 +89,7 @@ class NIPID:
         seed: int | None = None,
         history: Literal["zero", "first"] = "zero",
         u_max: float | None = None,
+        inputs: Literal["paper", "time-scaled"] = "paper",
     ) -> None:
         if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
             raise GainError(f"dim must be a positive integer, got {dim!r}")
@@ -97,7 +106,10 @@ class NIPID:
         )
         if history not in ("zero", "first"):
             raise GainError(f"history must be 'zero' or 'first', got {history!r}")
+        if inputs not in ("paper", "time-scaled"):
+            raise GainError(f"inputs must be 'paper' or 'time-scaled', got {inputs!r}")
         self.history = history
+        self.inputs = inputs
         self.u_max = None if u_max is None else _finite_scalar(u_max, "u_max", positive=True)
         self.seed = seed
         if weights is None:
@@ -157,8 +169,14 @@ class NIPID:
             if self.history == "first":
                 self._e1[:] = e
                 self._e2[:] = e
+        if self.inputs == "paper":
+            s1 = s3 = 1.0
+        else:
+            if not dt > 0.0:
+                raise GainError(f"time-scaled inputs need dt > 0, got {dt!r}")
+            s1, s3 = dt, 1.0
         bad = nipid_step(self._w, self._e1, self._e2, self._u, self.gain, self.eta, e,
-                         self._u_max, self._y)
+                         self._u_max, self._y, s1, s3)
         if bad >= 0:
             raise GainError(
                 f"NI-PID weights sum to zero for component(s) [{bad}]: "
@@ -166,7 +184,7 @@ class NIPID:
             )
         return self._u.copy()
 
-    def reference_step(self, error: NDArray[np.float64]) -> NDArray[np.float64]:
+    def reference_step(self, error: NDArray[np.float64], dt: float = 1.0) -> NDArray[np.float64]:
         """Eqs. (5)-(8) in plain numpy, the specification of :meth:`__call__`.
 
         Advances the same state; kept for documentation and for tests.
@@ -177,7 +195,8 @@ class NIPID:
             if self.history == "first":
                 self._e1[:] = e
                 self._e2[:] = e
-        y = np.stack([e, e - self._e1, e - 2.0 * self._e1 + self._e2], axis=1)
+        s1, s3 = (1.0, 1.0) if self.inputs == "paper" else (dt, 1.0)
+        y = np.stack([s1 * e, e - self._e1, s3 * (e - 2.0 * self._e1 + self._e2)], axis=1)
         norm = np.abs(self._w).sum(axis=1)
         if not np.all(norm > 0.0):
             bad = np.flatnonzero(~(norm > 0.0)).tolist()

@@ -1,0 +1,187 @@
+"""``pinodual reproduce``: both experiments x the controllers, figures, seed study, summary.
+
+Output folder layout (default ``results/``)::
+
+    <run>/timeseries.csv, <run>/metrics.json, <run>/animation.html
+        for run in constant-fixed, constant-nipid, sinusoidal-fixed, sinusoidal-nipid,
+        and the documented variant constant-nipid-scaled, sinusoidal-nipid-scaled
+    <run>.png                       errors of each run (the paper's Figs. 4-7)
+    compare-<experiment>.png        the controllers side by side
+    weights-<run>.png               NI-PID normalised weights over time
+    seeds.json                      every seed-study run's metrics
+    summary.md, summary.json        the metrics table and the seed study
+
+Everything is first written to a hidden temporary folder and renamed into
+place at the end; an interrupted run leaves the previous results untouched.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pinodual.experiments import Experiment, load_experiment, run_experiment
+from pinodual.io import atomic_dir, atomic_write_text
+from pinodual.metrics import run_metrics
+from pinodual.plots import plot_comparison, plot_run, plot_weights
+from pinodual.results import versions, write_json, write_run
+from pinodual.simulate import Result
+
+__all__ = ["EXPERIMENTS", "RUN_GAINS", "default_experiment_dir", "reproduce"]
+
+EXPERIMENTS = ("constant", "sinusoidal")
+RUN_GAINS = ("fixed", "nipid", "nipid-scaled")
+SEED_STUDY_GAINS = ("nipid", "nipid-scaled")
+_METRIC_KEYS = tuple(f"{k}_{p}" for k in ("final", "iae", "max", "rms")
+                     for p in ("translation", "rotation"))
+
+
+def default_experiment_dir() -> Path:
+    """The folder of the experiment files shipped with pinodual."""
+    return Path(str(resources.files("pinodual") / "data"))
+
+
+def _seed_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {"runs": len(rows), "converged": sum(r["converged"] for r in rows)}
+    for task in ("primary", "secondary"):
+        out[task] = {}
+        for key in _METRIC_KEYS:
+            vals = np.array([r[task][key] for r in rows], dtype=float)
+            out[task][key] = {"median": float(np.median(vals)), "worst": float(vals.max())}
+    return out
+
+
+def _fmt(x: float) -> str:
+    if not math.isfinite(x):
+        return str(x)
+    return f"{x:.3g}"
+
+
+def _summary_md(runs: dict[str, dict[str, Any]], seeds: dict[str, Any],
+                meta: dict[str, Any]) -> str:
+    lines = ["# pinodual reproduce: summary", "",
+             "Errors: translation in m, rotation in rad, IAE in m s / rad s. "
+             "See docs/reproduction.md for the set-up and the claims check.", "",
+             "## Runs", "",
+             "| run | converged | primary final t | primary final r | primary IAE t | "
+             "secondary final t | secondary final r | secondary IAE t | secondary RMS t | "
+             "max joint speed [rad/s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, m in runs.items():
+        p, s = m["primary"], m["secondary"]
+        lines.append(
+            f"| {name} | {'yes' if m['converged'] else 'no'} | {_fmt(p['final_translation'])} | "
+            f"{_fmt(p['final_rotation'])} | {_fmt(p['iae_translation'])} | "
+            f"{_fmt(s['final_translation'])} | {_fmt(s['final_rotation'])} | "
+            f"{_fmt(s['iae_translation'])} | {_fmt(s['rms_translation'])} | "
+            f"{_fmt(m.get('max_joint_speed', float('nan')))} |")
+    lines += ["", f"## Seed study ({meta['seeds']} random weight initialisations per case)", "",
+              "| case | converged | primary final t (median / worst) | "
+              "secondary final t (median / worst) | secondary IAE t (median / worst) |",
+              "|---|---|---|---|---|"]
+    for case, s in seeds.items():
+        p, k = s["primary"], s["secondary"]
+        lines.append(
+            f"| {case} | {s['converged']}/{s['runs']} | "
+            f"{_fmt(p['final_translation']['median'])} / {_fmt(p['final_translation']['worst'])}"
+            f" | {_fmt(k['final_translation']['median'])} / "
+            f"{_fmt(k['final_translation']['worst'])} | {_fmt(k['iae_translation']['median'])} /"
+            f" {_fmt(k['iae_translation']['worst'])} |")
+    lines += ["", "## Versions", ""]
+    lines += [f"- {k}: {v}" for k, v in meta["versions"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def reproduce(
+    out: str | Path = "results",
+    experiment_dir: str | Path | None = None,
+    duration: float | None = None,
+    seeds: int = 20,
+    animate: bool = True,
+    progress: Callable[[str], None] | None = None,
+    gains: Sequence[str] = RUN_GAINS,
+) -> dict[str, Any]:
+    """Run the study and write every artifact (see the module docstring).
+
+    Args:
+        out: Output folder, replaced as a whole at the end.
+        experiment_dir: Folder with ``constant.toml`` and ``sinusoidal.toml``
+            (default: the files shipped with pinodual).
+        duration: Override the simulated time of every run [s] (short test runs).
+        seeds: Number of NI-PID weight initialisations in the seed study (seeds 0..n-1).
+        animate: Write ``animation.html`` for each run.
+        progress: Called with a short message before each step.
+        gains: Controllers to run on each experiment.
+
+    Returns:
+        The summary written to ``summary.json``.
+    """
+    folder = Path(experiment_dir) if experiment_dir is not None else default_experiment_dir()
+    exps: dict[str, Experiment] = {n: load_experiment(folder / f"{n}.toml") for n in EXPERIMENTS}
+    say = progress or (lambda msg: None)
+    summary: dict[str, Any] = {"runs": {}, "seed_study": {}}
+    with atomic_dir(out) as tmp:
+        for exp_name, exp in exps.items():
+            results: dict[str, Result] = {}
+            for g in gains:
+                if g == "nipid-scaled" and "nipid_scaled" not in exp.data:
+                    continue
+                run = f"{exp_name}-{g}"
+                say(f"run {run}")
+                result, cfg = run_experiment(exp, g, duration=duration)
+                metrics = write_run(tmp / run, result, cfg)
+                results[run] = result
+                summary["runs"][run] = {k: v for k, v in metrics.items()
+                                        if k not in ("config", "versions")}
+                plot_run(result, f"{run}: task errors", tmp / f"{run}.png")
+                if result.weights:
+                    plot_weights(result, f"{run}: NI-PID weights", tmp / f"weights-{run}.png")
+                if animate:
+                    from pinodual.viz import record_run
+
+                    record_run(tmp / run, tmp / run / "animation.html")
+            plot_comparison(results, f"{exp_name}: controllers compared",
+                            tmp / f"compare-{exp_name}.png")
+        seed_rows: dict[str, list[dict[str, Any]]] = {}
+        for exp_name, exp in exps.items():
+            for g in SEED_STUDY_GAINS:
+                if g not in gains or (g == "nipid-scaled" and "nipid_scaled" not in exp.data):
+                    continue
+                case = f"{exp_name}-{g}"
+                say(f"seed study {case} ({seeds} seeds)")
+                rows = []
+                for seed in range(seeds):
+                    result, _ = run_experiment(exp, g, seed=seed, duration=duration)
+                    m = run_metrics(result.errors["R"], result.errors["k"], result.dt,
+                                    result.diverged)
+                    m["seed"] = seed
+                    rows.append(m)
+                seed_rows[case] = rows
+                summary["seed_study"][case] = _seed_summary(rows)
+        meta = {"seeds": seeds, "duration_override": duration, "versions": versions(),
+                "experiments": {n: e.source for n, e in exps.items()}}
+        summary["meta"] = meta
+        write_json(tmp / "seeds.json", seed_rows)
+        write_json(tmp / "summary.json", summary)
+        atomic_write_text(tmp / "summary.md", _summary_md(summary["runs"],
+                                                          summary["seed_study"], meta))
+    return summary
+
+
+def metrics_from_timeseries(folder: str | Path) -> dict[str, Any]:
+    """Recompute a run's metrics from its ``timeseries.csv`` (for checks)."""
+    from pinodual.results import read_timeseries
+
+    header, table = read_timeseries(folder)
+    col = {n: i for i, n in enumerate(header)}
+    eR = table[:, [col[f"eR{i}"] for i in range(6)]]
+    ek = table[:, [col[f"ek{i}"] for i in range(6)]]
+    t = table[:, col["t"]]
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    return run_metrics(eR, ek, dt)
+
