@@ -24,6 +24,14 @@ class _UsageError(Exception):
     """Raised by the parser instead of printing usage and exiting."""
 
 
+class _Terminated(BaseException):
+    """Raised from the SIGTERM handler so that clean-up code runs."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated()
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise _UsageError(message)
@@ -109,6 +117,12 @@ def _fail(message: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    import signal
+
+    try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not in the main thread
+        pass
     try:
         parser = _build_parser()
         args = parser.parse_args(list(argv) if argv is not None else None)
@@ -128,5 +142,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("pinodual: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("pinodual: terminated", file=sys.stderr)
+        return 143
     except BrokenPipeError:
         return 1

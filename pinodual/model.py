@@ -109,7 +109,7 @@ class DualArm:
         else:
             self.q0 = self.check_q(np.asarray(q0, dtype=float))
         self.q0.setflags(write=False)
-        self._q = np.full(model.nq, np.nan)
+        self._qshape = (model.nq,)
         self._qkey = b""
         # World quantities refreshed by forward(); constant for bases fixed to the world.
         self.H_w1 = np.eye(4)
@@ -206,7 +206,7 @@ class DualArm:
             key = q.tobytes()
             if key == self._qkey:
                 return
-            if q.shape != self._q.shape or not all_finite(q):
+            if q.shape != self._qshape or not all_finite(q):
                 self.check_q(q)
             qa = q
         else:
@@ -222,7 +222,6 @@ class DualArm:
         if self._moving_bases:
             self.H_w1 = pin.updateFramePlacement(model, data, fid[1]).homogeneous
             self.H_w4 = pin.updateFramePlacement(model, data, fid[4]).homogeneous
-        self._q[:] = qa
         self._qkey = key
 
     def placement(self, q: NDArray[np.float64], frame: str | int) -> pin.SE3:

@@ -100,8 +100,8 @@ class TaskStack:
             slice(int(a), int(b))
             for a, b in zip(self._offsets[:-1], self._offsets[1:], strict=True)
         ]
-        self._levels = [(task, sl, self._r[sl]) for task, sl in zip(self.tasks, self._slices,
-                                                                     strict=True)]
+        self._levels: list[tuple[Task, slice, NDArray[np.float64], NDArray[np.float64],
+                                 NDArray[np.float64], bool]] = []
         self._siciliano = projection == "siciliano"
 
     def reset(self) -> None:
@@ -117,16 +117,18 @@ class TaskStack:
         values (buffers that the next call may overwrite).
         """
         J_all = self._J
+        if J_all is None:
+            J_all = self._allocate(q, t)
         errors, commands = self.errors, self.commands
         k = 0
-        for task, sl, r in self._levels:
-            e, J, xd = task.terms(q, t)
-            if J_all is None:
-                J_all = self._J = np.zeros((self._r.shape[0], J.shape[1]))
-                self._Qa = np.zeros((J.shape[1], J.shape[1]))
-                self._qdot = np.zeros(J.shape[1])
+        for task, sl, r, J_rows, e_buf, direct in self._levels:
+            xd = task.terms_into(q, t, J_rows, e_buf) if direct else None  # type: ignore[attr-defined]
+            if xd is None:
+                e, J, xd = task.terms(q, t)
+                J_all[sl] = J
+            else:
+                e = e_buf
             u = task.gain(e, dt)
-            J_all[sl] = J
             np.add(xd, u, out=r)
             errors[k] = e
             commands[k] = u
@@ -140,6 +142,19 @@ class TaskStack:
                 return self._qdot.copy()
             self.fallbacks += 1
         return self._solve_svd(J_all, r_all)
+
+    def _allocate(self, q: NDArray[np.float64], t: float) -> NDArray[np.float64]:
+        """Size the work arrays from the first task's Jacobian."""
+        nv = self.tasks[0].terms(q, t).jacobian.shape[1]
+        J_all = self._J = np.zeros((self._r.shape[0], nv))
+        self._Qa = np.zeros((nv, nv))
+        self._qdot = np.zeros(nv)
+        self._levels = [
+            (task, sl, self._r[sl], J_all[sl], np.zeros(task.dim),
+             hasattr(task, "terms_into"))
+            for task, sl in zip(self.tasks, self._slices, strict=True)
+        ]
+        return J_all
 
     def _solve_svd(
         self, J_all: NDArray[np.float64], r_all: NDArray[np.float64]

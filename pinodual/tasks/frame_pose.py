@@ -85,3 +85,25 @@ class FramePoseTask(Task):
             return TaskTerms(self._e6, self._J6, velocity)
         rows = self.rows
         return TaskTerms(self._e6[rows], self._J6[rows], velocity[rows])
+
+    def terms_into(
+        self, q: NDArray[np.float64], t: float, J_out: NDArray[np.float64],
+        e_out: NDArray[np.float64]
+    ) -> NDArray[np.float64] | None:
+        """Write J into ``J_out`` (6 x nv) and e into ``e_out`` (6,); return xdot_d.
+
+        Only for ``mode="pose"``; returns ``None`` (nothing written) otherwise.
+        The stack uses it to avoid copies.
+        """
+        if not self._full:
+            return None
+        arm = self.arm
+        arm.forward(q)
+        target = self.target
+        if self._fast:
+            Hd, velocity = target.sample_arrays(t)  # type: ignore[attr-defined]
+        else:
+            sample = target(t)
+            Hd, velocity = sample.pose.homogeneous, np.asarray(sample.velocity, dtype=float)
+        frame_terms(arm.H_w1, arm.H_w2, arm.J2, Hd, e_out, J_out)
+        return velocity
