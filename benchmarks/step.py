@@ -27,8 +27,8 @@ import numpy as np
 import pinocchio as pin
 
 import pinodual as pd
-from pinodual.urdf import ArmPlacement, multi_arm_urdf
 from pinodual.kinematics import load_model_from_string
+from pinodual.urdf import ArmPlacement, multi_arm_urdf
 
 DT = 0.01
 STEPS = 2000
@@ -97,8 +97,8 @@ def bench_pinodual(arm, gains):
 def bench_pink(arm):
     try:
         import pink
-        from pink.tasks import FrameTask, RelativeFrameTask
         import qpsolvers
+        from pink.tasks import FrameTask, RelativeFrameTask
     except ImportError:
         return None, None, None
     solver = next((s for s in ("daqp", "quadprog") if s in qpsolvers.available_solvers), None)
@@ -169,24 +169,7 @@ def scaling(dual):
         out["levels"][levels] = _time(step, steps=STEPS, repeats=5)
     for n_arms in (1, 2, 4):
         model = _arm_model(n_arms)
-        data = model.createData()
-        fid = model.getFrameId("a_ee")
-
-        class ArmPose(pd.Task):
-            def __init__(self):
-                super().__init__("p", 6, pd.FixedGain(2.0))
-                self.target = pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.4]))
-
-            def error(self, q, t):
-                pin.computeJointJacobians(model, data, q)
-                M = pin.updateFramePlacement(model, data, fid)
-                return np.concatenate([self.target.translation - M.translation,
-                                       pd.orientation_error(M.rotation, self.target.rotation)])
-
-            def jacobian(self, q):
-                return pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-
-        stack = pd.TaskStack([ArmPose(), pd.PostureTask(_Posture(model), np.zeros(model.nq),
+        stack = pd.TaskStack([_ArmPose(model), pd.PostureTask(_Posture(model), np.zeros(model.nq),
                                                         pd.FixedGain(0.5))])
         state = {"q": np.full(model.nq, 0.3)}
 
@@ -196,6 +179,25 @@ def scaling(dual):
 
         out["dof"][model.nv] = _time(step, steps=STEPS, repeats=5)
     return out
+
+
+class _ArmPose(pd.Task):
+    """Pose of a_ee in world axes, on any generated model (for the DoF study)."""
+
+    def __init__(self, model):
+        super().__init__("p", 6, pd.FixedGain(2.0))
+        self.model, self.data = model, model.createData()
+        self.fid = model.getFrameId("a_ee")
+        self.target = pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.4]))
+
+    def error(self, q, t):
+        pin.computeJointJacobians(self.model, self.data, q)
+        M = pin.updateFramePlacement(self.model, self.data, self.fid)
+        return np.concatenate([self.target.translation - M.translation,
+                               pd.orientation_error(M.rotation, self.target.rotation)])
+
+    def jacobian(self, q):
+        return pin.getFrameJacobian(self.model, self.data, self.fid, pin.LOCAL_WORLD_ALIGNED)
 
 
 class _Posture:

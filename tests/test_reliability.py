@@ -56,9 +56,9 @@ def _mutations(text):
         st.tuples(st.integers(0, len(lines) - 1),
                   st.sampled_from(['"text"', "nan", "inf", "-inf", "true", "[1, 2]", "{}",
                                    "1e400", "-1e9", "[]"])).map(
-            lambda p: "\n".join(lines[:p[0]] + [_swap(lines[p[0]], p[1])] + lines[p[0] + 1:])),
+            lambda p: "\n".join([*lines[:p[0]], _swap(lines[p[0]], p[1]), *lines[p[0] + 1:]])),
         st.integers(0, len(lines)).map(
-            lambda i: "\n".join(lines[:i] + ["bogus_key = 1"] + lines[i:])),
+            lambda i: "\n".join([*lines[:i], "bogus_key = 1", *lines[i:]])),
     )
 
 
