@@ -28,6 +28,7 @@ import pinocchio as pin
 
 import pinodual as pd
 from pinodual.kinematics import load_model_from_string
+from pinodual.results import versions
 from pinodual.urdf import ArmPlacement, multi_arm_urdf
 
 DT = 0.01
@@ -208,14 +209,26 @@ class _Posture:
 
 
 def _versions():
-    out = {"python": platform.python_version(), "machine": platform.machine(),
-           "processor": platform.processor() or platform.platform()}
-    for dist in ("pinodual", "pin", "numpy", "numba", "pin-pink", "daqp", "quadprog"):
+    out = versions()
+    out["machine"] = platform.machine()
+    out["cpu"] = _cpu_name()
+    for dist in ("pin-pink", "daqp", "quadprog"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
+
+
+def _cpu_name():
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
 
 
 def main() -> int:

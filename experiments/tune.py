@@ -6,8 +6,9 @@ over seeds 0-4, scored by the median), scored by the secondary task's
 integral absolute translation error summed over both experiments, subject to
 
 - the primary translation error below 1 mm over the last 10 % of experiment 1;
-- every joint speed within the arm's velocity limit (1.5 rad/s for joints 1-4,
-  4.0 rad/s for joints 5-7) in both experiments.
+- every commanded joint speed within the arm's velocity limit (1.5 rad/s for
+  joints 1-4, 4.0 rad/s for joints 5-7) in both experiments, i.e. the run never
+  needed the simulator's velocity scaling.
 
 Run:  python experiments/tune.py [--out experiments/tuning.json]
 Writes the whole grid with its scores and the selected point of each controller.
@@ -26,7 +27,6 @@ from pinodual.experiments import load_experiment, run_experiment
 from pinodual.results import result_metrics, versions
 
 HERE = Path(__file__).parent
-VMAX = np.tile([1.5, 1.5, 1.5, 1.5, 4.0, 4.0, 4.0], 2)
 SEEDS = range(5)
 
 GRIDS = {
@@ -53,7 +53,7 @@ def _score(experiments, gains, params):
             result, _ = run_experiment(exp, gains, seed=seed)
             m = result_metrics(result)
             total += m["secondary"]["iae_translation"]
-            speed_ok = bool(np.all(np.abs(result.qdot) <= VMAX[None, :] + 1e-12))
+            speed_ok = not bool(result.velocity_scaled.any())
             feasible &= speed_ok and not m["diverged"]
             if exp.name == "constant":
                 tail = max(1, result.t.size // 10)

@@ -1,5 +1,6 @@
 """pinodual: dual-arm kinematics and task-priority control on Pinocchio."""
 
+from pinodual import viz
 from pinodual.dh import DHJoint, DHTable, baxter_table
 from pinodual.exceptions import (
     ConfigError,
@@ -69,4 +70,5 @@ __all__ = [
     "pseudo_inverse",
     "simulate",
     "single_arm_urdf",
+    "viz",
 ]

@@ -56,6 +56,27 @@ def _vee_skew_part(Rd: np.ndarray, R: np.ndarray, out: np.ndarray, o: int) -> No
 
 
 @_jit
+def _pose_error(H_wa: np.ndarray, H_wb: np.ndarray, Hd: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Write [t*_ab - t_ab; eq. 10 (R_ab, R*_ab)] into e, T_ab = T_wa^-1 T_wb; return t_ab."""
+    t = np.zeros(3)
+    R = np.zeros((3, 3))
+    for i in range(3):
+        s = 0.0
+        for k in range(3):
+            s += H_wa[k, i] * (H_wb[k, 3] - H_wa[k, 3])
+        t[i] = s
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += H_wa[k, i] * H_wb[k, j]
+            R[i, j] = s
+    for i in range(3):
+        e[i] = Hd[i, 3] - t[i]
+    _vee_skew_part(Hd[:3, :3], R, e, 3)
+    return t
+
+
+@_jit
 def relative_terms(
     H_w2: np.ndarray, H_w3: np.ndarray, J2: np.ndarray, J3: np.ndarray, Hd: np.ndarray,
     e: np.ndarray, J: np.ndarray,
@@ -67,27 +88,8 @@ def relative_terms(
     blkdiag(R_2w)(J3 - J2) + [S(t_23) R_2w J2_w; 0], which equals eq. (2).
     """
     R_w2 = H_w2[:3, :3]
-    p_w2 = H_w2[:3, 3]
-    R_w3 = H_w3[:3, :3]
-    p_w3 = H_w3[:3, 3]
-    Rd = Hd[:3, :3]
-    td = Hd[:3, 3]
     nv = J2.shape[1]
-    t = np.zeros(3)
-    R23 = np.zeros((3, 3))
-    for i in range(3):
-        s = 0.0
-        for k in range(3):
-            s += R_w2[k, i] * (p_w3[k] - p_w2[k])
-        t[i] = s
-        for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += R_w2[k, i] * R_w3[k, j]
-            R23[i, j] = s
-    for i in range(3):
-        e[i] = td[i] - t[i]
-    _vee_skew_part(Rd, R23, e, 3)
+    t = _pose_error(H_w2, H_w3, Hd, e)
     # A = R_2w J2_w (3 x nv), then J rows
     A = np.zeros((3, nv))
     for i in range(3):
@@ -121,27 +123,8 @@ def frame_terms(
     Jacobian of {2}; Hd: the desired T*_12.
     """
     R_w1 = H_w1[:3, :3]
-    p_w1 = H_w1[:3, 3]
-    R_w2 = H_w2[:3, :3]
-    p_w2 = H_w2[:3, 3]
-    Rd = Hd[:3, :3]
-    td = Hd[:3, 3]
     nv = J2.shape[1]
-    t = np.zeros(3)
-    R12 = np.zeros((3, 3))
-    for i in range(3):
-        s = 0.0
-        for k in range(3):
-            s += R_w1[k, i] * (p_w2[k] - p_w1[k])
-        t[i] = s
-        for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += R_w1[k, i] * R_w2[k, j]
-            R12[i, j] = s
-    for i in range(3):
-        e[i] = td[i] - t[i]
-    _vee_skew_part(Rd, R12, e, 3)
+    _pose_error(H_w1, H_w2, Hd, e)
     for i in range(3):
         for c in range(nv):
             s_lin = 0.0

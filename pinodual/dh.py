@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual.exceptions import DHTableError
+from pinodual.io import read_input_file
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -186,17 +187,10 @@ class DHTable:
 
         """
         src = str(path)
-        p = Path(path)
         try:
-            if p.stat().st_size > _MAX_FILE_BYTES:
-                raise DHTableError(f"file is larger than {_MAX_FILE_BYTES} bytes", src)
-            raw = p.read_bytes()
-        except FileNotFoundError:
-            raise DHTableError("file not found", src) from None
-        except IsADirectoryError:
-            raise DHTableError("is a directory, not a file", src) from None
+            raw = read_input_file(path, _MAX_FILE_BYTES)
         except OSError as exc:
-            raise DHTableError(f"cannot read file ({exc.strerror})", src) from None
+            raise DHTableError(str(exc.strerror), src) from None
         return cls.from_toml_string(raw, source=src)
 
     @classmethod

@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from pinodual.exceptions import ConfigError
 from pinodual.gains import NIPID, FixedGain, GainProvider
+from pinodual.io import read_input_file
 from pinodual.model import DualArm
 from pinodual.simulate import Result, simulate
 from pinodual.stack import TaskStack
@@ -242,17 +243,10 @@ def load_experiment(path: str | Path) -> Experiment:
         ConfigError: The file is missing, unreadable, not TOML, or invalid.
     """
     src = str(path)
-    p = Path(path)
     try:
-        if p.stat().st_size > _MAX_BYTES:
-            raise ConfigError(f"file is larger than {_MAX_BYTES} bytes", src)
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError("file not found", src) from None
-    except IsADirectoryError:
-        raise ConfigError("is a directory, not a file", src) from None
+        raw = read_input_file(path, _MAX_BYTES)
     except OSError as exc:
-        raise ConfigError(f"cannot read file ({exc.strerror})", src) from None
+        raise ConfigError(str(exc.strerror), src) from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

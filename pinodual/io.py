@@ -11,10 +11,39 @@ from pathlib import Path
 
 from pinodual.exceptions import ResultsError
 
-__all__ = ["INCOMPLETE_MARKER", "atomic_dir", "atomic_write_bytes", "atomic_write_text"]
+__all__ = [
+    "INCOMPLETE_MARKER",
+    "atomic_dir",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "read_input_file",
+]
 
 INCOMPLETE_MARKER = "INCOMPLETE"
 """Name of the file that marks a results folder whose writing was interrupted."""
+
+
+def read_input_file(path: str | Path, max_bytes: int) -> bytes:
+    """Read an input file of at most ``max_bytes``.
+
+    Raises:
+        OSError: With a one-phrase ``strerror`` ("file not found", "is a
+            directory, not a file", "file is larger than N bytes", ...), for the
+            caller to wrap into its own PinodualError.
+    """
+    p = Path(path)
+    try:
+        if p.stat().st_size > max_bytes:
+            raise OSError(0, f"file is larger than {max_bytes} bytes")
+        return p.read_bytes()
+    except FileNotFoundError:
+        raise OSError(0, "file not found") from None
+    except IsADirectoryError:
+        raise OSError(0, "is a directory, not a file") from None
+    except OSError as exc:
+        if exc.errno == 0:
+            raise
+        raise OSError(0, f"cannot read file ({exc.strerror})") from None
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

@@ -17,6 +17,7 @@ from lxml import etree
 from numpy.typing import NDArray
 
 from pinodual.exceptions import FrameNotFound, ModelError
+from pinodual.io import read_input_file
 
 __all__ = [
     "MAX_URDF_BYTES",
@@ -74,18 +75,11 @@ def load_model(path: str | Path) -> pin.Model:
         ModelError: The file is missing, unreadable, or not a valid URDF.
 
     """
-    p = Path(path)
     try:
-        if p.stat().st_size > MAX_URDF_BYTES:
-            raise ModelError(f"{p}: URDF is larger than {MAX_URDF_BYTES} bytes")
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise ModelError(f"{p}: file not found") from None
-    except IsADirectoryError:
-        raise ModelError(f"{p}: is a directory, not a file") from None
+        raw = read_input_file(path, MAX_URDF_BYTES)
     except OSError as exc:
-        raise ModelError(f"{p}: cannot read file ({exc.strerror})") from None
-    return load_model_from_string(raw, source=str(p))
+        raise ModelError(f"{path}: {exc.strerror}") from None
+    return load_model_from_string(raw, source=str(path))
 
 
 def frame_id(model: pin.Model, name: str) -> int:

@@ -28,7 +28,8 @@ from numpy.typing import NDArray
 from pinodual._kernels import all_finite
 from pinodual.dh import DHTable, baxter_table
 from pinodual.exceptions import DimensionError, ModelError
-from pinodual.kinematics import frame_id, load_model, load_model_from_string
+from pinodual.io import read_input_file
+from pinodual.kinematics import MAX_URDF_BYTES, frame_id, load_model_from_string
 from pinodual.urdf import PAPER_B_OFFSET, dual_arm_urdf
 
 __all__ = ["BAXTER_Q0_ARM", "FRAMES", "DualArm", "skew"]
@@ -159,8 +160,11 @@ class DualArm:
             ModelError: The file cannot be loaded or lacks what is needed.
 
         """
-        text = Path(path).read_bytes() if Path(path).is_file() else None
-        return cls(load_model(path), q0=q0, urdf=text)
+        try:
+            text = read_input_file(path, MAX_URDF_BYTES)
+        except OSError as exc:
+            raise ModelError(f"{path}: {exc.strerror}") from None
+        return cls(load_model_from_string(text, source=str(path)), q0=q0, urdf=text)
 
     # -- basic queries ----------------------------------------------------
     @property
