@@ -1,7 +1,8 @@
 """What the documented changes achieve, over 20 seeds.
 
 The controllers of the study under the Siciliano-Slotine projection, next to
-the paper's projection.
+the paper's projection; and the scaled NI-PID started from proportional-dominant
+weights instead of random ones.
 
 Run:  python experiments/variants.py [--out experiments/variants.json]
 """
@@ -18,6 +19,8 @@ from pinodual.experiments import load_experiment, run_experiment
 from pinodual.results import result_metrics, versions
 
 HERE = Path(__file__).parent
+PD_INIT = [0.1, 0.8, 0.1]
+"""A proportional-dominant initialisation [w1, w2, w3] instead of uniform draws."""
 
 
 def main() -> None:
@@ -31,8 +34,15 @@ def main() -> None:
         exp = load_experiment(HERE / f"{name}.toml")
         for projection in ("paper", "siciliano"):
             exp.data["simulation"]["projection"] = projection
-            for gains in ("fixed", "nipid", "nipid-scaled"):
-                seeds = [None] if gains == "fixed" else list(range(args.seeds))
+            for variant in ("fixed", "nipid", "nipid-scaled", "nipid-scaled-pd-init"):
+                gains = "nipid-scaled" if variant == "nipid-scaled-pd-init" else variant
+                scaled = exp.data["nipid_scaled"]
+                scaled.pop("initial_weights", None)
+                if variant == "nipid-scaled-pd-init":
+                    scaled["initial_weights"] = PD_INIT
+                # a deterministic initialisation needs one run; the random ones all seeds
+                seeds = [None] if variant in ("fixed", "nipid-scaled-pd-init") else list(
+                    range(args.seeds))
                 rows = []
                 for seed in seeds:
                     result, _ = run_experiment(exp, gains, seed=seed)
@@ -40,7 +50,7 @@ def main() -> None:
                     rows.append({"seed": seed, "converged": m["converged"],
                                  "primary": m["primary"], "secondary": m["secondary"],
                                  "max_joint_speed": m["max_joint_speed"]})
-                case = f"{name}/{projection}/{gains}"
+                case = f"{name}/{projection}/{variant}"
                 sec = np.array([r["secondary"]["iae_translation"] for r in rows])
                 pri = np.array([r["primary"]["final_translation"] for r in rows])
                 report["cases"][case] = {

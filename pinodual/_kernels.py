@@ -138,42 +138,44 @@ def frame_terms(
 
 
 @_jit
-def nipid_step(
-    w: np.ndarray, e1: np.ndarray, e2: np.ndarray, u: np.ndarray, gain: np.ndarray,
-    eta: np.ndarray, e: np.ndarray, u_max: float, y: np.ndarray, s1: float, s3: float,
-) -> int:
-    """One step of eqs. (5)-(8) in place (gains.nipid.NIPID).
+def nipid_step(S: np.ndarray, P: np.ndarray, e: np.ndarray, xd: np.ndarray,
+               r: np.ndarray) -> int:
+    """One step of eqs. (5)-(8) in place (gains.nipid.NIPID), and r = xd + u(t).
 
-    ``s1`` and ``s3`` scale the inputs y1 and y3 (1 and 1 for the paper's
-    equations). Returns the first component whose weights sum to zero, or -1.
+    ``S`` (dim x 7) holds per component [w1, w2, w3, e(t-1), e(t-2), u(t-1), K_PID];
+    ``P`` = [eta_i, eta_p, eta_d, u_max (0: none), s1, s3], where ``s1`` and ``s3``
+    scale the inputs y1 and y3 (1 and 1 for the paper's equations). Pass ``xd``
+    of length 0 to skip ``r``. Returns the first component whose weights sum to
+    zero (nothing is changed then), or -1.
     """
     dim = e.shape[0]
     for j in range(dim):
-        if not (abs(w[j, 0]) + abs(w[j, 1]) + abs(w[j, 2]) > 0.0):
+        if not (abs(S[j, 0]) + abs(S[j, 1]) + abs(S[j, 2]) > 0.0):
             return j
+    u_max = P[3]
     for j in range(dim):
         ej = e[j]
-        y0 = s1 * ej
-        y1 = ej - e1[j]
-        y2 = s3 * (ej - 2.0 * e1[j] + e2[j])
-        y[j, 0] = y0
-        y[j, 1] = y1
-        y[j, 2] = y2
-        norm = abs(w[j, 0]) + abs(w[j, 1]) + abs(w[j, 2])
-        inc = (w[j, 0] * y0 + w[j, 1] * y1 + w[j, 2] * y2) / norm
-        uj = u[j] + gain[j] * inc
+        e1 = S[j, 3]
+        y0 = P[4] * ej
+        y1 = ej - e1
+        y2 = P[5] * (ej - 2.0 * e1 + S[j, 4])
+        w0, w1, w2 = S[j, 0], S[j, 1], S[j, 2]
+        norm = abs(w0) + abs(w1) + abs(w2)
+        uj = S[j, 5] + S[j, 6] * (w0 * y0 + w1 * y1 + w2 * y2) / norm
         if u_max > 0.0:
             if uj > u_max:
                 uj = u_max
             elif uj < -u_max:
                 uj = -u_max
         a = ej * uj
-        w[j, 0] += eta[0] * a * y0
-        w[j, 1] += eta[1] * a * y1
-        w[j, 2] += eta[2] * a * y2
-        e2[j] = e1[j]
-        e1[j] = ej
-        u[j] = uj
+        S[j, 0] = w0 + P[0] * a * y0
+        S[j, 1] = w1 + P[1] * a * y1
+        S[j, 2] = w2 + P[2] * a * y2
+        S[j, 4] = e1
+        S[j, 3] = ej
+        S[j, 5] = uj
+        if xd.shape[0] == dim:
+            r[j] = xd[j] + uj
     return -1
 
 

@@ -120,7 +120,7 @@ def _target(data: Any, key: str, src: str) -> dict[str, Any]:
 
 
 _NIPID_KEYS = ("gain", "eta_i", "eta_p", "eta_d", "seed")
-_NIPID_OPTIONAL = ("history", "u_max", "inputs")
+_NIPID_OPTIONAL = ("history", "u_max", "inputs", "initial_weights")
 
 
 def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
@@ -135,6 +135,12 @@ def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
         "u_max": float(_num(t.get("u_max", 0.0), f"{key}.u_max", src, lo=0.0)),
         "inputs": _enum(t.get("inputs", "paper"), f"{key}.inputs", src, ("paper", "time-scaled")),
     }
+    if "initial_weights" in t:
+        w = _vec(t["initial_weights"], f"{key}.initial_weights", src)
+        if min(w) < 0 or sum(w) <= 0:
+            raise ConfigError("must be 3 numbers >= 0 with a positive sum", src,
+                              f"{key}.initial_weights")
+        out["initial_weights"] = w
     return out
 
 
@@ -289,10 +295,13 @@ def _gain_pair(cfg: Mapping[str, Any], gains: str) -> tuple[GainProvider, GainPr
     if gains == "fixed":
         return FixedGain(cfg["fixed"]["K1"]), FixedGain(cfg["fixed"]["K2"])
     p = cfg[_section(gains) or "nipid"]
-    # One seed draws both initial weight sets: primary first, then secondary.
+    # One seed draws both initial weight sets: primary first, then secondary;
+    # ``initial_weights`` replaces the draws by the same [w1, w2, w3] everywhere.
     rng = np.random.default_rng(p["seed"])
     w1 = rng.uniform(0.0, 1.0, size=(6, 3))
     w2 = rng.uniform(0.0, 1.0, size=(6, 3))
+    if "initial_weights" in p:
+        w1 = w2 = np.tile(p["initial_weights"], (6, 1))
     u_max = p["u_max"] if p["u_max"] > 0 else None
     kw: dict[str, Any] = dict(history=p["history"], u_max=u_max, inputs=p["inputs"])
     return (

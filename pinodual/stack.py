@@ -101,7 +101,7 @@ class TaskStack:
             for a, b in zip(self._offsets[:-1], self._offsets[1:], strict=True)
         ]
         self._levels: list[tuple[Task, slice, NDArray[np.float64], NDArray[np.float64],
-                                 NDArray[np.float64], bool]] = []
+                                 NDArray[np.float64], bool, bool]] = []
         self._siciliano = projection == "siciliano"
 
     def reset(self) -> None:
@@ -121,15 +121,18 @@ class TaskStack:
             J_all = self._allocate(q, t)
         errors, commands = self.errors, self.commands
         k = 0
-        for task, sl, r, J_rows, e_buf, direct in self._levels:
+        for task, sl, r, J_rows, e_buf, direct, fused in self._levels:
             xd = task.terms_into(q, t, J_rows, e_buf) if direct else None  # type: ignore[attr-defined]
             if xd is None:
                 e, J, xd = task.terms(q, t)
                 J_all[sl] = J
             else:
                 e = e_buf
-            u = task.gain(e, dt)
-            np.add(xd, u, out=r)
+            if fused:
+                u = task.gain.command_into(e, dt, xd, r)  # type: ignore[attr-defined]
+            else:
+                u = task.gain(e, dt)
+                np.add(xd, u, out=r)
             errors[k] = e
             commands[k] = u
             k += 1
@@ -151,7 +154,7 @@ class TaskStack:
         self._qdot = np.zeros(nv)
         self._levels = [
             (task, sl, self._r[sl], J_all[sl], np.zeros(task.dim),
-             hasattr(task, "terms_into"))
+             hasattr(task, "terms_into"), hasattr(task.gain, "command_into"))
             for task, sl in zip(self.tasks, self._slices, strict=True)
         ]
         return J_all

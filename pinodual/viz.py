@@ -32,6 +32,7 @@ __all__ = ["Recorder", "record", "record_run", "show", "targets_from_errors"]
 
 _TRIAD = 0.08  # [m]
 _MARKER = 0.025  # [m]
+_CAMERA_POSITION = (2.0, -1.3, 1.1)  # [m], world axes; the camera looks at the origin
 _PRIMARY_RGB = 0xD62728
 _SECONDARY_RGB = 0x2CA02C
 
@@ -184,6 +185,10 @@ class Recorder:
         for name, colour in (("primary", _PRIMARY_RGB), ("secondary", _SECONDARY_RGB)):
             self.vis[f"targets/{name}"].set_object(
                 mg.Sphere(_MARKER), mg.MeshLambertMaterial(color=colour, opacity=0.8))
+        # Look at the workspace from the front, above the arms. meshcat takes the
+        # camera position in its y-up axes: world (x, y, z) is (x, z, -y) there.
+        x, y, z = _CAMERA_POSITION
+        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
 
     def _node_poses(self, q: NDArray[np.float64]) -> list[tuple[str, NDArray[np.float64]]]:
         viz = self.viz

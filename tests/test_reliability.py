@@ -78,7 +78,8 @@ def _exp_is_valid(text):
         return False
 
 
-@settings(max_examples=220, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=220, deadline=None, derandomize=True,
+          suppress_health_check=list(HealthCheck))
 @given(text=_mutations(GOOD_DH))
 def test_fuzz_dh_tables(tmp_path_factory, text):
     path = tmp_path_factory.mktemp("dh") / "t.toml"
@@ -98,7 +99,8 @@ def test_fuzz_dh_tables(tmp_path_factory, text):
         assert not out.exists()
 
 
-@settings(max_examples=220, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=220, deadline=None, derandomize=True,
+          suppress_health_check=list(HealthCheck))
 @given(text=_mutations(GOOD_EXP))
 def test_fuzz_experiment_files(tmp_path_factory, text):
     folder = tmp_path_factory.mktemp("exp")
@@ -117,9 +119,10 @@ def test_fuzz_experiment_files(tmp_path_factory, text):
     assert not (folder / "r").exists()
 
 
-@settings(max_examples=220, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=220, deadline=None, derandomize=True,
+          suppress_health_check=list(HealthCheck))
 @given(text=st.one_of(
-    st.integers(0, len(GOOD_URDF) - 1).map(lambda n: GOOD_URDF[:n]),
+    st.integers(0, len(GOOD_URDF.rstrip()) - 1).map(lambda n: GOOD_URDF[:n]),
     st.binary(max_size=400).map(lambda b: b.decode("latin-1")),
     st.sampled_from(["a_ee", "b_ee", "a_base", "b_base"]).map(
         lambda f: GOOD_URDF.replace(f'"{f}"', '"renamed"')),
@@ -173,7 +176,7 @@ def _stack(arm, projection, damping, q_target):
                       FramePoseTask(arm, T12, FixedGain(3.0))], projection, damping)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(name=st.sampled_from(sorted(SINGULAR)), scale=st.sampled_from([0.0, 1e-9, 1e-6, 1e-3]),
        seed=st.integers(0, 2**16), projection=st.sampled_from(["paper", "siciliano"]))
 def test_near_singular_velocities_are_finite_and_bounded(name, scale, seed, projection):

@@ -78,7 +78,7 @@ _joint = st.builds(
 )
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(rows=st.lists(_joint, min_size=1, max_size=10), seed=st.integers(0, 2**31))
 def test_random_tables_round_trip(rows, seed):
     table = DHTable(tuple(DHJoint(a, al, d, off) for a, al, d, off in rows), name="rand")

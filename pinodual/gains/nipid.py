@@ -121,13 +121,18 @@ class NIPID:
             if not np.all(np.isfinite(w0)):
                 raise GainError("weights must be finite")
         self._w0 = w0.copy()
-        self._w = w0.copy()
-        self._e1 = np.zeros(self.dim)
-        self._e2 = np.zeros(self.dim)
-        self._u = np.zeros(self.dim)
-        self._y = np.zeros((self.dim, 3))
+        # Packed state for the compiled step: [w1, w2, w3, e(t-1), e(t-2), u(t-1), K_PID].
+        self._S = np.zeros((self.dim, 7))
+        self._S[:, :3] = w0
+        self._S[:, 6] = self.gain
+        self._w = self._S[:, 0:3]
+        self._e1 = self._S[:, 3]
+        self._e2 = self._S[:, 4]
+        self._u = self._S[:, 5]
         self._shape = (self.dim,)
-        self._u_max = 0.0 if self.u_max is None else self.u_max
+        self._P = np.array([*self.eta, 0.0 if self.u_max is None else self.u_max, 1.0, 1.0])
+        self._no_xd = np.zeros(0)
+        self._u_out = np.zeros(self.dim)
         self._started = False
 
     @property
@@ -144,22 +149,7 @@ class NIPID:
         """The live weight array (read it, do not write it); for loggers."""
         return self._w
 
-    def reset(self) -> None:
-        """Back to the initial weights, zero history and u(t-1) = 0."""
-        self._w[:] = self._w0
-        self._e1[:] = 0.0
-        self._e2[:] = 0.0
-        self._u[:] = 0.0
-        self._started = False
-
-    def __call__(self, error: ArrayLike, dt: float) -> NDArray[np.float64]:
-        """One NI-PID step: returns u(t) for the error e(t). ``dt`` [s] is not used.
-
-        Raises:
-            GainError: The error has the wrong shape, or sum_n |w_n| = 0 for a
-                component (the normalisation of eq. 7 is undefined).
-
-        """
+    def _prepare(self, error: ArrayLike, dt: float) -> NDArray[np.float64]:
         e = error if type(error) is np.ndarray and error.dtype == np.float64 else (
             np.asarray(error, dtype=float))
         if e.shape != self._shape:
@@ -169,19 +159,56 @@ class NIPID:
             if self.history == "first":
                 self._e1[:] = e
                 self._e2[:] = e
-        if self.inputs == "paper":
-            s1 = s3 = 1.0
-        else:
+        if self.inputs != "paper":
             if not dt > 0.0:
                 raise GainError(f"time-scaled inputs need dt > 0, got {dt!r}")
-            s1, s3 = dt, 1.0
-        bad = nipid_step(self._w, self._e1, self._e2, self._u, self.gain, self.eta, e,
-                         self._u_max, self._y, s1, s3)
+            self._P[4] = dt
+        return e
+
+    def _bad(self, component: int) -> GainError:
+        return GainError(
+            f"NI-PID weights sum to zero for component(s) [{component}]: "
+            "eq. (7) cannot normalise"
+        )
+
+    def command_into(
+        self, error: NDArray[np.float64], dt: float, feedforward: NDArray[np.float64],
+        out: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """One step like :meth:`__call__`, also writing ``out = feedforward + u``.
+
+        Returns u(t) as an internal buffer that the next step overwrites (the
+        stack uses this to save copies).
+        """
+        e = self._prepare(error, dt)
+        bad = nipid_step(self._S, self._P, e, feedforward, out)
         if bad >= 0:
-            raise GainError(
-                f"NI-PID weights sum to zero for component(s) [{bad}]: "
-                "eq. (7) cannot normalise"
-            )
+            raise self._bad(bad)
+        self._u_out[:] = self._u
+        return self._u_out
+
+    def reset(self) -> None:
+        """Back to the initial weights, zero history and u(t-1) = 0."""
+        self._w[:] = self._w0
+        self._e1[:] = 0.0
+        self._e2[:] = 0.0
+        self._u[:] = 0.0
+        self._started = False
+
+    def __call__(self, error: ArrayLike, dt: float) -> NDArray[np.float64]:
+        """One NI-PID step: returns u(t) for the error e(t).
+
+        ``dt`` [s] enters only with ``inputs="time-scaled"``.
+
+        Raises:
+            GainError: The error has the wrong shape, or sum_n |w_n| = 0 for a
+                component (the normalisation of eq. 7 is undefined).
+
+        """
+        e = self._prepare(error, dt)
+        bad = nipid_step(self._S, self._P, e, self._no_xd, self._no_xd)
+        if bad >= 0:
+            raise self._bad(bad)
         return self._u.copy()
 
     def reference_step(self, error: NDArray[np.float64], dt: float = 1.0) -> NDArray[np.float64]:
