@@ -29,6 +29,9 @@ class _Terminated(BaseException):
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
+    from pinodual.io import mark_interrupted
+
+    mark_interrupted()
     raise _Terminated()
 
 
@@ -138,6 +141,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _UsageError as exc:
         return _fail(str(exc))
     except PinodualError as exc:
+        from pinodual.io import interrupted
+
+        if interrupted():
+            print("pinodual: terminated", file=sys.stderr)
+            return 143
         return _fail(str(exc))
     except KeyboardInterrupt:
         print("pinodual: interrupted", file=sys.stderr)

@@ -16,8 +16,27 @@ __all__ = [
     "atomic_dir",
     "atomic_write_bytes",
     "atomic_write_text",
+    "interrupted",
+    "mark_interrupted",
     "read_input_file",
 ]
+
+_interrupted = False
+
+
+def mark_interrupted() -> None:
+    """Record that the process was asked to stop (set by the CLI's signal handler).
+
+    From then on :func:`atomic_dir` refuses to commit a folder, even if the
+    exception that the handler raised was swallowed by library code.
+    """
+    global _interrupted
+    _interrupted = True
+
+
+def interrupted() -> bool:
+    """True once :func:`mark_interrupted` was called."""
+    return _interrupted
 
 INCOMPLETE_MARKER = "INCOMPLETE"
 """Name of the file that marks a results folder whose writing was interrupted."""
@@ -105,6 +124,8 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     marker.write_text("this folder was not completely written\n")
     try:
         yield tmp
+        if _interrupted:
+            raise ResultsError(f"interrupted: {target} was not written (partial files in {tmp})")
         marker.unlink()
         if target.exists():
             old = target.with_name(f".{target.name}.old")
