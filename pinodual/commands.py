@@ -90,20 +90,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     import time
 
+    from tqdm import tqdm
+
     from pinodual.reproduce import reproduce
 
     start = time.perf_counter()
-    tty = sys.stderr.isatty()
+    # A bar on a terminal; one line per run otherwise (logs, CI).
+    bar = tqdm(total=1, unit="run", file=sys.stderr, disable=not sys.stderr.isatty(),
+               leave=False, dynamic_ncols=True)
 
-    def say(msg: str) -> None:
-        line = f"[{time.perf_counter() - start:6.1f} s] {msg}"
-        print(line, file=sys.stderr, flush=True) if not tty else print(
-            "\r" + line.ljust(70), end="", file=sys.stderr, flush=True)
+    def say(msg: str, done: int, total: int) -> None:
+        if bar.disable:
+            print(f"[{time.perf_counter() - start:6.1f} s] {done}/{total} {msg}",
+                  file=sys.stderr, flush=True)
+            return
+        bar.total = total
+        bar.n = done
+        bar.set_description(msg)
+        bar.refresh()
 
-    summary = reproduce(args.out, args.experiments, duration=args.duration, seeds=args.seeds,
-                        animate=not args.no_animation, progress=say)
-    if tty:
-        print(file=sys.stderr)
+    try:
+        summary = reproduce(args.out, args.experiments, duration=args.duration,
+                            seeds=args.seeds, animate=not args.no_animation, progress=say)
+    finally:
+        bar.close()
     for name, m in summary["runs"].items():
         print(f"{name:26s} converged={'yes' if m['converged'] else 'no ':3s} "
               f"primary {m['primary']['final_translation']:.2e} m  "

@@ -234,6 +234,7 @@ class Experiment:
             "dt": cfg["simulation"]["dt"],
             "duration": cfg["simulation"]["duration"],
             "seed": run_seed,
+            "projection": cfg["simulation"]["projection"],
             **cfg,
         }
 

@@ -103,7 +103,7 @@ def reproduce(
     duration: float | None = None,
     seeds: int = 20,
     animate: bool = True,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
     gains: Sequence[str] = RUN_GAINS,
 ) -> dict[str, Any]:
     """Run the study and write every artifact (see the module docstring).
@@ -115,7 +115,8 @@ def reproduce(
         duration: Override the simulated time of every run [s] (short test runs).
         seeds: Number of NI-PID weight initialisations in the seed study (seeds 0..n-1).
         animate: Write ``animation.html`` for each run.
-        progress: Called with a short message before each step.
+        progress: Called as ``progress(message, done, total)`` before each run,
+            with the number of runs done and the total.
         gains: Controllers to run on each experiment.
 
     Returns:
@@ -123,7 +124,18 @@ def reproduce(
     """
     folder = Path(experiment_dir) if experiment_dir is not None else default_experiment_dir()
     exps: dict[str, Experiment] = {n: load_experiment(folder / f"{n}.toml") for n in EXPERIMENTS}
-    say = progress or (lambda msg: None)
+    n_main = sum(1 for e in exps.values() for g in gains
+                 if g != "nipid-scaled" or "nipid_scaled" in e.data)
+    n_seed = seeds * sum(1 for e in exps.values() for g in SEED_STUDY_GAINS
+                         if g in gains and (g != "nipid-scaled" or "nipid_scaled" in e.data))
+    count = {"done": 0}
+    total = n_main + n_seed
+
+    def say(msg: str) -> None:
+        if progress is not None:
+            progress(msg, count["done"], total)
+        count["done"] += 1
+
     summary: dict[str, Any] = {"runs": {}, "seed_study": {}}
     with atomic_dir(out) as tmp:
         for exp_name, exp in exps.items():
@@ -153,9 +165,9 @@ def reproduce(
                 if g not in gains or (g == "nipid-scaled" and "nipid_scaled" not in exp.data):
                     continue
                 case = f"{exp_name}-{g}"
-                say(f"seed study {case} ({seeds} seeds)")
                 rows = []
                 for seed in range(seeds):
+                    say(f"seed study {case}, seed {seed}")
                     result, _ = run_experiment(exp, g, seed=seed, duration=duration)
                     m = run_metrics(result.errors["R"], result.errors["k"], result.dt,
                                     result.diverged)
@@ -166,6 +178,8 @@ def reproduce(
         meta = {"seeds": seeds, "duration_override": duration, "versions": versions(),
                 "experiments": {n: e.source for n, e in exps.items()}}
         summary["meta"] = meta
+        if progress is not None:
+            progress("summary", total, total)
         write_json(tmp / "seeds.json", seed_rows)
         write_json(tmp / "summary.json", summary)
         atomic_write_text(tmp / "summary.md", _summary_md(summary["runs"],
