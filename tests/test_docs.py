@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-DOCS_WITH_CODE = ["docs/api.md"]
+DOCS_WITH_CODE = ["docs/api.md", "README.md"]
 
 
 def _blocks(text):
@@ -12,7 +12,8 @@ def _blocks(text):
 
 
 @pytest.mark.parametrize("doc", DOCS_WITH_CODE)
-def test_python_blocks_run(root, doc):
+def test_python_blocks_run(root, doc, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # blocks may write files (README records run.html)
     blocks = _blocks((root / doc).read_text())
     assert blocks, f"{doc} has no python blocks"
     for block in blocks:
