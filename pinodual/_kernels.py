@@ -255,6 +255,19 @@ def _lower_solve(C: np.ndarray, r: np.ndarray, z: np.ndarray) -> None:
 
 
 @_jit
+def _min_norm_solution(Q: np.ndarray, C: np.ndarray, r: np.ndarray, x: np.ndarray) -> None:
+    """Write B^+ r into x, for B = C Q (C lower triangular, Q orthonormal rows)."""
+    m, n = Q.shape
+    z = np.zeros(m)
+    _lower_solve(C, r, z)
+    for c in range(n):
+        s = 0.0
+        for i in range(m):
+            s += Q[i, c] * z[i]
+        x[c] = s
+
+
+@_jit
 def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray) -> bool:
     """X = B^T (B B^T + lam^2 I)^{-1} r by Cholesky; False if not positive definite."""
     m, n = B.shape
@@ -339,13 +352,7 @@ def stack_solve(
             else:
                 if not ok:
                     return k
-                z = np.zeros(m)
-                _lower_solve(C, rhs, z)
-                for c in range(n):
-                    s = 0.0
-                    for i in range(m):
-                        s += Q[i, c] * z[i]
-                    x[c] = s
+                _min_norm_solution(Q, C, rhs, x)
         else:
             if damping > 0.0:
                 if not _dls(J, r, damping, x):
@@ -356,13 +363,7 @@ def stack_solve(
                 Bj = np.zeros((m, n))
                 if not _orthonormalise(J, Qa, 0, Qj, Cj, Bj):
                     return k
-                z = np.zeros(m)
-                _lower_solve(Cj, r, z)
-                for c in range(n):
-                    s = 0.0
-                    for i in range(m):
-                        s += Qj[i, c] * z[i]
-                    x[c] = s
+                _min_norm_solution(Qj, Cj, r, x)
             # project onto the null space of the levels above: x -= Qa^T Qa x
             for j in range(ka):
                 s = 0.0
