@@ -130,9 +130,12 @@ def _cmd_view(args: argparse.Namespace) -> int:
     if args.config is None:
         if args.gains is not None:
             raise ConfigError("--gains needs a CONFIG.toml")
-        from pinodual.model import DualArm
+        from pinodual.experiments import load_experiment, make_arm
+        from pinodual.reproduce import default_experiment_dir
 
-        show(DualArm.baxter(offset=(0.0, -0.5, 0.0)), port=args.port)
+        # the arms as the study places them (experiment 1's model section)
+        study = load_experiment(default_experiment_dir() / "constant.toml")
+        show(make_arm(study.data), port=args.port)
         return 0
     if args.gains is None:
         raise ConfigError("give --gains fixed|nipid|nipid-scaled with a CONFIG.toml")

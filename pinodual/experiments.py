@@ -41,7 +41,15 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["GAINS", "Experiment", "build_stack", "load_experiment", "run_experiment"]
+__all__ = [
+    "GAINS",
+    "Experiment",
+    "build_stack",
+    "experiment_from_dict",
+    "load_experiment",
+    "make_arm",
+    "run_experiment",
+]
 
 GAINS = ("fixed", "nipid", "nipid-scaled")
 """Controllers a run can use: the classic fixed K, the paper's NI-PID, and the

@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.exceptions import DimensionError, PinodualError
+from pinodual.exceptions import DimensionError
 from pinodual.gains.nipid import NIPID
 from pinodual.io import atomic_write_bytes, atomic_write_text
 from pinodual.model import DualArm
@@ -220,8 +220,6 @@ def simulate(
                         q = clipped
             if bar is not None:
                 bar.update(1)
-    except PinodualError:
-        raise
     finally:
         if bar is not None:
             bar.close()

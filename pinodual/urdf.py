@@ -190,7 +190,7 @@ def build_robot(arms: Sequence[ArmPlacement], name: str = "pinodual") -> yourdfp
     links: list[yourdfpy.Link] = [yourdfpy.Link(name="world")]
     joints: list[yourdfpy.Joint] = []
     materials = [_material("joint", _JOINT_GREY)]
-    for k, arm in enumerate(arms):
+    for arm in arms:
         p = arm.prefix
         mat = f"{p}colour"
         materials.append(_material(mat, arm.colour))
@@ -249,7 +249,6 @@ def build_robot(arms: Sequence[ArmPlacement], name: str = "pinodual") -> yourdfp
                 origin=prev_fixed,
             )
         )
-        del k
     return yourdfpy.Robot(name=name, links=links, joints=joints, materials=materials)
 
 

@@ -105,9 +105,6 @@ class PoseTask(Task):
         if not self._full:
             return None
         self.arm.forward(q)
-        if self._fast:
-            Hd, velocity = self.target.sample_arrays(t)  # type: ignore[attr-defined]
-        else:
-            Hd, velocity = self._sample(t)
+        Hd, velocity = self._sample(t)
         self._kernel(Hd, e_out, J_out)
         return velocity
