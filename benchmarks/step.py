@@ -27,9 +27,9 @@ import numpy as np
 import pinocchio as pin
 
 import pinodual as pd
-from pinodual.kinematics import load_model_from_string
-from pinodual.results import versions
-from pinodual.urdf import ArmPlacement, multi_arm_urdf
+from pinodual.models.loading import load_model_from_string
+from pinodual.models.urdf import ArmPlacement, multi_arm_urdf
+from pinodual.study.results import versions
 
 DT = 0.01
 STEPS = 2000

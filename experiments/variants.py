@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pinodual.experiments import load_experiment, run_experiment
-from pinodual.results import result_metrics, versions
+from pinodual.study.experiments import load_experiment, run_experiment
+from pinodual.study.results import result_metrics, versions
 
 HERE = Path(__file__).parent
 PD_INIT = [0.1, 0.8, 0.1]

@@ -1,37 +1,59 @@
-"""pinodual: dual-arm kinematics and task-priority control on Pinocchio."""
+"""pinodual: dual-arm kinematics and task-priority control on Pinocchio.
 
-from pinodual import viz
-from pinodual.dh import DHJoint, DHTable, baxter_table
-from pinodual.exceptions import (
-    ConfigError,
-    DHTableError,
-    DimensionError,
-    FrameNotFound,
-    GainError,
-    ModelError,
-    PinodualError,
-    ResultsError,
-    VisualizationError,
-)
-from pinodual.gains import NIPID, FixedGain, GainProvider
-from pinodual.linalg import PseudoInverse, pseudo_inverse
-from pinodual.model import FRAMES, DualArm
-from pinodual.pose_error import orientation_error, pose_error
-from pinodual.simulate import Result, simulate
-from pinodual.stack import TaskStack
-from pinodual.tasks import (
-    ConstantPose,
-    FramePoseTask,
-    PostureTask,
-    RelativePoseTask,
-    SinusoidalPose,
-    TargetSample,
-    Task,
-    Trajectory,
-)
-from pinodual.urdf import dual_arm_urdf, multi_arm_urdf, single_arm_urdf
+The public names below are loaded on first use, so ``import pinodual`` costs
+little more than ``import pinocchio``: the compiled kernels (numba), the URDF
+generator (yourdfpy, trimesh) and the figures (matplotlib) load only when a
+name that needs them is used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+_EXPORTS: dict[str, str] = {
+    # models
+    "DHJoint": "pinodual.models.dh",
+    "DHTable": "pinodual.models.dh",
+    "baxter_table": "pinodual.models.dh",
+    "dual_arm_urdf": "pinodual.models.urdf",
+    "multi_arm_urdf": "pinodual.models.urdf",
+    "single_arm_urdf": "pinodual.models.urdf",
+    "FRAMES": "pinodual.models.dual_arm",
+    "DualArm": "pinodual.models.dual_arm",
+    # control
+    "orientation_error": "pinodual.control.pose_error",
+    "pose_error": "pinodual.control.pose_error",
+    "PseudoInverse": "pinodual.control.linalg",
+    "pseudo_inverse": "pinodual.control.linalg",
+    "NIPID": "pinodual.control.gains",
+    "FixedGain": "pinodual.control.gains",
+    "GainProvider": "pinodual.control.gains",
+    "ConstantPose": "pinodual.control.tasks",
+    "FramePoseTask": "pinodual.control.tasks",
+    "PostureTask": "pinodual.control.tasks",
+    "RelativePoseTask": "pinodual.control.tasks",
+    "SinusoidalPose": "pinodual.control.tasks",
+    "TargetSample": "pinodual.control.tasks",
+    "Task": "pinodual.control.tasks",
+    "Trajectory": "pinodual.control.tasks",
+    "TaskStack": "pinodual.control.stack",
+    "Result": "pinodual.control.simulate",
+    "simulate": "pinodual.control.simulate",
+    # errors
+    "ConfigError": "pinodual.exceptions",
+    "DHTableError": "pinodual.exceptions",
+    "DimensionError": "pinodual.exceptions",
+    "FrameNotFound": "pinodual.exceptions",
+    "GainError": "pinodual.exceptions",
+    "ModelError": "pinodual.exceptions",
+    "PinodualError": "pinodual.exceptions",
+    "ResultsError": "pinodual.exceptions",
+    "VisualizationError": "pinodual.exceptions",
+}
+_SUBMODULES = ("viz", "models", "control", "study")
 
 __all__ = [
     "FRAMES",
@@ -72,3 +94,51 @@ __all__ = [
     "single_arm_urdf",
     "viz",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Load a public name (or the ``viz`` module) on first use."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f"pinodual.{name}")
+    raise AttributeError(f"module 'pinodual' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS, *_SUBMODULES])
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from pinodual import viz
+    from pinodual.control.gains import NIPID, FixedGain, GainProvider
+    from pinodual.control.linalg import PseudoInverse, pseudo_inverse
+    from pinodual.control.pose_error import orientation_error, pose_error
+    from pinodual.control.simulate import Result, simulate
+    from pinodual.control.stack import TaskStack
+    from pinodual.control.tasks import (
+        ConstantPose,
+        FramePoseTask,
+        PostureTask,
+        RelativePoseTask,
+        SinusoidalPose,
+        TargetSample,
+        Task,
+        Trajectory,
+    )
+    from pinodual.exceptions import (
+        ConfigError,
+        DHTableError,
+        DimensionError,
+        FrameNotFound,
+        GainError,
+        ModelError,
+        PinodualError,
+        ResultsError,
+        VisualizationError,
+    )
+    from pinodual.models.dh import DHJoint, DHTable, baxter_table
+    from pinodual.models.dual_arm import FRAMES, DualArm
+    from pinodual.models.urdf import dual_arm_urdf, multi_arm_urdf, single_arm_urdf

@@ -85,9 +85,9 @@ def _build_parser() -> _Parser:
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
-    from pinodual.dh import DHTable, baxter_table
     from pinodual.exceptions import ConfigError
-    from pinodual.urdf import PAPER_B_OFFSET, dual_arm_urdf, single_arm_urdf, write_urdf
+    from pinodual.models.dh import DHTable, baxter_table
+    from pinodual.models.urdf import PAPER_B_OFFSET, dual_arm_urdf, single_arm_urdf, write_urdf
 
     table = DHTable.from_toml(args.dh) if args.dh is not None else baxter_table()
     a_offset = args.a_offset or (0.0, 0.0, 0.0)

@@ -34,7 +34,7 @@ def _positive_float(text: str) -> float:
 
 def register(sub: Any) -> None:
     """Add the sub-commands to ``sub`` (an argparse sub-parser action)."""
-    from pinodual.experiments import GAINS
+    from pinodual.study.experiments import GAINS
 
     p = sub.add_parser("run", help="run one experiment with one controller")
     p.add_argument("config", type=Path, metavar="CONFIG.toml", help="experiment file")
@@ -73,8 +73,8 @@ def register(sub: Any) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from pinodual.experiments import load_experiment, run_experiment
-    from pinodual.results import write_run
+    from pinodual.study.experiments import load_experiment, run_experiment
+    from pinodual.study.results import write_run
 
     exp = load_experiment(args.config)
     exp.resolved(args.gains, args.seed)  # validate before any work
@@ -92,7 +92,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from pinodual.reproduce import reproduce
+    from pinodual.study.reproduce import reproduce
 
     start = time.perf_counter()
     # A bar on a terminal; one line per run otherwise (logs, CI).
@@ -130,8 +130,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
     if args.config is None:
         if args.gains is not None:
             raise ConfigError("--gains needs a CONFIG.toml")
-        from pinodual.experiments import load_experiment, make_arm
-        from pinodual.reproduce import default_experiment_dir
+        from pinodual.study.experiments import load_experiment, make_arm
+        from pinodual.study.reproduce import default_experiment_dir
 
         # the arms as the study places them (experiment 1's model section)
         study = load_experiment(default_experiment_dir() / "constant.toml")
@@ -141,7 +141,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
         raise ConfigError("give --gains fixed|nipid|nipid-scaled with a CONFIG.toml")
     import numpy as np
 
-    from pinodual.experiments import load_experiment, make_arm, run_experiment
+    from pinodual.study.experiments import load_experiment, make_arm, run_experiment
     from pinodual.viz import targets_from_errors
 
     exp = load_experiment(args.config)

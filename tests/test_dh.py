@@ -5,7 +5,7 @@ import pytest
 from reference import BAXTER_ROWS, dh_frames
 
 from pinodual import DHJoint, DHTable, DHTableError, PinodualError, baxter_table
-from pinodual.dh import MAX_JOINTS
+from pinodual.models.dh import MAX_JOINTS
 
 
 def test_baxter_table_is_table1_as_printed():

@@ -14,7 +14,7 @@ from pinodual import (
     SinusoidalPose,
     TaskStack,
 )
-from pinodual.tasks.task import Task, TaskTerms
+from pinodual.control.tasks.task import Task, TaskTerms
 
 
 @pytest.fixture(scope="module")

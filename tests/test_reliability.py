@@ -28,9 +28,9 @@ from pinodual import (
     simulate,
 )
 from pinodual.cli import main as cli_main
-from pinodual.experiments import experiment_from_dict, load_experiment, run_experiment
-from pinodual.kinematics import load_model_from_string
-from pinodual.reproduce import default_experiment_dir
+from pinodual.models.loading import load_model_from_string
+from pinodual.study.experiments import experiment_from_dict, load_experiment, run_experiment
+from pinodual.study.reproduce import default_experiment_dir
 
 GOOD_DH = DHTable.from_toml_string(
     "[[joints]]\na = 0.1\nalpha = 0.5\nd = 0.2\nlower = -1.0\nupper = 1.0\n").to_toml()
@@ -249,7 +249,7 @@ def test_unreachable_target_ends_bounded_with_a_note(tmp_path):
         assert np.all(np.isfinite(result.qdot))
         assert np.all(np.abs(result.qdot) <= ARM.model.velocityLimit * (1 + 1e-12))
         assert np.all(np.linalg.norm(result.errors["k"][:, :3], axis=1) < 4.0)
-        from pinodual.results import write_run
+        from pinodual.study.results import write_run
 
         metrics = write_run(tmp_path / gains, result, cfg)
         assert any("secondary target not reached" in n for n in metrics["notes"])

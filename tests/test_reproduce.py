@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from cli_util import assert_usage_error, files_under, run_cli
 
-from pinodual.experiments import load_experiment, run_experiment
-from pinodual.reproduce import default_experiment_dir, metrics_from_timeseries, reproduce
-from pinodual.results import read_timeseries
+from pinodual.study.experiments import load_experiment, run_experiment
+from pinodual.study.reproduce import default_experiment_dir, metrics_from_timeseries, reproduce
+from pinodual.study.results import read_timeseries
 
 RUNS = ["constant-fixed", "constant-nipid", "sinusoidal-fixed", "sinusoidal-nipid"]
 

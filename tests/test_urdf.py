@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from reference import BAXTER_ROWS, base, dh_frames, dh_geometric_jacobian
 
 from pinodual import DHJoint, DHTable, baxter_table, dual_arm_urdf, single_arm_urdf
-from pinodual.kinematics import load_model_from_string
+from pinodual.models.loading import load_model_from_string
 
 PLACEMENTS = [
     ((0, 0, 0), (0, 0, 0), (0, 0.5, 0), (0, 0, 0)),

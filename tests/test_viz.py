@@ -9,9 +9,9 @@ import pytest
 from cli_util import assert_usage_error, files_under, run_cli
 
 from pinodual import DualArm, VisualizationError
-from pinodual.experiments import load_experiment, run_experiment
-from pinodual.reproduce import default_experiment_dir
-from pinodual.results import write_run
+from pinodual.study.experiments import load_experiment, run_experiment
+from pinodual.study.reproduce import default_experiment_dir
+from pinodual.study.results import write_run
 from pinodual.viz import record, targets_from_errors
 
 CHROMIUM = "/usr/bin/chromium"

@@ -26,11 +26,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from pinodual.control.gains.nipid import NIPID
+from pinodual.control.stack import TaskStack
 from pinodual.exceptions import DimensionError
-from pinodual.gains.nipid import NIPID
 from pinodual.io import atomic_write_bytes, atomic_write_text
-from pinodual.model import DualArm
-from pinodual.stack import TaskStack
+from pinodual.models.dual_arm import DualArm
 
 __all__ = ["Result", "simulate"]
 

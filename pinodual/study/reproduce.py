@@ -25,12 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from pinodual.experiments import Experiment, load_experiment, run_experiment
+from pinodual.control.simulate import Result
 from pinodual.io import atomic_dir, atomic_write_text
-from pinodual.metrics import run_metrics
-from pinodual.plots import plot_comparison, plot_run, plot_weights
-from pinodual.results import versions, write_json, write_run
-from pinodual.simulate import Result
+from pinodual.study.experiments import Experiment, load_experiment, run_experiment
+from pinodual.study.metrics import run_metrics
+from pinodual.study.plots import plot_comparison, plot_run, plot_weights
+from pinodual.study.results import versions, write_json, write_run
 
 __all__ = ["EXPERIMENTS", "RUN_GAINS", "default_experiment_dir", "reproduce"]
 
@@ -43,7 +43,7 @@ _METRIC_KEYS = tuple(f"{k}_{p}" for k in ("final", "iae", "max", "rms")
 
 def default_experiment_dir() -> Path:
     """The folder of the experiment files shipped with pinodual."""
-    return Path(str(resources.files("pinodual") / "data"))
+    return Path(str(resources.files("pinodual.study") / "data"))
 
 
 def _seed_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -189,7 +189,7 @@ def reproduce(
 
 def metrics_from_timeseries(folder: str | Path) -> dict[str, Any]:
     """Recompute a run's metrics from its ``timeseries.csv`` (for checks)."""
-    from pinodual.results import read_timeseries
+    from pinodual.study.results import read_timeseries
 
     header, table = read_timeseries(folder)
     col = {n: i for i, n in enumerate(header)}

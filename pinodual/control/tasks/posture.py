@@ -6,10 +6,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual.control.gains.provider import GainProvider
+from pinodual.control.tasks.task import Task
 from pinodual.exceptions import DimensionError
-from pinodual.gains.provider import GainProvider
-from pinodual.model import DualArm
-from pinodual.tasks.task import Task
+from pinodual.models.dual_arm import DualArm
 
 __all__ = ["PostureTask"]
 

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from pinodual.exceptions import ResultsError, VisualizationError
 from pinodual.io import atomic_write_text
-from pinodual.model import FRAMES, DualArm
+from pinodual.models.dual_arm import FRAMES, DualArm
 
 __all__ = ["Recorder", "record", "record_run", "show", "targets_from_errors"]
 
@@ -287,7 +287,7 @@ def record(arm: DualArm, t: Sequence[float] | NDArray[np.float64],
 def _arm_for_run(folder: Path) -> DualArm:
     import json
 
-    from pinodual.experiments import make_arm
+    from pinodual.study.experiments import make_arm
 
     metrics = folder / "metrics.json"
     if metrics.is_file():
@@ -305,7 +305,7 @@ def record_run(folder: str | Path, path: str | Path, fps: float = 30.0) -> float
     Raises:
         ResultsError: No (valid) timeseries in the folder.
     """
-    from pinodual.results import read_timeseries
+    from pinodual.study.results import read_timeseries
 
     run = Path(folder)
     header, table = read_timeseries(run)
@@ -337,7 +337,7 @@ def show(arm: DualArm, t: NDArray[np.float64] | None = None,
     Raises:
         VisualizationError: The port is in use or meshcat cannot start.
     """
-    from pinodual._meshcat_server import start_server
+    from pinodual.viz._meshcat_server import start_server
 
     server = start_server(port)
     try:

@@ -6,7 +6,7 @@ A task of dimension m on a model with nv velocity coordinates supplies:
 - ``jacobian(q)``: J, shape (m, nv), with ``J @ qdot`` the rate of the task
   quantity (so that ``d/dt e = xdot_d - J qdot``);
 - ``feedforward(t)``: xdot_d, shape (m,), the desired rate;
-- ``gain``: a :class:`~pinodual.gains.GainProvider` turning e into u.
+- ``gain``: a :class:`~pinodual.control.gains.GainProvider` turning e into u.
 
 The stack combines these as ``J^+ (xdot_d + u)`` (eqs. 4 and 9); a new task type
 only implements these three methods.
@@ -20,8 +20,8 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual.control.gains.provider import GainProvider
 from pinodual.exceptions import DimensionError
-from pinodual.gains.provider import GainProvider
 
 __all__ = ["MODES", "Mode", "Task", "TaskTerms", "mode_rows"]
 

@@ -6,12 +6,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual._kernels import frame_terms
-from pinodual.gains.provider import GainProvider
-from pinodual.model import DualArm
-from pinodual.tasks.pose_task import PoseTask
-from pinodual.tasks.targets import TargetLike
-from pinodual.tasks.task import Mode
+from pinodual.control._kernels import frame_terms
+from pinodual.control.gains.provider import GainProvider
+from pinodual.control.tasks.pose_task import PoseTask
+from pinodual.control.tasks.targets import TargetLike
+from pinodual.control.tasks.task import Mode
+from pinodual.models.dual_arm import DualArm
 
 __all__ = ["FramePoseTask"]
 

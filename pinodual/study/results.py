@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual.control.simulate import Result
 from pinodual.exceptions import ResultsError
 from pinodual.io import atomic_dir, atomic_write_text
-from pinodual.metrics import run_metrics
-from pinodual.simulate import Result
+from pinodual.study.metrics import run_metrics
 
 __all__ = ["read_timeseries", "versions", "write_json", "write_run"]
 

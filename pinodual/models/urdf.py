@@ -35,9 +35,9 @@ import yourdfpy
 from lxml import etree
 from numpy.typing import NDArray
 
-from pinodual.dh import DHTable, baxter_table
 from pinodual.exceptions import DimensionError
 from pinodual.io import atomic_write_bytes
+from pinodual.models.dh import DHTable, baxter_table
 
 __all__ = [
     "PAPER_B_OFFSET",
@@ -275,7 +275,7 @@ def dual_arm_urdf(
     """URDF text of two copies of ``table`` (default: Baxter, Table 1).
 
     Args:
-        table: DH table of both arms; ``None`` for :func:`pinodual.dh.baxter_table`.
+        table: DH table of both arms; ``None`` for :func:`pinodual.models.dh.baxter_table`.
         offset: Arm B's base position in the world [m].
         rpy: Arm B's base orientation in the world, roll-pitch-yaw [rad].
         a_offset: Arm A's base position in the world [m].

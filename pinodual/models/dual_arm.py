@@ -25,12 +25,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual._kernels import all_finite
-from pinodual.dh import DHTable, baxter_table
+from pinodual.control._kernels import all_finite
 from pinodual.exceptions import DimensionError, ModelError
 from pinodual.io import read_input_file
-from pinodual.kinematics import MAX_URDF_BYTES, frame_id, load_model_from_string
-from pinodual.urdf import PAPER_B_OFFSET, dual_arm_urdf
+from pinodual.models.dh import DHTable, baxter_table
+from pinodual.models.loading import MAX_URDF_BYTES, frame_id, load_model_from_string
+from pinodual.models.urdf import PAPER_B_OFFSET, dual_arm_urdf
 
 __all__ = ["BAXTER_Q0_ARM", "FRAMES", "DualArm", "skew"]
 

@@ -39,7 +39,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pinodual._kernels import nipid_step
+from pinodual.control._kernels import nipid_step
 from pinodual.exceptions import GainError
 
 __all__ = ["NIPID"]

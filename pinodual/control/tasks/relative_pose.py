@@ -6,12 +6,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual._kernels import relative_terms
-from pinodual.gains.provider import GainProvider
-from pinodual.model import DualArm
-from pinodual.tasks.pose_task import PoseTask
-from pinodual.tasks.targets import TargetLike
-from pinodual.tasks.task import Mode
+from pinodual.control._kernels import relative_terms
+from pinodual.control.gains.provider import GainProvider
+from pinodual.control.tasks.pose_task import PoseTask
+from pinodual.control.tasks.targets import TargetLike
+from pinodual.control.tasks.task import Mode
+from pinodual.models.dual_arm import DualArm
 
 __all__ = ["RelativePoseTask"]
 
@@ -26,7 +26,7 @@ class RelativePoseTask(PoseTask):
     Args:
         arm: The dual-arm model.
         target: T*_23, a ``pin.SE3`` (constant) or a trajectory (see
-            :mod:`pinodual.tasks.targets`), expressed in frame {2}.
+            :mod:`pinodual.control.tasks.targets`), expressed in frame {2}.
         gain: Gain provider (:class:`~pinodual.FixedGain`, :class:`~pinodual.NIPID` ...).
         mode: ``"pose"`` (6 rows), ``"position"`` (3) or ``"orientation"`` (3).
         name: Name in results.

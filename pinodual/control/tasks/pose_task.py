@@ -8,11 +8,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.gains.provider import GainProvider
-from pinodual.model import DualArm
-from pinodual.pose_error import orientation_error
-from pinodual.tasks.targets import TargetLike, as_trajectory
-from pinodual.tasks.task import Mode, Task, TaskTerms, mode_rows
+from pinodual.control.gains.provider import GainProvider
+from pinodual.control.pose_error import orientation_error
+from pinodual.control.tasks.targets import TargetLike, as_trajectory
+from pinodual.control.tasks.task import Mode, Task, TaskTerms, mode_rows
+from pinodual.models.dual_arm import DualArm
 
 __all__ = ["PoseTask"]
 

@@ -27,10 +27,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from pinodual._kernels import stack_solve
+from pinodual.control._kernels import stack_solve
+from pinodual.control.linalg import DEFAULT_RCOND, pseudo_inverse
+from pinodual.control.tasks.task import Task
 from pinodual.exceptions import DimensionError, GainError
-from pinodual.linalg import DEFAULT_RCOND, pseudo_inverse
-from pinodual.tasks.task import Task
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
 
@@ -51,7 +51,7 @@ class TaskStack:
         solver: ``"fast"`` (default): compiled Gram-Schmidt solution of the same
             equations, falling back to the SVD whenever a (projected) Jacobian has
             an infinity-norm condition number above 1e6; ``"svd"``: always the
-            rank-revealing SVD of :mod:`pinodual.linalg`. Both give the same qdot
+            rank-revealing SVD of :mod:`pinodual.control.linalg`. Both give the same qdot
             to rounding error (tested to 1e-12).
 
     Attributes:

@@ -26,7 +26,7 @@ __all__ = [
 
 COND_LIMIT = 1e6
 """Largest infinity-norm condition number the fast solver accepts; above it the
-stack falls back to the rank-revealing SVD (pinodual.linalg)."""
+stack falls back to the rank-revealing SVD (pinodual.control.linalg)."""
 
 _jit = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 

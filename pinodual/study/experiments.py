@@ -26,15 +26,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from pinodual.control.gains import NIPID, FixedGain, GainProvider
+from pinodual.control.simulate import Result, simulate
+from pinodual.control.stack import TaskStack
+from pinodual.control.tasks import FramePoseTask, RelativePoseTask, SinusoidalPose
+from pinodual.control.tasks.targets import TargetLike
 from pinodual.exceptions import ConfigError
-from pinodual.gains import NIPID, FixedGain, GainProvider
 from pinodual.io import read_input_file
-from pinodual.model import DualArm
-from pinodual.simulate import Result, simulate
-from pinodual.stack import TaskStack
-from pinodual.tasks import FramePoseTask, RelativePoseTask, SinusoidalPose
-from pinodual.tasks.targets import TargetLike
-from pinodual.urdf import rpy_matrix
+from pinodual.models.dual_arm import DualArm
+from pinodual.models.urdf import rpy_matrix
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -341,7 +341,7 @@ def run_experiment(
         gains: ``"fixed"``, ``"nipid"`` or ``"nipid-scaled"``.
         seed: Overrides the NI-PID seed of the file.
         duration: Overrides the simulated time [s] (for short test runs).
-        progress: Progress bar (see :func:`pinodual.simulate`).
+        progress: Progress bar (see :func:`pinodual.control.simulate`).
 
     Returns:
         The result and the resolved configuration (what was actually run).

@@ -61,7 +61,7 @@ def start_server(port: int | None = None) -> MeshcatServer:
             raise VisualizationError(f"port must be between 1024 and 65535, got {port}")
         if port_in_use(port):
             raise VisualizationError(f"port {port} on {HOST} is already in use")
-    cmd = [sys.executable, "-m", "pinodual._meshcat_server"]
+    cmd = [sys.executable, "-m", "pinodual.viz._meshcat_server"]
     if port is not None:
         cmd += ["--port", str(port)]
     try:

@@ -15,8 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from pinodual.control.simulate import Result
 from pinodual.io import atomic_write_bytes
-from pinodual.simulate import Result
 
 __all__ = ["plot_comparison", "plot_run", "plot_weights"]
 

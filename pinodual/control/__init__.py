@@ -1,0 +1,1 @@
+"""Control: kinematic state, tasks, gain providers, the priority stack and the integrator."""

@@ -1,0 +1,1 @@
+"""The study: experiments as data, metrics, results folders, figures and the reproduction."""
