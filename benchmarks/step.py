@@ -170,8 +170,10 @@ def scaling(dual):
         out["levels"][levels] = _time(step, steps=STEPS, repeats=5)
     for n_arms in (1, 2, 4):
         model = _arm_model(n_arms)
-        stack = pd.TaskStack([_ArmPose(model), pd.PostureTask(_Posture(model), np.zeros(model.nq),
-                                                        pd.FixedGain(0.5))])
+        arm = _Model(model)
+        target = pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.4]))
+        stack = pd.TaskStack([pd.FrameTask(arm, "a_ee", target, pd.FixedGain(2.0), name="p"),
+                              pd.PostureTask(arm, np.zeros(model.nq), pd.FixedGain(0.5))])
         state = {"q": np.full(model.nq, 0.3)}
 
         def step(stack=stack, state=state, model=model):
@@ -182,27 +184,8 @@ def scaling(dual):
     return out
 
 
-class _ArmPose(pd.Task):
-    """Pose of a_ee in world axes, on any generated model (for the DoF study)."""
-
-    def __init__(self, model):
-        super().__init__("p", 6, pd.FixedGain(2.0))
-        self.model, self.data = model, model.createData()
-        self.fid = model.getFrameId("a_ee")
-        self.target = pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.4]))
-
-    def error(self, q, t):
-        pin.computeJointJacobians(self.model, self.data, q)
-        M = pin.updateFramePlacement(self.model, self.data, self.fid)
-        return np.concatenate([self.target.translation - M.translation,
-                               pd.orientation_error(M.rotation, self.target.rotation)])
-
-    def jacobian(self, q):
-        return pin.getFrameJacobian(self.model, self.data, self.fid, pin.LOCAL_WORLD_ALIGNED)
-
-
-class _Posture:
-    """The minimum PostureTask needs from an arm: model, nq, nv."""
+class _Model:
+    """What tasks need of an arm (model, nq, nv), for generated models of any size."""
 
     def __init__(self, model):
         self.model, self.nq, self.nv = model, model.nq, model.nv

@@ -25,7 +25,7 @@ _EXPORTS: dict[str, str] = {
     "DualArm": "pinodual.models.dual_arm",
     # control
     "orientation_error": "pinodual.control.pose_error",
-    "pose_error": "pinodual.control.pose_error",
+    "KinematicState": "pinodual.control.state",
     "PseudoInverse": "pinodual.control.linalg",
     "pseudo_inverse": "pinodual.control.linalg",
     "NIPID": "pinodual.control.gains",
@@ -33,6 +33,9 @@ _EXPORTS: dict[str, str] = {
     "GainProvider": "pinodual.control.gains",
     "ConstantPose": "pinodual.control.tasks",
     "FramePoseTask": "pinodual.control.tasks",
+    "FrameTask": "pinodual.control.tasks",
+    "JointTask": "pinodual.control.tasks",
+    "TaskTerms": "pinodual.control.tasks",
     "PostureTask": "pinodual.control.tasks",
     "RelativePoseTask": "pinodual.control.tasks",
     "SinusoidalPose": "pinodual.control.tasks",
@@ -43,7 +46,9 @@ _EXPORTS: dict[str, str] = {
     "Result": "pinodual.control.simulate",
     "simulate": "pinodual.control.simulate",
     # errors
+    "ArgumentTypeError": "pinodual.exceptions",
     "ConfigError": "pinodual.exceptions",
+    "OptionError": "pinodual.exceptions",
     "DHTableError": "pinodual.exceptions",
     "DimensionError": "pinodual.exceptions",
     "FrameNotFound": "pinodual.exceptions",
@@ -53,11 +58,12 @@ _EXPORTS: dict[str, str] = {
     "ResultsError": "pinodual.exceptions",
     "VisualizationError": "pinodual.exceptions",
 }
-_SUBMODULES = ("viz", "models", "control", "study")
+_SUBMODULES = ("viz", "models", "control", "study", "testing")
 
 __all__ = [
     "FRAMES",
     "NIPID",
+    "ArgumentTypeError",
     "ConfigError",
     "ConstantPose",
     "DHJoint",
@@ -68,9 +74,13 @@ __all__ = [
     "FixedGain",
     "FrameNotFound",
     "FramePoseTask",
+    "FrameTask",
     "GainError",
     "GainProvider",
+    "JointTask",
+    "KinematicState",
     "ModelError",
+    "OptionError",
     "PinodualError",
     "PostureTask",
     "PseudoInverse",
@@ -81,6 +91,7 @@ __all__ = [
     "TargetSample",
     "Task",
     "TaskStack",
+    "TaskTerms",
     "Trajectory",
     "VisualizationError",
     "__version__",
@@ -88,10 +99,10 @@ __all__ = [
     "dual_arm_urdf",
     "multi_arm_urdf",
     "orientation_error",
-    "pose_error",
     "pseudo_inverse",
     "simulate",
     "single_arm_urdf",
+    "testing",
     "viz",
 ]
 
@@ -112,29 +123,35 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from pinodual import viz
+    from pinodual import testing, viz
     from pinodual.control.gains import NIPID, FixedGain, GainProvider
     from pinodual.control.linalg import PseudoInverse, pseudo_inverse
-    from pinodual.control.pose_error import orientation_error, pose_error
+    from pinodual.control.pose_error import orientation_error
     from pinodual.control.simulate import Result, simulate
     from pinodual.control.stack import TaskStack
+    from pinodual.control.state import KinematicState
     from pinodual.control.tasks import (
         ConstantPose,
         FramePoseTask,
+        FrameTask,
+        JointTask,
         PostureTask,
         RelativePoseTask,
         SinusoidalPose,
         TargetSample,
         Task,
+        TaskTerms,
         Trajectory,
     )
     from pinodual.exceptions import (
+        ArgumentTypeError,
         ConfigError,
         DHTableError,
         DimensionError,
         FrameNotFound,
         GainError,
         ModelError,
+        OptionError,
         PinodualError,
         ResultsError,
         VisualizationError,

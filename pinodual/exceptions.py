@@ -87,7 +87,15 @@ class FrameNotFound(ModelError, KeyError):
 
 
 class DimensionError(PinodualError, ValueError):
-    """An array has the wrong shape (configuration, target, gain ...)."""
+    """An array has the wrong shape, or holds non-finite values (configuration, target ...)."""
+
+
+class OptionError(PinodualError, ValueError):
+    """An option is unknown or outside its valid range (projection, mode, dt, damping ...)."""
+
+
+class ArgumentTypeError(PinodualError, TypeError):
+    """An argument has the wrong type (a gain that is not a GainProvider, a non-task ...)."""
 
 
 class GainError(PinodualError, ValueError):

@@ -90,3 +90,91 @@ BAXTER_ROWS = [
     (0.0, 0.0, 0.28, 0.0),
 ]
 """The paper's Table 1, typed in again from the paper."""
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def relative_jacobian_eq2(H_w1, H_w2, H_w3, H_w4, J_A_world, J_B_world, a_idx, b_idx, nv):
+    """Eq. (2) as printed: J_R = [-psi_23 Omega_21 J_A, Omega_24 J_B].
+
+    J_A_world, J_B_world: 6 x n LOCAL_WORLD_ALIGNED Jacobians of {2} (arm A's
+    columns) and {3} (arm B's columns); J_A and J_B are these expressed in {1}
+    and {4} axes, as the paper defines them.
+    """
+    R_w1, R_w2, R_w4 = H_w1[:3, :3], H_w2[:3, :3], H_w4[:3, :3]
+    R_1w, R_4w = R_w1.T, R_w4.T
+    J_A = np.vstack([R_1w @ J_A_world[:3], R_1w @ J_A_world[3:]])
+    J_B = np.vstack([R_4w @ J_B_world[:3], R_4w @ J_B_world[3:]])
+    R_21 = R_w2.T @ R_w1
+    R_24 = R_w2.T @ R_w4
+    t_23 = R_w2.T @ (H_w3[:3, 3] - H_w2[:3, 3])
+    psi = np.block([[np.eye(3), -skew(t_23)], [np.zeros((3, 3)), np.eye(3)]])
+    Omega_21 = np.block([[R_21, np.zeros((3, 3))], [np.zeros((3, 3)), R_21]])
+    Omega_24 = np.block([[R_24, np.zeros((3, 3))], [np.zeros((3, 3)), R_24]])
+    J = np.zeros((6, nv))
+    J[:, a_idx] = -psi @ Omega_21 @ J_A
+    J[:, b_idx] = Omega_24 @ J_B
+    return J
+
+
+def eq10(R: np.ndarray, Rd: np.ndarray) -> np.ndarray:
+    """Eq. (10): one half of the sum of the column cross products, literally."""
+    return 0.5 * sum(np.cross(R[:, i], Rd[:, i]) for i in range(3))
+
+
+class NIPIDReference:
+    """Eqs. (5)-(8) of the paper in plain numpy, one neuron per component.
+
+    history "zero": e(t-1) = e(t-2) = 0 at the start; "first": both = e(0).
+    inputs "paper": y1 = e; "time-scaled": y1 = e dt. u_max clamps |u|.
+    """
+
+    def __init__(self, weights, gain, eta, history="zero", u_max=None, inputs="paper"):
+        self.w = np.array(weights, dtype=float)
+        dim = self.w.shape[0]
+        self.K = np.broadcast_to(np.asarray(gain, dtype=float), (dim,)).copy()
+        self.eta = np.asarray(eta, dtype=float)
+        self.history, self.u_max, self.inputs = history, u_max, inputs
+        self.e1 = np.zeros(dim)
+        self.e2 = np.zeros(dim)
+        self.u = np.zeros(dim)
+        self.started = False
+
+    def step(self, e, dt=1.0):
+        e = np.asarray(e, dtype=float)
+        if not self.started:
+            self.started = True
+            if self.history == "first":
+                self.e1, self.e2 = e.copy(), e.copy()
+        y = np.stack([e * (dt if self.inputs == "time-scaled" else 1.0),
+                      e - self.e1, e - 2 * self.e1 + self.e2], axis=1)
+        omega = self.w / np.abs(self.w).sum(axis=1, keepdims=True)
+        u = self.u + self.K * (omega * y).sum(axis=1)
+        if self.u_max is not None:
+            u = np.clip(u, -self.u_max, self.u_max)
+        self.w = self.w + self.eta[None, :] * (e * u)[:, None] * y
+        self.e2, self.e1, self.u = self.e1, e.copy(), u
+        return u
+
+
+def priority_velocity(Js, rs, projection="paper"):
+    """Strict-priority qdot from textbook pseudo-inverses (numpy.linalg.pinv).
+
+    paper: qdot = sum_k N_{k-1} J_k^+ r_k; siciliano: qdot_k = qdot_{k-1} +
+    (J_k N_{k-1})^+ (r_k - J_k qdot_{k-1}); N_k projects onto the null space of
+    [J_1; ...; J_k].
+    """
+    n = Js[0].shape[1]
+    qdot = np.zeros(n)
+    N = np.eye(n)
+    stacked = np.zeros((0, n))
+    for J, r in zip(Js, rs, strict=True):
+        if projection == "paper":
+            qdot = qdot + N @ np.linalg.pinv(J, rcond=1e-10) @ r
+        else:
+            qdot = qdot + np.linalg.pinv(J @ N, rcond=1e-10) @ (r - J @ qdot)
+        stacked = np.vstack([stacked, J])
+        N = np.eye(n) - np.linalg.pinv(stacked, rcond=1e-10) @ stacked
+    return qdot

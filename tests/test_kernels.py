@@ -1,25 +1,37 @@
-"""The compiled fast path gives the same numbers as the numpy/SVD specification."""
+"""The compiled kernels against independent plain-numpy statements of the same equations."""
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from reference import NIPIDReference, eq10, priority_velocity, relative_jacobian_eq2
 
 from pinodual import (
     NIPID,
     DualArm,
     FixedGain,
     FramePoseTask,
+    KinematicState,
     PostureTask,
     RelativePoseTask,
     SinusoidalPose,
     TaskStack,
+    orientation_error,
 )
-from pinodual.control.tasks.task import Task, TaskTerms
 
 
 @pytest.fixture(scope="module")
 def arm():
     return DualArm.baxter(offset=(0.1, -0.5, 0.05), rpy=(0.1, -0.2, 0.3), a_rpy=(0, 0.1, -0.4))
+
+
+def _world(arm, q):
+    data = arm.model.createData()
+    pin.computeJointJacobians(arm.model, data, q)
+    pin.updateFramePlacements(arm.model, data)
+    H = {k: data.oMf[arm.model.getFrameId(n)].homogeneous for k, n in arm.frames.items()}
+    J = {k: pin.getFrameJacobian(arm.model, data, arm.model.getFrameId(n),
+                                 pin.LOCAL_WORLD_ALIGNED) for k, n in arm.frames.items()}
+    return H, J
 
 
 def _tasks(arm, q_star, levels, modes=("pose", "pose")):
@@ -31,19 +43,39 @@ def _tasks(arm, q_star, levels, modes=("pose", "pose")):
     return tasks[:levels]
 
 
-def test_task_terms_equal_error_jacobian_feedforward(arm, rng):
+def test_pose_task_terms_match_eq2_and_eq10_from_pinocchio(arm, rng):
+    """Errors from eq. (10) literally, J_R from eq. (2) literally, on Pinocchio's placements."""
     for _ in range(30):
         q = rng.uniform(-np.pi, np.pi, 14)
         q_star = q + rng.uniform(-0.4, 0.4, 14)
+        H, Jw = _world(arm, q)
+        J_R = relative_jacobian_eq2(H[1], H[2], H[3], H[4], Jw[2][:, arm.a_idx],
+                                    Jw[3][:, arm.b_idx], arm.a_idx, arm.b_idx, 14)
+        R_1w = H[1][:3, :3].T
+        J_k = np.zeros((6, 14))
+        J_k[:, arm.a_idx] = np.vstack([R_1w @ Jw[2][:3], R_1w @ Jw[2][3:]])[:, arm.a_idx]
+        T = {"R": np.linalg.inv(H[2]) @ H[3], "k": np.linalg.inv(H[1]) @ H[2]}
         for mode in ("pose", "position", "orientation"):
             for task in _tasks(arm, q_star, 2, (mode, mode)):
                 t = float(rng.uniform(0, 5))
-                e, J, xd = task.terms(q, t)
-                np.testing.assert_allclose(e, task.error(q, t), atol=1e-13)
-                np.testing.assert_allclose(xd, task.feedforward(t), atol=1e-15)
-                ref_J = (arm.relative_jacobian(q) if isinstance(task, RelativePoseTask)
-                         else arm.absolute_jacobian(q))[task.rows]
-                np.testing.assert_allclose(J, ref_J, atol=1e-12)
+                state = KinematicState(arm.model, task.frames, q)
+                e, J, xd = task.terms(state, t)
+                target = task.target(t)
+                Td = target.pose.homogeneous
+                e6 = np.concatenate([Td[:3, 3] - T[task.name][:3, 3],
+                                     eq10(T[task.name][:3, :3], Td[:3, :3])])
+                np.testing.assert_allclose(e, e6[task.rows], atol=1e-12)
+                np.testing.assert_allclose(xd, target.velocity[task.rows], atol=1e-15)
+                ref_J = J_R if task.name == "R" else J_k
+                np.testing.assert_allclose(J, ref_J[task.rows], atol=1e-12)
+                np.testing.assert_allclose(arm.relative_jacobian(q), J_R, atol=1e-12)
+
+
+def test_orientation_error_is_eq10(rng):
+    for _ in range(50):
+        R = pin.exp3(rng.normal(size=3))
+        Rd = pin.exp3(rng.normal(size=3))
+        np.testing.assert_allclose(orientation_error(R, Rd), eq10(R, Rd), atol=1e-15)
 
 
 @pytest.mark.parametrize("projection", ["paper", "siciliano"])
@@ -64,6 +96,20 @@ def test_fast_solver_matches_svd(arm, rng, projection, damping, levels):
         assert checked > 30  # the fast path, not only the fallback, was exercised
 
 
+@pytest.mark.parametrize("projection", ["paper", "siciliano"])
+def test_stack_matches_textbook_pseudo_inverses(arm, rng, projection):
+    """Both solvers against numpy.linalg.pinv and explicit null-space projectors."""
+    for _ in range(30):
+        q = rng.uniform(arm.model.lowerPositionLimit, arm.model.upperPositionLimit)
+        q_star = q + rng.uniform(-0.4, 0.4, 14)
+        stack = TaskStack(_tasks(arm, q_star, 3), projection)
+        v = stack.velocity(q, 0.2, 0.01)
+        Js = [stack._J[sl].copy() for sl in stack._level_slices]
+        rs = [stack._r[sl].copy() for sl in stack._level_slices]
+        ref = priority_velocity(Js, rs, projection)
+        np.testing.assert_allclose(v, ref, atol=1e-9 * (1 + np.abs(ref).max()))
+
+
 def test_fast_solver_falls_back_at_singularity():
     arm = DualArm.baxter(offset=(0, -0.5, 0))
     q = np.zeros(14)  # both arms stretched: J_R loses rank
@@ -75,37 +121,24 @@ def test_fast_solver_falls_back_at_singularity():
     assert np.all(np.isfinite(v))
 
 
-def test_nipid_kernel_matches_numpy_reference(rng):
-    for u_max, history in ((None, "zero"), (0.05, "first")):
-        a = NIPID(6, 0.3, 0.2, 0.5, 0.1, seed=4, u_max=u_max, history=history)
-        b = NIPID(6, 0.3, 0.2, 0.5, 0.1, seed=4, u_max=u_max, history=history)
-        for _ in range(200):
-            e = rng.normal(0, 0.2, 6)
-            np.testing.assert_allclose(a(e, 0.01), b.reference_step(e), rtol=1e-13, atol=1e-15)
-            np.testing.assert_allclose(a.weights, b.weights, rtol=1e-13, atol=1e-15)
+@pytest.mark.parametrize("u_max, history, inputs", [(None, "zero", "paper"),
+                                                    (0.05, "first", "paper"),
+                                                    (None, "first", "time-scaled")])
+def test_nipid_kernel_matches_numpy_reference(rng, u_max, history, inputs):
+    a = NIPID(6, 0.3, 0.2, 0.5, 0.1, seed=4, u_max=u_max, history=history, inputs=inputs)
+    ref = NIPIDReference(a.weights, 0.3, (0.2, 0.5, 0.1), history, u_max, inputs)
+    for _ in range(200):
+        e = rng.normal(0, 0.2, 6)
+        np.testing.assert_allclose(a(e, 0.01), ref.step(e, 0.01), rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(a.weights, ref.w, rtol=1e-13, atol=1e-15)
 
 
-class _GenericTask(Task):
-    """A task with only error/jacobian (the default terms path)."""
-
-    def __init__(self, arm, target):
-        super().__init__("g", 3, FixedGain(1.0))
-        self.arm, self.target = arm, target
-
-    def error(self, q, t):
-        return self.target - self.arm.placement(q, "b_ee").translation
-
-    def jacobian(self, q):
-        fid = self.arm.model.getFrameId("b_ee")
-        return pin.computeFrameJacobian(self.arm.model, self.arm.model.createData(), q, fid,
-                                        pin.LOCAL_WORLD_ALIGNED)[:3]
-
-
-def test_default_terms_path(arm):
-    task = _GenericTask(arm, np.array([0.5, -0.4, 0.3]))
-    terms = task.terms(arm.q0, 0.0)
-    assert isinstance(terms, TaskTerms)
-    stack = TaskStack([task])
-    v = stack.velocity(arm.q0, 0.0, 0.01)
-    J = task.jacobian(arm.q0)
-    np.testing.assert_allclose(J @ v, task.error(arm.q0, 0.0), atol=1e-12)
+def test_nipid_fast_path_equals_call(rng):
+    a = NIPID(6, 0.3, 0.2, 0.5, 0.1, seed=4)
+    b = NIPID(6, 0.3, 0.2, 0.5, 0.1, seed=4)
+    out = np.zeros(6)
+    for _ in range(50):
+        e, xd = rng.normal(0, 0.2, 6), rng.normal(0, 0.1, 6)
+        u = a.command_into(e, 0.01, xd, out)
+        np.testing.assert_array_equal(u, b(e, 0.01))
+        np.testing.assert_array_equal(out, xd + u)

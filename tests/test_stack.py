@@ -5,7 +5,9 @@ import pinocchio as pin
 import pytest
 
 from pinodual import (
+    ArgumentTypeError,
     DimensionError,
+    OptionError,
     DualArm,
     FixedGain,
     FramePoseTask,
@@ -101,11 +103,14 @@ def test_feedforward_tracks_a_sinusoid(arm):
 
 def test_modes_select_rows(arm):
     T23 = arm.relative_placement(arm.q0)
-    for mode, dim in (("pose", 6), ("position", 3), ("orientation", 3)):
+    full = arm.relative_jacobian(arm.q0)
+    for mode, dim, rows in (("pose", 6, slice(0, 6)), ("position", 3, slice(0, 3)),
+                            ("orientation", 3, slice(3, 6))):
         task = RelativePoseTask(arm, T23, FixedGain(1.0), mode=mode)
         assert task.dim == dim
-        assert task.jacobian(arm.q0).shape == (dim, 14)
-    with pytest.raises(DimensionError, match="mode must be one of"):
+        J = task.jacobian(arm.state(arm.q0))
+        np.testing.assert_array_equal(J, full[rows])
+    with pytest.raises(OptionError, match="mode must be one of"):
         RelativePoseTask(arm, T23, FixedGain(1.0), mode="twist")
 
 
@@ -116,13 +121,13 @@ def test_stack_validation(arm):
         TaskStack([])
     with pytest.raises(DimensionError):
         TaskStack([task, RelativePoseTask(arm, T23, FixedGain(1.0))])
-    with pytest.raises(DimensionError, match="projection must be one of"):
+    with pytest.raises(OptionError, match="projection must be one of"):
         TaskStack([task], projection="greedy")
-    with pytest.raises(DimensionError):
+    with pytest.raises(ArgumentTypeError, match="gain must be a pinodual GainProvider"):
         RelativePoseTask(arm, T23, gain=1.0)
-    with pytest.raises(DimensionError):
+    with pytest.raises(OptionError, match="duration"):
         simulate(arm, TaskStack([task]), duration=-1.0)
-    with pytest.raises(DimensionError):
+    with pytest.raises(OptionError, match="dt"):
         simulate(arm, TaskStack([task]), duration=1.0, dt=0.0)
 
 

@@ -1,11 +1,12 @@
-"""Compiled (numba) kernels of the control step; exact re-statements of the numpy code.
+"""Compiled (numba) kernels of the control step: the one implementation of each formula.
 
-Each kernel computes the same quantity as a documented numpy reference in the
-module named beside it, to rounding error (tested to 1e-12 in
-``tests/test_kernels.py``); they exist only to remove Python overhead from the
-step (see docs/performance.md). Arrays are written in place into buffers the
-caller owns. Small dense products are written as loops: for 3x3 to 14x14
-matrices that is faster than a BLAS call and needs no SciPy.
+The public functions and classes of :mod:`pinodual.control` call these; the
+tests compare them with independent plain-numpy re-statements written from the
+paper and textbooks (``tests/reference.py``, ``tests/test_kernels.py``). They
+exist to remove Python overhead from the step (see docs/performance.md).
+Arrays are written in place into buffers the caller owns. Small dense products
+are written as loops: for 3x3 to 14x14 matrices that is faster than a BLAS call
+and needs no SciPy.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ __all__ = [
     "COND_LIMIT",
     "all_finite",
     "frame_terms",
+    "joint_terms",
     "nipid_step",
-    "relative_terms",
+    "orientation_error_into",
     "stack_solve",
 ]
 
@@ -42,7 +44,7 @@ def all_finite(x: np.ndarray) -> bool:
 
 @_jit
 def _vee_skew_part(Rd: np.ndarray, R: np.ndarray, out: np.ndarray, o: int) -> None:
-    # out[o:o+3] = 0.5 * vee(Rd R^T - R Rd^T)  (= eq. 10, see pose_error.orientation_error)
+    # out[o:o+3] = 0.5 * vee(Rd R^T - R Rd^T), which equals eq. (10) (pose_error.py)
     M = np.zeros((3, 3))
     for i in range(3):
         for j in range(3):
@@ -56,85 +58,101 @@ def _vee_skew_part(Rd: np.ndarray, R: np.ndarray, out: np.ndarray, o: int) -> No
 
 
 @_jit
-def _pose_error(H_wa: np.ndarray, H_wb: np.ndarray, Hd: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """Write [t*_ab - t_ab; eq. 10 (R_ab, R*_ab)] into e, T_ab = T_wa^-1 T_wb; return t_ab."""
+def orientation_error_into(R: np.ndarray, Rd: np.ndarray, out: np.ndarray) -> None:
+    """out[0:3] = eq. (10)/(11) for rotations R (actual) and Rd (desired), both 3x3."""
+    _vee_skew_part(Rd, R, out, 0)
+
+
+@_jit
+def frame_terms(
+    H_wr: np.ndarray, H_wf: np.ndarray, J_r: np.ndarray, J_f: np.ndarray, ref_moves: bool,
+    Hd: np.ndarray, vel: np.ndarray, r0: int, r1: int,
+    e: np.ndarray, J: np.ndarray, xd: np.ndarray, T: np.ndarray,
+) -> None:
+    """Rows r0:r1 of the paper-error terms of frame f's pose in reference frame r.
+
+    Inputs: world placements H_wr, H_wf (4x4), LOCAL_WORLD_ALIGNED Jacobians
+    J_r, J_f (6 x nv; J_r is ignored unless ``ref_moves``), the desired pose
+    Hd = T*_rf (4x4) and its twist ``vel`` = [d/dt t*_rf; w*_rf] in r axes.
+    Writes, for the rows i in [r0, r1) of the 6-vector ordering [t; r]:
+
+    - e[i - r0]: [t*_rf - t_rf; eq. 10 (R_rf, R*_rf)] [m, rad];
+    - J[i - r0]: rows of J_rf, with J_rf qdot = [d/dt t_rf; w_rf] in r axes:
+      J_rf = blkdiag(R_rw, R_rw) (J_f - J_r) + [S(t_rf) R_rw J_r,w; 0], which is
+      eq. (2) for f = {3}, r = {2} (docs/conventions.md);
+    - xd[i - r0]: vel[i];
+    - T: the 4x4 placement T_rf.
+    """
+    nv = J_f.shape[1]
     t = np.zeros(3)
     R = np.zeros((3, 3))
     for i in range(3):
         s = 0.0
         for k in range(3):
-            s += H_wa[k, i] * (H_wb[k, 3] - H_wa[k, 3])
+            s += H_wr[k, i] * (H_wf[k, 3] - H_wr[k, 3])
         t[i] = s
         for j in range(3):
             s = 0.0
             for k in range(3):
-                s += H_wa[k, i] * H_wb[k, j]
+                s += H_wr[k, i] * H_wf[k, j]
             R[i, j] = s
+    e6 = np.zeros(6)
     for i in range(3):
-        e[i] = Hd[i, 3] - t[i]
-    _vee_skew_part(Hd[:3, :3], R, e, 3)
-    return t
+        e6[i] = Hd[i, 3] - t[i]
+    _vee_skew_part(Hd[:3, :3], R, e6, 3)
+    for i in range(r0, r1):
+        e[i - r0] = e6[i]
+        xd[i - r0] = vel[i]
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = R[i, j]
+        T[i, 3] = t[i]
+        T[3, i] = 0.0
+    T[3, 3] = 1.0
+    lin = r0 < 3
+    ang = r1 > 3
+    if ref_moves:
+        A = np.zeros((3, nv))
+        for i in range(3):
+            for c in range(nv):
+                s_lin = 0.0
+                s_ang = 0.0
+                s_a = 0.0
+                for k in range(3):
+                    r = H_wr[k, i]
+                    s_lin += r * (J_f[k, c] - J_r[k, c])
+                    s_ang += r * (J_f[k + 3, c] - J_r[k + 3, c])
+                    s_a += r * J_r[k + 3, c]
+                if lin:
+                    J[i - r0, c] = s_lin
+                if ang:
+                    J[i + 3 - r0, c] = s_ang
+                A[i, c] = s_a
+        if lin:  # += S(t_rf) A
+            for c in range(nv):
+                J[0, c] += -t[2] * A[1, c] + t[1] * A[2, c]
+                J[1, c] += t[2] * A[0, c] - t[0] * A[2, c]
+                J[2, c] += -t[1] * A[0, c] + t[0] * A[1, c]
+    else:
+        for i in range(3):
+            for c in range(nv):
+                s_lin = 0.0
+                s_ang = 0.0
+                for k in range(3):
+                    r = H_wr[k, i]
+                    s_lin += r * J_f[k, c]
+                    s_ang += r * J_f[k + 3, c]
+                if lin:
+                    J[i - r0, c] = s_lin
+                if ang:
+                    J[i + 3 - r0, c] = s_ang
 
 
 @_jit
-def relative_terms(
-    H_w2: np.ndarray, H_w3: np.ndarray, J2: np.ndarray, J3: np.ndarray, Hd: np.ndarray,
-    e: np.ndarray, J: np.ndarray,
-) -> None:
-    """e_R and J_R (model.DualArm.relative_jacobian) from world data.
-
-    H_w2, H_w3 are the 4x4 world placements of {2}, {3}; J2, J3 their
-    LOCAL_WORLD_ALIGNED Jacobians; Hd the desired T*_23. J_R =
-    blkdiag(R_2w)(J3 - J2) + [S(t_23) R_2w J2_w; 0], which equals eq. (2).
-    """
-    R_w2 = H_w2[:3, :3]
-    nv = J2.shape[1]
-    t = _pose_error(H_w2, H_w3, Hd, e)
-    # A = R_2w J2_w (3 x nv), then J rows
-    A = np.zeros((3, nv))
-    for i in range(3):
-        for c in range(nv):
-            s_lin = 0.0
-            s_ang = 0.0
-            s_a = 0.0
-            for k in range(3):
-                r = R_w2[k, i]
-                s_lin += r * (J3[k, c] - J2[k, c])
-                s_ang += r * (J3[k + 3, c] - J2[k + 3, c])
-                s_a += r * J2[k + 3, c]
-            J[i, c] = s_lin
-            J[i + 3, c] = s_ang
-            A[i, c] = s_a
-    # += S(t) A
-    for c in range(nv):
-        J[0, c] += -t[2] * A[1, c] + t[1] * A[2, c]
-        J[1, c] += t[2] * A[0, c] - t[0] * A[2, c]
-        J[2, c] += -t[1] * A[0, c] + t[0] * A[1, c]
-
-
-@_jit
-def frame_terms(
-    H_w1: np.ndarray, H_w2: np.ndarray, J2: np.ndarray, Hd: np.ndarray,
-    e: np.ndarray, J: np.ndarray,
-) -> None:
-    """e_k and J_k = [J_A, 0] (model.DualArm.absolute_jacobian) from world data.
-
-    H_w1, H_w2: 4x4 world placements of {1}, {2}; J2: LOCAL_WORLD_ALIGNED
-    Jacobian of {2}; Hd: the desired T*_12.
-    """
-    R_w1 = H_w1[:3, :3]
-    nv = J2.shape[1]
-    _pose_error(H_w1, H_w2, Hd, e)
-    for i in range(3):
-        for c in range(nv):
-            s_lin = 0.0
-            s_ang = 0.0
-            for k in range(3):
-                r = R_w1[k, i]
-                s_lin += r * J2[k, c]
-                s_ang += r * J2[k + 3, c]
-            J[i, c] = s_lin
-            J[i + 3, c] = s_ang
+def joint_terms(q: np.ndarray, idx: np.ndarray, target: np.ndarray, e: np.ndarray) -> None:
+    """e[i] = target[i] - q[idx[i]] (1-DoF joints: the configuration difference) [rad]."""
+    for i in range(idx.shape[0]):
+        e[i] = target[i] - q[idx[i]]
 
 
 @_jit
@@ -312,7 +330,7 @@ def stack_solve(
     J_all: np.ndarray, r_all: np.ndarray, offsets: np.ndarray, siciliano: bool,
     damping: float, qdot: np.ndarray, Qa: np.ndarray,
 ) -> int:
-    """Strict-priority joint velocity (stack.TaskStack, SVD reference in stack.py).
+    """Strict-priority joint velocity (stack.TaskStack; its SVD path is the robust fallback).
 
     Levels are rows offsets[k]:offsets[k+1] of J_all / r_all. Returns the number
     of levels solved: fewer than the number of levels means a (projected)

@@ -1,29 +1,24 @@
-"""Task errors of eqs. (10)-(11): orientation and pose errors, actual towards desired.
+"""The rotation error of eqs. (10)-(11), pointing from the actual to the desired orientation.
 
 Sign convention (a documented deviation from the printed paper): every error
 points from the actual value to the desired one, ``e_t = t* - t`` and
 ``e_r = 0.5 * sum_i (R e_i) x (R* e_i)``, so that the ``+ K e`` feedback of
 eq. (4) converges. The paper prints ``e_23t = t_23 - t*_23``, which with
 ``+ K e`` would be positive feedback, while its rotation error (eq. 10)
-already points from actual to desired. See docs/conventions.md.
+already points from actual to desired. See docs/conventions.md. The pose
+tasks (:class:`~pinodual.FrameTask`) compute the same formula in their
+compiled kernel.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.exceptions import DimensionError
+from pinodual._validate import finite_array
+from pinodual.control._kernels import orientation_error_into
 
-__all__ = ["orientation_error", "pose_error"]
-
-
-def _rotation(R: NDArray[np.float64], what: str) -> NDArray[np.float64]:
-    Ra = np.asarray(R, dtype=float)
-    if Ra.shape != (3, 3):
-        raise DimensionError(f"{what} must be a 3x3 rotation matrix, got shape {Ra.shape}")
-    return Ra
+__all__ = ["orientation_error"]
 
 
 def orientation_error(
@@ -37,16 +32,13 @@ def orientation_error(
     ``sin(theta) * k``: it points from the actual towards the desired
     orientation. Computed as ``vee(R* R^T - R R*^T) / 2``, which equals the sum
     of cross products column by column.
+
+    Raises:
+        DimensionError: A matrix is not 3x3 or not finite.
+
     """
-    Ra = _rotation(R, "R")
-    Rd = _rotation(R_desired, "R_desired")
-    M = Rd @ Ra.T
-    return 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
-
-
-def pose_error(actual: pin.SE3, desired: pin.SE3) -> NDArray[np.float64]:
-    """6-vector ``[t* - t; orientation_error(R, R*)]``, both poses in the same frame."""
-    e = np.empty(6)
-    e[:3] = desired.translation - actual.translation
-    e[3:] = orientation_error(actual.rotation, desired.rotation)
-    return e
+    Ra = finite_array(R, "R", (3, 3))
+    Rd = finite_array(R_desired, "R_desired", (3, 3))
+    out = np.empty(3)
+    orientation_error_into(Ra, Rd, out)
+    return out

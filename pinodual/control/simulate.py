@@ -15,7 +15,6 @@ position range. Each sample records whether a limit was active.
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -26,15 +25,21 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.control.gains.nipid import NIPID
+from pinodual._validate import choice, finite_float
 from pinodual.control.stack import TaskStack
-from pinodual.exceptions import DimensionError
+from pinodual.exceptions import DimensionError, ModelError, OptionError
 from pinodual.io import atomic_write_bytes, atomic_write_text
 from pinodual.models.dual_arm import DualArm
 
-__all__ = ["Result", "simulate"]
+__all__ = ["MAX_RESULT_BYTES", "MAX_SAMPLES", "Result", "simulate"]
 
 _PROGRESS_MIN_STEPS = 20_000
+
+MAX_SAMPLES = 10_000_000
+"""Most samples one run may record (duration / dt + 1)."""
+
+MAX_RESULT_BYTES = 4 << 30
+"""Most memory the recorded arrays of one run may take [bytes] (4 GiB)."""
 
 
 @dataclass
@@ -47,12 +52,14 @@ class Result:
         qdot: Commanded joint velocities [rad/s], shape (N+1, nv).
         errors: Task name -> errors, shape (N+1, dim) [m, rad].
         commands: Task name -> gain-provider commands u, shape (N+1, dim).
-        weights: Task name -> NI-PID raw weights after each step, shape (N+1, dim, 3),
-            for tasks whose gain is an :class:`~pinodual.NIPID`.
+        gain_state: Task name -> what its gain provider reports through
+            ``log_state()`` after each step, name -> array (N+1, ...) (NI-PID:
+            ``"weights"``, shape (N+1, dim, 3)); empty for stateless providers.
         position_limited: Per sample, whether the position clamp acted, shape (N+1,).
         velocity_scaled: Per sample, whether qdot was scaled to the velocity limits.
         dt: Step [s].
         diverged: True if the run stopped early on a non-finite velocity.
+        diverged_at: Time [s] of the first step whose velocity was not finite, or None.
         metadata: Free-form information saved with the result.
 
     """
@@ -62,19 +69,27 @@ class Result:
     qdot: NDArray[np.float64]
     errors: dict[str, NDArray[np.float64]]
     commands: dict[str, NDArray[np.float64]]
-    weights: dict[str, NDArray[np.float64]]
+    gain_state: dict[str, dict[str, NDArray[np.float64]]]
     position_limited: NDArray[np.bool_]
     velocity_scaled: NDArray[np.bool_]
     dt: float
     diverged: bool = False
+    diverged_at: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def weights(self) -> dict[str, NDArray[np.float64]]:
+        """Task name -> the logged ``"weights"`` of its provider (NI-PID), (N+1, dim, 3)."""
+        return {tn: st["weights"] for tn, st in self.gain_state.items() if "weights" in st}
 
     def columns(self) -> tuple[list[str], NDArray[np.float64]]:
         """Column names and the (N+1, ncol) table written by :meth:`to_csv`.
 
         Columns: ``t``; per task ``e<name>0..`` then; ``q0..``; ``qdot0..``; per
         task ``u<name>0..``; per NI-PID task ``w<name><j>_<m>`` (component j,
-        weight m = 1, 2, 3); ``position_limited``, ``velocity_scaled`` (0/1).
+        weight m = 1, 2, 3), and for any other logged provider state ``key``
+        ``<key>_<name>_<i>`` (flattened); ``position_limited``,
+        ``velocity_scaled`` (0/1).
         """
         names = ["t"]
         blocks: list[NDArray[np.float64]] = [self.t[:, None]]
@@ -88,9 +103,15 @@ class Result:
         for tn, u in self.commands.items():
             names += [f"u{tn}{i}" for i in range(u.shape[1])]
             blocks.append(u)
-        for tn, w in self.weights.items():
-            names += [f"w{tn}{j}_{m + 1}" for j in range(w.shape[1]) for m in range(3)]
-            blocks.append(w.reshape(w.shape[0], -1))
+        for tn, logged in self.gain_state.items():
+            for key, arr in logged.items():
+                flat = arr.reshape(arr.shape[0], -1)
+                if key == "weights" and arr.ndim == 3 and arr.shape[2] == 3:
+                    names += [f"w{tn}{j}_{m + 1}" for j in range(arr.shape[1])
+                              for m in range(3)]
+                else:
+                    names += [f"{key}_{tn}_{i}" for i in range(flat.shape[1])]
+                blocks.append(flat)
         names += ["position_limited", "velocity_scaled"]
         blocks.append(self.position_limited[:, None].astype(float))
         blocks.append(self.velocity_scaled[:, None].astype(float))
@@ -116,8 +137,9 @@ class Result:
             arrays[f"e_{tn}"] = e
         for tn, u in self.commands.items():
             arrays[f"u_{tn}"] = u
-        for tn, w in self.weights.items():
-            arrays[f"w_{tn}"] = w
+        for tn, logged in self.gain_state.items():
+            for key, arr in logged.items():
+                arrays["w_" + tn if key == "weights" else f"{key}_{tn}"] = arr
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
         atomic_write_bytes(path, buf.getvalue())
@@ -146,8 +168,11 @@ def simulate(
 ) -> Result:
     """Integrate the stack's joint velocity from ``q0`` for ``duration`` [s] at step ``dt`` [s].
 
+    At every sample the stack computes one kinematic state at q and hands it to
+    its tasks (:meth:`TaskStack.velocity`).
+
     Args:
-        arm: The model.
+        arm: The model (the one the stack's tasks act on).
         stack: The task stack.
         q0: Start configuration [rad]; ``arm.q0`` when ``None``.
         duration: Simulated time [s], > 0.
@@ -159,44 +184,69 @@ def simulate(
 
     Returns:
         The :class:`Result`. A non-finite velocity ends the run early with
-        ``diverged=True`` (the arrays stop at the last finite sample).
+        ``diverged=True`` and ``diverged_at`` its time (the arrays stop at the
+        last finite sample).
 
     Raises:
-        DimensionError: Bad ``q0``, ``duration``, ``dt`` or option.
+        OptionError: Bad ``duration``, ``dt`` or option, or more than
+            :data:`MAX_SAMPLES` samples or :data:`MAX_RESULT_BYTES` of results.
+        DimensionError: Bad ``q0``, or a task error that is not finite at a
+            finite configuration (a target that is not a real pose).
+        ModelError: The stack's tasks act on another arm.
 
     """
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise DimensionError(f"duration must be a finite number > 0 [s], got {duration!r}")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= duration):
-        raise DimensionError(f"dt must be a finite number in (0, duration] [s], got {dt!r}")
-    if position_limits not in ("clamp", "none"):
-        raise DimensionError(f"position_limits must be 'clamp' or 'none', got {position_limits!r}")
+    duration = finite_float(duration, "duration", lo=0.0, lo_open=True, unit="s")
+    dt = finite_float(dt, "dt", lo=0.0, lo_open=True, unit="s")
+    if dt > duration:
+        raise OptionError(f"dt must be <= duration ({duration:g} s), got {dt!r}")
+    choice(position_limits, "position_limits", ("clamp", "none"))
+    if not isinstance(velocity_limits, (bool, np.bool_)):
+        raise OptionError(f"velocity_limits must be True or False, got {velocity_limits!r}")
+    if stack.arm is not arm:
+        raise ModelError("the stack's tasks act on another DualArm than the one simulated")
     model = arm.model
     q = arm.check_q(np.asarray(arm.q0 if q0 is None else q0, dtype=float)).copy()
     n_steps = round(duration / dt)
     n = n_steps + 1
-    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
-    vmax = model.velocityLimit.copy()
     if reset:
         stack.reset()
+    logged = {task.name: {key: np.shape(val) for key, val in task.gain.log_state().items()}
+              for task in stack.tasks}
+    per_sample = 8 * (1 + model.nq + model.nv + 2 * sum(t.dim for t in stack.tasks)
+                      + sum(int(np.prod(s)) for d in logged.values() for s in d.values())) + 2
+    if n > MAX_SAMPLES or n * per_sample > MAX_RESULT_BYTES:
+        raise OptionError(
+            f"duration {duration:g} s at dt {dt:g} s gives {n} samples "
+            f"({n * per_sample / 2**30:.1f} GiB of results); the limits are {MAX_SAMPLES} "
+            f"samples and {MAX_RESULT_BYTES / 2**30:.0f} GiB"
+        )
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    vmax = model.velocityLimit.copy()
     t_arr: NDArray[np.float64] = np.arange(n, dtype=float) * dt
     Q = np.empty((n, model.nq))
     QD = np.empty((n, model.nv))
     E = {task.name: np.empty((n, task.dim)) for task in stack.tasks}
     U = {task.name: np.empty((n, task.dim)) for task in stack.tasks}
-    nipid = {task.name: task.gain for task in stack.tasks if isinstance(task.gain, NIPID)}
-    W = {name: np.empty((n, g.dim, 3)) for name, g in nipid.items()}
+    G = {name: {key: np.empty((n, *shape)) for key, shape in d.items()}
+         for name, d in logged.items() if d}
+    providers = [(task.gain, G[task.name]) for task in stack.tasks if task.name in G]
     pos_lim = np.zeros(n, dtype=bool)
     vel_lim = np.zeros(n, dtype=bool)
     bar = _progress(n, progress, "simulate")
-    diverged = False
+    diverged_at: float | None = None
     last = n
     try:
         for k in range(n):
             tk = float(t_arr[k])
             qdot = stack.velocity(q, tk, dt)
             if not np.all(np.isfinite(qdot)):
-                diverged = True
+                for task, e in zip(stack.tasks, stack.errors, strict=True):
+                    if not np.all(np.isfinite(e)):
+                        raise DimensionError(
+                            f"task '{task.name}': error is not finite at t = {tk:g} s "
+                            "(is its target a finite pose?)"
+                        )
+                diverged_at = tk
                 last = k
                 break
             if velocity_limits:
@@ -206,13 +256,18 @@ def simulate(
                     vel_lim[k] = True
             Q[k] = q
             QD[k] = qdot
-            for level, task in enumerate(stack.tasks):
-                E[task.name][k] = stack.errors[level]
-                U[task.name][k] = stack.commands[level]
-            for name, g in nipid.items():
-                W[name][k] = g.weights_view()
+            for task, e, u in zip(stack.tasks, stack.errors, stack.commands, strict=True):
+                E[task.name][k] = e
+                U[task.name][k] = u
+            for gain, arrays in providers:
+                for key, value in gain.log_state().items():
+                    arrays[key][k] = value
             if k < n - 1:
                 q = pin.integrate(model, q, qdot * dt)
+                if not np.all(np.isfinite(q)):
+                    diverged_at = float(t_arr[k + 1])
+                    last = k + 1
+                    break
                 if position_limits == "clamp":
                     clipped = np.clip(q, lower, upper)
                     if not np.array_equal(clipped, q):
@@ -230,9 +285,10 @@ def simulate(
         qdot=QD[sl],
         errors={k: v[sl] for k, v in E.items()},
         commands={k: v[sl] for k, v in U.items()},
-        weights={k: v[sl] for k, v in W.items()},
+        gain_state={name: {key: arr[sl] for key, arr in d.items()} for name, d in G.items()},
         position_limited=pos_lim[sl],
         velocity_scaled=vel_lim[sl],
         dt=float(dt),
-        diverged=diverged,
+        diverged=diverged_at is not None,
+        diverged_at=diverged_at,
     )

@@ -17,20 +17,30 @@ Both keep strict priority: with damping 0, a lower level never changes
 ``J_i qdot`` of a level i above it. The Siciliano-Slotine form subtracts what the
 higher levels already do to task k, so a lower task compatible with the
 higher ones is achieved exactly; the paper's form does not.
+
+A level may hold several tasks: their rows are stacked, each scaled by the
+square root of its task's ``weight``, so the level is solved in the weighted
+least-squares sense (``min sum_i w_i |J_i qdot - r_i|^2``, soft priority inside
+the level, strict priority between levels). A level of one task is unweighted.
+
+At each step the stack computes one :class:`~pinodual.control.state.KinematicState`
+(the frames its tasks ask for) and hands it to every task.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual._validate import choice, finite_float, require_type
 from pinodual.control._kernels import stack_solve
 from pinodual.control.linalg import DEFAULT_RCOND, pseudo_inverse
+from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import Task
-from pinodual.exceptions import DimensionError, GainError
+from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
 
@@ -40,69 +50,116 @@ Solver = Literal["fast", "svd"]
 SOLVERS: tuple[Solver, ...] = ("fast", "svd")
 
 
+def _levels(levels: Iterable[Task | Sequence[Task]]) -> list[tuple[Task, ...]]:
+    if isinstance(levels, (Task, str, bytes)) or not isinstance(levels, Iterable):
+        raise ArgumentTypeError(
+            f"levels must be a sequence of tasks or of lists of tasks, got {type(levels).__name__}"
+        )
+    out: list[tuple[Task, ...]] = []
+    for k, level in enumerate(levels):
+        group = (level,) if isinstance(level, Task) else level
+        if isinstance(group, (str, bytes)) or not isinstance(group, Iterable):
+            raise ArgumentTypeError(
+                f"level {k} must be a task or a list of tasks, got {type(level).__name__}")
+        tasks = tuple(group)
+        if not tasks:
+            raise DimensionError(f"level {k} holds no task")
+        for task in tasks:
+            require_type(task, f"level {k}", Task, "a pinodual Task")
+        out.append(tasks)
+    if not out:
+        raise DimensionError("a task stack needs at least one task")
+    return out
+
+
 class TaskStack:
-    """Tasks in strict priority order (first = highest).
+    """Tasks in strict priority order (first level = highest).
 
     Args:
-        tasks: The tasks, highest priority first; at least one. Names must be unique.
+        levels: The priority levels, highest first: each a task, or a list of
+            tasks solved together with their weights. Names must be unique and
+            every task must act on the same arm.
         projection: ``"paper"`` or ``"siciliano"`` (see the module docstring).
-        damping: Damping of the pseudo-inverses (0: exact SVD pseudo-inverse).
-        rcond: Relative singular-value threshold of the rank decision.
+        damping: Damping of the pseudo-inverses (0: exact pseudo-inverse), >= 0.
+        rcond: Relative singular-value threshold of the rank decision, in [0, 1).
         solver: ``"fast"`` (default): compiled Gram-Schmidt solution of the same
             equations, falling back to the SVD whenever a (projected) Jacobian has
             an infinity-norm condition number above 1e6; ``"svd"``: always the
-            rank-revealing SVD of :mod:`pinodual.control.linalg`. Both give the same qdot
-            to rounding error (tested to 1e-12).
+            rank-revealing SVD of :mod:`pinodual.control.linalg`. Both give the
+            same qdot to rounding error (tested to 1e-12).
 
     Attributes:
-        errors: Per level, the error of the last :meth:`velocity` call.
-        commands: Per level, the command u of the last call.
+        arm: The arm every task acts on.
+        levels: The levels, as tuples of tasks.
+        tasks: All tasks, in priority order.
+        frames: The frames the tasks read (the stack's state holds these).
+        state: The stack's kinematic state, updated by :meth:`velocity`.
+        errors: Per task, the error of the last step (buffers reused by the next step).
+        commands: Per task, the command u of the last step.
+        fallbacks: How many steps the fast solver handed to the SVD.
 
     Raises:
-        DimensionError: No tasks, repeated names, or an unknown projection.
-        GainError: Negative or non-finite damping.
+        ArgumentTypeError: A level is not a task or a list of tasks.
+        DimensionError: No tasks, an empty level or repeated names.
+        ModelError: Tasks built on different arms.
+        OptionError: Unknown projection or solver, bad damping or rcond.
 
     """
 
     def __init__(
         self,
-        tasks: Sequence[Task],
+        levels: Iterable[Task | Sequence[Task]],
         projection: Projection = "paper",
         damping: float = 0.0,
         rcond: float = DEFAULT_RCOND,
         solver: Solver = "fast",
     ) -> None:
-        if len(tasks) == 0:
-            raise DimensionError("a task stack needs at least one task")
-        names = [t.name for t in tasks]
+        self.levels = _levels(levels)
+        self.tasks = [task for level in self.levels for task in level]
+        names = [t.name for t in self.tasks]
         if len(set(names)) != len(names):
             raise DimensionError(f"task names must be unique, got {names}")
-        if projection not in PROJECTIONS:
-            raise DimensionError(
-                f"projection must be one of {', '.join(PROJECTIONS)}, got {projection!r}"
-            )
-        if solver not in SOLVERS:
-            raise DimensionError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-        if not np.isfinite(damping) or damping < 0:
-            raise GainError(f"damping must be finite and >= 0, got {damping!r}")
-        self.tasks = list(tasks)
-        self.projection = projection
-        self.damping = float(damping)
-        self.rcond = float(rcond)
-        self.solver = solver
-        self.errors: list[NDArray[np.float64]] = [np.zeros(t.dim) for t in self.tasks]
-        self.commands: list[NDArray[np.float64]] = [np.zeros(t.dim) for t in self.tasks]
+        arm = self.tasks[0].arm
+        for task in self.tasks[1:]:
+            if task.arm is not arm:
+                raise ModelError(
+                    f"task '{task.name}' acts on another DualArm than task "
+                    f"'{self.tasks[0].name}': build every task of a stack on one arm"
+                )
+        self.projection = choice(projection, "projection", PROJECTIONS)
+        self.solver = choice(solver, "solver", SOLVERS)
+        self.damping = finite_float(damping, "damping", lo=0.0)
+        self.rcond = finite_float(rcond, "rcond", lo=0.0, hi=1.0)
+        self.arm = arm
+        self.frames = tuple(dict.fromkeys(f for task in self.tasks for f in task.frames))
+        self.state = KinematicState(arm.model, self.frames)
+        nv = int(arm.nv)
         self.fallbacks = 0
-        self._offsets = np.cumsum([0] + [t.dim for t in self.tasks]).astype(np.int64)
-        self._J: NDArray[np.float64] | None = None
-        self._r = np.zeros(int(self._offsets[-1]))
-        self._slices = [
-            slice(int(a), int(b))
-            for a, b in zip(self._offsets[:-1], self._offsets[1:], strict=True)
-        ]
-        self._levels: list[tuple[Task, slice, NDArray[np.float64], NDArray[np.float64],
-                                 NDArray[np.float64], bool, bool]] = []
-        self._siciliano = projection == "siciliano"
+        self._siciliano = self.projection == "siciliano"
+        sizes = [sum(t.dim for t in level) for level in self.levels]
+        self._offsets = np.cumsum([0, *sizes]).astype(np.int64)
+        m = int(self._offsets[-1])
+        self._J = np.zeros((m, nv))
+        self._r = np.zeros(m)
+        self._e = np.zeros(m)
+        self._xd = np.zeros(m)
+        self._qdot = np.zeros(nv)
+        self._Qa = np.zeros((nv, nv))
+        self._level_slices = [slice(int(a), int(b)) for a, b in
+                              zip(self._offsets[:-1], self._offsets[1:], strict=True)]
+        # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted level).
+        self._items: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
+                                NDArray[np.float64], NDArray[np.float64], float]] = []
+        row = 0
+        for level in self.levels:
+            for task in level:
+                sl = slice(row, row + task.dim)
+                sw = float(np.sqrt(task.weight)) if len(level) > 1 else 0.0
+                self._items.append((task, self._e[sl], self._J[sl], self._xd[sl],
+                                    self._r[sl], sw))
+                row += task.dim
+        self.errors: list[NDArray[np.float64]] = [item[1] for item in self._items]
+        self.commands: list[NDArray[np.float64]] = [np.zeros(t.dim) for t in self.tasks]
 
     def reset(self) -> None:
         """Reset every task (and its gain provider)."""
@@ -110,64 +167,52 @@ class TaskStack:
             task.reset()
 
     def velocity(self, q: NDArray[np.float64], t: float, dt: float) -> NDArray[np.float64]:
-        """Joint velocity qdot [rad/s] at configuration ``q`` and time ``t`` [s].
+        """Joint velocity qdot [rad/s] at configuration ``q`` [rad] and time ``t`` [s].
 
-        Calls every task's gain provider once (stateful providers advance by one
-        step of ``dt`` [s]). ``errors`` and ``commands`` then hold this step's
-        values (buffers that the next call may overwrite).
+        Updates :attr:`state` at q, then :meth:`velocity_at` it. Calls every
+        task's gain provider once (stateful providers advance by one step of
+        ``dt`` [s]).
+
+        Raises:
+            DimensionError: q has the wrong shape or is not finite, or a task
+                returns terms of the wrong shape.
+
         """
-        J_all = self._J
-        if J_all is None:
-            J_all = self._allocate(q, t)
-        errors, commands = self.errors, self.commands
+        return self.velocity_at(self.state.update(q), t, dt)
+
+    def velocity_at(self, state: KinematicState, t: float, dt: float) -> NDArray[np.float64]:
+        """Joint velocity qdot [rad/s] from a kinematic state computed by the caller.
+
+        ``state`` must hold the frames in :attr:`frames` (``arm.state(q,
+        stack.frames)`` or the stack's own :attr:`state`). ``errors`` and
+        ``commands`` then hold this step's values. Returns a new array.
+        """
+        commands = self.commands
         k = 0
-        for task, sl, r, J_rows, e_buf, direct, fused in self._levels:
-            xd = task.terms_into(q, t, J_rows, e_buf) if direct else None  # type: ignore[attr-defined]
-            if xd is None:
-                e, J, xd = task.terms(q, t)
-                J_all[sl] = J
-            else:
-                e = e_buf
-            if fused:
-                u = task.gain.command_into(e, dt, xd, r)  # type: ignore[attr-defined]
-            else:
-                u = task.gain(e, dt)
-                np.add(xd, u, out=r)
-            errors[k] = e
-            commands[k] = u
+        for task, e, J, xd, r, sw in self._items:
+            task.terms_into(state, t, e, J, xd)
+            commands[k] = task.gain.command_into(e, dt, xd, r)
+            if sw:
+                J *= sw
+                r *= sw
             k += 1
-        r_all = self._r
-        assert J_all is not None  # a stack has at least one task
         if self.solver == "fast":
-            solved = stack_solve(J_all, r_all, self._offsets, self._siciliano,
+            solved = stack_solve(self._J, self._r, self._offsets, self._siciliano,
                                  self.damping, self._qdot, self._Qa)
-            if solved == len(self.tasks):
+            if solved == len(self.levels):
                 return self._qdot.copy()
             self.fallbacks += 1
-        return self._solve_svd(J_all, r_all)
-
-    def _allocate(self, q: NDArray[np.float64], t: float) -> NDArray[np.float64]:
-        """Size the work arrays from the first task's Jacobian."""
-        nv = self.tasks[0].terms(q, t).jacobian.shape[1]
-        J_all = self._J = np.zeros((self._r.shape[0], nv))
-        self._Qa = np.zeros((nv, nv))
-        self._qdot = np.zeros(nv)
-        self._levels = [
-            (task, sl, self._r[sl], J_all[sl], np.zeros(task.dim),
-             hasattr(task, "terms_into"), hasattr(task.gain, "command_into"))
-            for task, sl in zip(self.tasks, self._slices, strict=True)
-        ]
-        return J_all
+        return self._solve_svd(self._J, self._r)
 
     def _solve_svd(
         self, J_all: NDArray[np.float64], r_all: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """The specification of :meth:`velocity`: rank-revealing SVD at every level."""
+        """The same equations through the rank-revealing SVD at every level (robust path)."""
         n = J_all.shape[1]
         qdot = np.zeros(n)
         N: NDArray[np.float64] | None = None
-        last = len(self.tasks) - 1
-        for k, sl in enumerate(self._slices):
+        last = len(self.levels) - 1
+        for k, sl in enumerate(self._level_slices):
             J = J_all[sl]
             r = r_all[sl]
             if self.projection == "paper":
@@ -191,6 +236,7 @@ class TaskStack:
 
     def __repr__(self) -> str:
         return (
-            f"TaskStack({[t.name for t in self.tasks]}, projection={self.projection!r}, "
+            f"TaskStack({[[t.name for t in level] for level in self.levels]}, "
+            f"projection={self.projection!r}, "
             f"damping={self.damping})"
         )

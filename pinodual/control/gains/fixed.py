@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual.control.gains.provider import GainProvider
 from pinodual.exceptions import GainError
 
 __all__ = ["FixedGain"]
 
 
-class FixedGain:
+class FixedGain(GainProvider):
     """``u = K e`` with a constant gain K [1/s].
 
     Args:
@@ -18,13 +19,24 @@ class FixedGain:
             one entry per error component) or a square matrix. Every entry must
             be finite; scalar and diagonal gains must be non-negative.
 
+    Attributes:
+        dim: The error dimension a vector or matrix K fixes, ``None`` for a scalar.
+
     Raises:
-        GainError: K is not finite, negative, or not 0-, 1- or 2-dimensional.
+        GainError: K is not numbers, not finite, negative, or not 0-, 1- or
+            2-dimensional.
 
     """
 
     def __init__(self, K: ArrayLike) -> None:
-        arr = np.array(K, dtype=float)
+        if isinstance(K, (str, bytes, bool, np.bool_)):
+            raise GainError(f"K must be numbers, got {K!r}")
+        try:
+            arr = np.array(K, dtype=float)
+        except OverflowError:
+            raise GainError("K must be finite (an integer is too large for a float)") from None
+        except (TypeError, ValueError):
+            raise GainError(f"K must be numbers, got {K!r:.60}") from None
         if arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != arr.shape[1]):
             raise GainError(
                 f"K must be a scalar, a vector or a square matrix, got shape {arr.shape}"
@@ -36,6 +48,8 @@ class FixedGain:
         self.K = arr
         self.K.setflags(write=False)
         self._matrix = arr.ndim == 2
+        self.dim = None if arr.ndim == 0 else int(arr.shape[0])
+        self._u: NDArray[np.float64] | None = None
 
     def __call__(self, error: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
         """Return ``K e``; ``dt`` [s] is not used."""
@@ -43,8 +57,22 @@ class FixedGain:
             return self.K @ error
         return self.K * error
 
-    def reset(self) -> None:
-        """Nothing to reset: a fixed gain has no state."""
+    def command_into(
+        self, error: NDArray[np.float64], dt: float, feedforward: NDArray[np.float64],
+        out: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """``u = K e`` into a buffer of this provider, ``out = feedforward + u``; returns u.
+
+        The same arithmetic as :meth:`__call__`; u is overwritten by the next step.
+        """
+        if self._matrix:
+            return super().command_into(error, dt, feedforward, out)
+        u = self._u
+        if u is None or u.shape != error.shape:
+            u = self._u = np.empty(error.shape)
+        np.multiply(self.K, error, out=u)
+        np.add(feedforward, u, out=out)
+        return u
 
     def __repr__(self) -> str:
         return f"FixedGain({self.K.tolist()!r})"

@@ -34,26 +34,21 @@ Options beyond the literal equations (all off by default):
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual._validate import finite_array, finite_float, integer
 from pinodual.control._kernels import nipid_step
+from pinodual.control.gains.provider import GainProvider
 from pinodual.exceptions import GainError
 
 __all__ = ["NIPID"]
 
 
-def _finite_scalar(value: float, name: str, positive: bool = False) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v < 0 or (positive and v == 0):
-        kind = "positive" if positive else "non-negative"
-        raise GainError(f"{name} must be finite and {kind}, got {value!r}")
-    return v
-
-
-class NIPID:
+class NIPID(GainProvider):
     """Neural incremental PID gain provider (eqs. 5-8), vectorised over components.
 
     Args:
@@ -91,35 +86,28 @@ class NIPID:
         u_max: float | None = None,
         inputs: Literal["paper", "time-scaled"] = "paper",
     ) -> None:
-        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-            raise GainError(f"dim must be a positive integer, got {dim!r}")
-        self.dim = int(dim)
-        K = np.array(gain, dtype=float)
+        self.dim = integer(dim, "dim", lo=1, exc=GainError)
+        K = finite_array(gain, "gain", exc=GainError)
         if K.ndim == 0:
             K = np.full(self.dim, float(K))
-        if K.shape != (self.dim,) or not np.all(np.isfinite(K)) or np.any(K <= 0):
+        if K.shape != (self.dim,) or np.any(K <= 0):
             raise GainError(f"gain must be a positive scalar or {self.dim} positive values")
         self.gain = K
-        self.eta = np.array(
-            [_finite_scalar(eta_i, "eta_i"), _finite_scalar(eta_p, "eta_p"),
-             _finite_scalar(eta_d, "eta_d")]
-        )
+        self.eta = np.array([finite_float(v, n, lo=0.0, exc=GainError)
+                             for v, n in ((eta_i, "eta_i"), (eta_p, "eta_p"), (eta_d, "eta_d"))])
         if history not in ("zero", "first"):
             raise GainError(f"history must be 'zero' or 'first', got {history!r}")
         if inputs not in ("paper", "time-scaled"):
             raise GainError(f"inputs must be 'paper' or 'time-scaled', got {inputs!r}")
         self.history = history
         self.inputs = inputs
-        self.u_max = None if u_max is None else _finite_scalar(u_max, "u_max", positive=True)
-        self.seed = seed
+        self.u_max = None if u_max is None else finite_float(
+            u_max, "u_max", lo=0.0, lo_open=True, exc=GainError)
+        self.seed = None if seed is None else integer(seed, "seed", lo=0, exc=GainError)
         if weights is None:
-            w0 = np.random.default_rng(seed).uniform(0.0, 1.0, size=(self.dim, 3))
+            w0 = np.random.default_rng(self.seed).uniform(0.0, 1.0, size=(self.dim, 3))
         else:
-            w0 = np.array(weights, dtype=float)
-            if w0.shape != (self.dim, 3):
-                raise GainError(f"weights must have shape ({self.dim}, 3), got {w0.shape}")
-            if not np.all(np.isfinite(w0)):
-                raise GainError("weights must be finite")
+            w0 = finite_array(weights, "weights", (self.dim, 3), exc=GainError)
         self._w0 = w0.copy()
         # Packed state for the compiled step: [w1, w2, w3, e(t-1), e(t-2), u(t-1), K_PID].
         self._S = np.zeros((self.dim, 7))
@@ -145,9 +133,9 @@ class NIPID:
         """Last command u(t), shape (dim,) (a copy)."""
         return self._u.copy()
 
-    def weights_view(self) -> NDArray[np.float64]:
-        """The live weight array (read it, do not write it); for loggers."""
-        return self._w
+    def log_state(self) -> Mapping[str, NDArray[np.float64]]:
+        """``{"weights": w(t)}``, the live (dim, 3) raw weights (the logger copies them)."""
+        return {"weights": self._w}
 
     def _prepare(self, error: ArrayLike, dt: float) -> NDArray[np.float64]:
         e = error if type(error) is np.ndarray and error.dtype == np.float64 else (
@@ -210,34 +198,6 @@ class NIPID:
         if bad >= 0:
             raise self._bad(bad)
         return self._u.copy()
-
-    def reference_step(self, error: NDArray[np.float64], dt: float = 1.0) -> NDArray[np.float64]:
-        """Eqs. (5)-(8) in plain numpy, the specification of :meth:`__call__`.
-
-        Advances the same state; kept for documentation and for tests.
-        """
-        e = np.asarray(error, dtype=float)
-        if not self._started:
-            self._started = True
-            if self.history == "first":
-                self._e1[:] = e
-                self._e2[:] = e
-        s1, s3 = (1.0, 1.0) if self.inputs == "paper" else (dt, 1.0)
-        y = np.stack([s1 * e, e - self._e1, s3 * (e - 2.0 * self._e1 + self._e2)], axis=1)
-        norm = np.abs(self._w).sum(axis=1)
-        if not np.all(norm > 0.0):
-            bad = np.flatnonzero(~(norm > 0.0)).tolist()
-            raise GainError(
-                f"NI-PID weights sum to zero for component(s) {bad}: eq. (7) cannot normalise"
-            )
-        u = self._u + self.gain * (self._w * y).sum(axis=1) / norm
-        if self.u_max is not None:
-            u = np.clip(u, -self.u_max, self.u_max)
-        self._w += self.eta * (e * u)[:, None] * y
-        self._e2[:] = self._e1
-        self._e1[:] = e
-        self._u[:] = u
-        return u.copy()
 
     def __repr__(self) -> str:
         return (

@@ -1,8 +1,9 @@
-"""The gain-provider protocol: how a task turns its error into a command."""
+"""The gain-provider interface: how a task turns its error into a command."""
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -10,8 +11,7 @@ from numpy.typing import NDArray
 __all__ = ["GainProvider"]
 
 
-@runtime_checkable
-class GainProvider(Protocol):
+class GainProvider(ABC):
     """Maps a task error to the task-space command ``u`` that eq. (4)/(9) adds to xdot_d.
 
     A provider is called once per control step, in time order::
@@ -21,13 +21,45 @@ class GainProvider(Protocol):
     with ``error`` the task error at this step (shape (dim,), the task's units:
     metres and radians for pose tasks) and ``dt`` the step [s]. ``u`` has the
     shape of ``error`` and the units of a task velocity (m/s, rad/s).
-    ``reset()`` returns a stateful provider to its initial state.
+
+    Subclasses implement :meth:`__call__`, and :meth:`reset` when they hold
+    state. The rest has defaults:
+
+    - :attr:`dim`: the error dimension the provider is built for, or ``None``
+      for any (a task checks it against its own dimension);
+    - :meth:`command_into`: the stack's fast path, ``out = feedforward + u``;
+    - :meth:`log_state`: internal state to record at every step
+      (:func:`pinodual.simulate` stores it in ``Result.gain_state``).
     """
 
-    def __call__(self, error: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
-        """Command for this step."""
-        ...
+    dim: int | None = None
 
-    def reset(self) -> None:
-        """Forget all state (error history, integrators, learnt weights)."""
-        ...
+    @abstractmethod
+    def __call__(self, error: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
+        """Command u for this step's ``error``; ``dt`` [s] is the step."""
+
+    def reset(self) -> None:  # noqa: B027 - optional hook, stateless providers keep it
+        """Forget all state (error history, integrators, learnt weights); none by default."""
+
+    def command_into(
+        self,
+        error: NDArray[np.float64],
+        dt: float,
+        feedforward: NDArray[np.float64],
+        out: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """One step like :meth:`__call__`, also writing ``out = feedforward + u``; returns u.
+
+        The returned array may be a buffer that the next step overwrites.
+        """
+        u = self(error, dt)
+        np.add(feedforward, u, out=out)
+        return u
+
+    def log_state(self) -> Mapping[str, NDArray[np.float64]]:
+        """Internal state after the last step, by name (arrays are copied by the logger).
+
+        Empty by default; :class:`~pinodual.NIPID` reports ``{"weights": w}``,
+        shape (dim, 3).
+        """
+        return {}

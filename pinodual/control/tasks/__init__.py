@@ -1,20 +1,22 @@
 """Tasks: one file per task type; the interface is :class:`Task`."""
 
+from pinodual.control.tasks.frame import FrameTask
 from pinodual.control.tasks.frame_pose import FramePoseTask
-from pinodual.control.tasks.pose_task import PoseTask
-from pinodual.control.tasks.posture import PostureTask
+from pinodual.control.tasks.joint import JointTask, PostureTask
 from pinodual.control.tasks.relative_pose import RelativePoseTask
 from pinodual.control.tasks.targets import ConstantPose, SinusoidalPose, TargetSample, Trajectory
-from pinodual.control.tasks.task import Task
+from pinodual.control.tasks.task import Task, TaskTerms
 
 __all__ = [
     "ConstantPose",
     "FramePoseTask",
-    "PoseTask",
+    "FrameTask",
+    "JointTask",
     "PostureTask",
     "RelativePoseTask",
     "SinusoidalPose",
     "TargetSample",
     "Task",
+    "TaskTerms",
     "Trajectory",
 ]

@@ -1,27 +1,27 @@
-"""The secondary task: pose of arm A's end effector {2} in its base frame {1}."""
+"""The paper's secondary task: pose of arm A's end effector {2} in its base frame {1}."""
 
 from __future__ import annotations
 
-import numpy as np
-import pinocchio as pin
-from numpy.typing import NDArray
+from typing import TYPE_CHECKING
 
-from pinodual.control._kernels import frame_terms
 from pinodual.control.gains.provider import GainProvider
-from pinodual.control.tasks.pose_task import PoseTask
+from pinodual.control.tasks.frame import ErrorType, FrameTask
 from pinodual.control.tasks.targets import TargetLike
 from pinodual.control.tasks.task import Mode
-from pinodual.models.dual_arm import DualArm
+
+if TYPE_CHECKING:
+    from pinodual.models.dual_arm import DualArm
 
 __all__ = ["FramePoseTask"]
 
 
-class FramePoseTask(PoseTask):
-    """Pose T_12 of arm A's end effector in arm A's base.
+class FramePoseTask(FrameTask):
+    """Pose T_12 of arm A's end effector {2} in arm A's base {1}.
 
-    Error (in frame {1}): ``e_k = [t* - t_12; orientation_error(R_12, R*)]``.
-    Jacobian: ``J_k = [J_A, 0]`` (twist of {2}'s origin, in {1} axes).
-    Feed-forward: the target's velocity in {1}.
+    ``FrameTask(arm, frame=arm.frames[2], reference=arm.frames[1], ...)``:
+    error (in {1}) ``e_k = [t* - t_12; orientation_error(R_12, R*)]``;
+    Jacobian ``J_k = [J_A, 0]`` (twist of {2}'s origin, in {1} axes);
+    feed-forward the target's velocity in {1}.
 
     Args:
         arm: The dual-arm model.
@@ -29,23 +29,13 @@ class FramePoseTask(PoseTask):
         gain: Gain provider.
         mode: ``"pose"``, ``"position"`` or ``"orientation"``.
         name: Name in results.
+        error: ``"paper"`` (eq. 10) or ``"log"`` (see :class:`FrameTask`).
+        weight: Weight inside the task's priority level.
     """
 
     def __init__(
         self, arm: DualArm, target: TargetLike, gain: GainProvider, mode: Mode = "pose",
-        name: str = "k",
+        name: str = "k", error: ErrorType = "paper", weight: float = 1.0,
     ) -> None:
-        super().__init__(arm, target, gain, mode, name)
-
-    def actual(self, q: NDArray[np.float64]) -> pin.SE3:
-        """T_12, frame {2} in frame {1}."""
-        return self.arm.absolute_placement(q)
-
-    def full_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """[J_A, 0], 6 x nv, in {1}."""
-        return self.arm.absolute_jacobian(q)
-
-    def _kernel(self, Hd: NDArray[np.float64], e: NDArray[np.float64],
-                J: NDArray[np.float64]) -> None:
-        arm = self.arm
-        frame_terms(arm.H_w1, arm.H_w2, arm.J2, Hd, e, J)
+        super().__init__(arm, arm.frames[2], target, gain, reference=arm.frames[1], mode=mode,
+                         error=error, name=name, weight=weight)

@@ -1,22 +1,25 @@
 """Task targets: constant poses and time-varying trajectories.
 
-A trajectory is any callable ``t -> TargetSample`` (``t`` in [s]); the sample
-holds the desired pose and its velocity ``[v; w]`` (m/s, rad/s), both in the
-task's frame (frame {2} for the relative task, {1} for arm A's task). The
-velocity is the task's feed-forward term xdot_d of eq. (4).
+A trajectory is a :class:`Trajectory` (or any callable ``t -> TargetSample``,
+wrapped into one); ``t`` is in [s]. The sample holds the desired pose and its
+velocity ``[v; w]`` (m/s, rad/s), both in the task's reference frame (frame {2}
+for the relative task, {1} for arm A's task, the world for a frame task without
+reference). The velocity is the task's feed-forward term xdot_d of eq. (4).
 """
 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from typing import NamedTuple, Protocol, TypeAlias, runtime_checkable
+from typing import NamedTuple, TypeAlias
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.exceptions import DimensionError
+from pinodual._validate import finite_float
+from pinodual.exceptions import ArgumentTypeError, DimensionError
 
 __all__ = [
     "ConstantPose",
@@ -41,20 +44,42 @@ class TargetSample(NamedTuple):
     velocity: NDArray[np.float64]
 
 
-@runtime_checkable
-class Trajectory(Protocol):
-    """A time-varying target: ``trajectory(t)`` gives the TargetSample at ``t`` [s]."""
+class Trajectory(ABC):
+    """A target: ``trajectory(t)`` gives the :class:`TargetSample` at time ``t`` [s].
 
+    Subclasses implement :meth:`__call__`. The stack reads targets through
+    :meth:`sample_arrays`, whose default converts the sample; built-in targets
+    override it to fill buffers they own, without allocating.
+    """
+
+    @abstractmethod
     def __call__(self, t: float) -> TargetSample:
         """The target at time ``t`` [s]."""
-        ...
+
+    def sample_arrays(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The target at ``t`` [s] as (4x4 homogeneous pose, 6-vector twist [v; w]).
+
+        Raises:
+            DimensionError: The sample is not finite (a target must be a real pose).
+
+        """
+        sample = self(t)
+        H = np.asarray(sample.pose.homogeneous, dtype=float)
+        v = np.asarray(sample.velocity, dtype=float)
+        if v.shape != (6,):
+            raise DimensionError(f"target velocity must have shape (6,), got {v.shape}")
+        if not (np.isfinite(H).all() and np.isfinite(v).all()):
+            raise DimensionError(f"target at t={t!r} s is not finite")
+        return H, v
 
 
-class ConstantPose:
+class ConstantPose(Trajectory):
     """A fixed target pose with zero velocity."""
 
     def __init__(self, pose: pin.SE3) -> None:
-        """Hold ``pose`` (copied) in the task frame."""
+        """Hold ``pose`` (copied) in the task frame; raises DimensionError if not finite."""
+        if not np.isfinite(pose.homogeneous).all():
+            raise DimensionError("target pose must be finite")
         self.pose = pose.copy()
         self._sample = TargetSample(self.pose, np.zeros(6))
         self._arrays = (np.array(self.pose.homogeneous), np.zeros(6))
@@ -71,7 +96,7 @@ class ConstantPose:
         return f"ConstantPose(t={self.pose.translation.tolist()})"
 
 
-class SinusoidalPose:
+class SinusoidalPose(Trajectory):
     """Translation oscillating about a centre pose; orientation fixed.
 
     ``t*(t) = centre.translation + amplitude * sin(2 pi f t + phase)``, with
@@ -91,12 +116,13 @@ class SinusoidalPose:
         amp = np.asarray(amplitude, dtype=float)
         if amp.shape != (3,) or not np.all(np.isfinite(amp)):
             raise DimensionError(f"amplitude must be 3 finite values [m], got {amplitude!r}")
-        if not math.isfinite(frequency) or frequency < 0:
-            raise DimensionError(f"frequency must be finite and >= 0 [Hz], got {frequency!r}")
+        self.frequency = finite_float(frequency, "frequency", lo=0.0, unit="Hz",
+                                      exc=DimensionError)
+        self.phase = finite_float(phase, "phase", unit="rad", exc=DimensionError)
+        if not np.isfinite(centre.homogeneous).all():
+            raise DimensionError("centre pose must be finite")
         self.centre = centre.copy()
         self.amplitude = amp
-        self.frequency = float(frequency)
-        self.phase = float(phase)
         self._omega = 2.0 * math.pi * self.frequency
         self._H = np.array(centre.homogeneous)
         self._c = np.array(centre.translation)
@@ -129,7 +155,7 @@ class SinusoidalPose:
 TargetLike: TypeAlias = "pin.SE3 | Trajectory | Callable[[float], object]"
 
 
-class _CallableTrajectory:
+class _CallableTrajectory(Trajectory):
     def __init__(self, fn: Callable[[float], object]) -> None:
         self.fn = fn
 
@@ -158,8 +184,10 @@ def as_trajectory(target: TargetLike) -> Trajectory:
     """
     if isinstance(target, pin.SE3):
         return ConstantPose(target)
-    if isinstance(target, (ConstantPose, SinusoidalPose)):
+    if isinstance(target, Trajectory):
         return target
     if callable(target):
         return _CallableTrajectory(target)
-    raise DimensionError(f"target must be a pin.SE3 or a callable, got {type(target).__name__}")
+    raise ArgumentTypeError(
+        f"target must be a pin.SE3, a Trajectory or a callable, got {type(target).__name__}"
+    )

@@ -1,27 +1,44 @@
 """The task interface: an error, its Jacobian, a feed-forward velocity and a gain.
 
-A task of dimension m on a model with nv velocity coordinates supplies:
+A task of dimension m on a model with nv velocity coordinates reads the
+step's :class:`~pinodual.control.state.KinematicState` and supplies:
 
-- ``error(q, t)``: e, shape (m,), pointing from the actual towards the desired value;
-- ``jacobian(q)``: J, shape (m, nv), with ``J @ qdot`` the rate of the task
-  quantity (so that ``d/dt e = xdot_d - J qdot``);
-- ``feedforward(t)``: xdot_d, shape (m,), the desired rate;
+- ``error(state, t)``: e, shape (m,), pointing from the actual towards the
+  desired value [task units: m, rad];
+- ``jacobian(state, t)``: J, shape (m, nv), mapping qdot to the rate of the task
+  quantity, so that ``d/dt e = xdot_d - J qdot`` (exactly for errors defined on
+  that quantity, to first order in e for eq. (10)'s rotation error);
+- ``feedforward(state, t)``: xdot_d, shape (m,), the desired rate;
 - ``gain``: a :class:`~pinodual.control.gains.GainProvider` turning e into u.
 
-The stack combines these as ``J^+ (xdot_d + u)`` (eqs. 4 and 9); a new task type
-only implements these three methods.
+The stack combines these as ``J^+ (xdot_d + u)`` (eqs. 4 and 9). A new task
+implements :meth:`Task.error` and :meth:`Task.jacobian` (and
+:meth:`Task.feedforward` when its target moves) and lists in ``frames`` the
+frames it reads. Everything else has a default built on those:
+
+- :meth:`Task.terms` returns all three at once;
+- :meth:`Task.terms_into` is the stack's fast path: it writes the three into
+  the stack's buffers. Built-in tasks override it with compiled kernels.
+- :meth:`Task.displacement` is what the Jacobian maps ``qdot dt`` to, used by
+  :func:`pinodual.testing.check_task_jacobian`.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Literal, NamedTuple
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual._validate import choice, finite_float, require_type
 from pinodual.control.gains.provider import GainProvider
-from pinodual.exceptions import DimensionError
+from pinodual.control.state import KinematicState
+from pinodual.exceptions import DimensionError, GainError
+
+if TYPE_CHECKING:
+    from pinodual.models.dual_arm import DualArm
 
 __all__ = ["MODES", "Mode", "Task", "TaskTerms", "mode_rows"]
 
@@ -30,23 +47,23 @@ MODES: tuple[Mode, ...] = ("pose", "position", "orientation")
 
 
 def mode_rows(mode: str) -> slice:
-    """Rows of a [v; w] quantity a pose-task mode keeps."""
-    if mode == "pose":
-        return slice(0, 6)
-    if mode == "position":
-        return slice(0, 3)
-    if mode == "orientation":
-        return slice(3, 6)
-    raise DimensionError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    """Rows of the 6-vector [translation; rotation] that a mode keeps.
+
+    Raises:
+        OptionError: Unknown mode.
+
+    """
+    choice(mode, "mode", MODES)
+    return {"pose": slice(0, 6), "position": slice(0, 3), "orientation": slice(3, 6)}[mode]
 
 
 class TaskTerms(NamedTuple):
-    """What the stack needs from a task at one step.
+    """What a task hands to the stack at one step.
 
     Attributes:
-        error: e, shape (dim,).
-        jacobian: J, shape (dim, nv).
-        feedforward: xdot_d, shape (dim,).
+        error: e, shape (m,).
+        jacobian: J, shape (m, nv).
+        feedforward: xdot_d, shape (m,).
 
     """
 
@@ -58,48 +75,119 @@ class TaskTerms(NamedTuple):
 class Task(ABC):
     """Base class of every task.
 
-    Attributes:
+    Args:
+        arm: The model the task acts on (every task of a stack shares one).
         name: Short name used in results (column names ``e<name>0`` ...).
-        dim: Number of task rows m.
-        gain: The gain provider.
+        dim: Number of task rows m (>= 1).
+        gain: The gain provider; its ``dim``, when it declares one, must be m.
+        frames: Frames the task reads from the state (placements, Jacobians).
+        weight: Weight of the task inside its priority level (> 0): a level
+            with several tasks minimises ``sum_i weight_i |J_i qdot - r_i|^2``.
+
+    Attributes:
+        arm, name, dim, gain, frames, weight: As given.
+        nv: Number of velocity coordinates of the model.
+
+    Raises:
+        ArgumentTypeError: ``gain`` is not a GainProvider.
+        GainError: The provider's dimension is not m.
+        OptionError: ``dim`` < 1 or a bad weight.
 
     """
 
-    name: str
-    dim: int
-    gain: GainProvider
-
-    def __init__(self, name: str, dim: int, gain: GainProvider) -> None:
-        if not isinstance(gain, GainProvider):
-            raise DimensionError(
-                f"gain must be a gain provider (callable (error, dt) -> u with reset()), "
-                f"got {type(gain).__name__}"
+    def __init__(
+        self,
+        arm: DualArm,
+        name: str,
+        dim: int,
+        gain: GainProvider,
+        frames: Sequence[str] = (),
+        weight: float = 1.0,
+    ) -> None:
+        require_type(gain, "gain", GainProvider,
+                     "a pinodual GainProvider (FixedGain, NIPID or a subclass)")
+        if not isinstance(dim, (int, np.integer)) or isinstance(dim, bool) or dim < 1:
+            raise DimensionError(f"task dimension must be a positive integer, got {dim!r}")
+        if gain.dim is not None and gain.dim != dim:
+            raise GainError(
+                f"task '{name}' has {dim} rows but its gain {gain!r} has dimension {gain.dim}"
             )
-        self.name = name
-        self.dim = dim
+        self.arm = arm
+        self.name = str(name)
+        self.dim = int(dim)
         self.gain = gain
-        self._zeros = np.zeros(dim)
+        self.frames: tuple[str, ...] = tuple(frames)
+        self.weight = finite_float(weight, f"weight of task '{name}'", lo=0.0, lo_open=True)
+        self.nv = int(arm.nv)
+        self._zeros = np.zeros(self.dim)
+        self._zeros.setflags(write=False)
 
     @abstractmethod
-    def error(self, q: NDArray[np.float64], t: float) -> NDArray[np.float64]:
-        """Task error at configuration ``q`` and time ``t`` [s], shape (dim,)."""
+    def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
+        """Task error at the state's configuration and time ``t`` [s], shape (dim,)."""
 
     @abstractmethod
-    def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Task Jacobian at ``q``, shape (dim, nv)."""
+    def jacobian(self, state: KinematicState, t: float) -> NDArray[np.float64]:
+        """Task Jacobian at the state's configuration (and target at ``t`` [s]), (dim, nv)."""
 
-    def feedforward(self, t: float) -> NDArray[np.float64]:
+    def feedforward(self, state: KinematicState, t: float) -> NDArray[np.float64]:
         """Desired task rate xdot_d at time ``t`` [s]; zero unless a subclass says otherwise."""
         return self._zeros
 
-    def terms(self, q: NDArray[np.float64], t: float) -> TaskTerms:
-        """Error, Jacobian and feed-forward at ``q`` and ``t`` [s], for the stack.
+    def terms(self, state: KinematicState, t: float) -> TaskTerms:
+        """Error, Jacobian and feed-forward at ``state`` and ``t`` [s], in one call.
 
         The default calls :meth:`error`, :meth:`jacobian` and :meth:`feedforward`.
-        Built-in tasks override it to compute all three in one pass into buffers
-        that the next call overwrites; copy them to keep them.
+        Built-in tasks may return buffers that the next call overwrites; copy
+        them to keep them.
         """
-        return TaskTerms(self.error(q, t), self.jacobian(q), self.feedforward(t))
+        return TaskTerms(self.error(state, t), self.jacobian(state, t),
+                         self.feedforward(state, t))
+
+    def terms_into(
+        self,
+        state: KinematicState,
+        t: float,
+        error: NDArray[np.float64],
+        jacobian: NDArray[np.float64],
+        feedforward: NDArray[np.float64],
+    ) -> None:
+        """Write e (dim,), J (dim, nv) and xdot_d (dim,) into the given buffers.
+
+        The stack's fast path. The default copies :meth:`terms` after checking
+        the shapes; built-in tasks write directly with compiled kernels.
+
+        Raises:
+            DimensionError: A term has the wrong shape (the message names the task).
+
+        """
+        e, J, xd = self.terms(state, t)
+        for what, value, buf in (("error", e, error), ("jacobian", J, jacobian),
+                                 ("feedforward", xd, feedforward)):
+            shape = np.shape(value)
+            if shape != buf.shape:
+                raise DimensionError(
+                    f"task '{self.name}': {what} has shape {shape}, expected {buf.shape}"
+                )
+        error[:] = e
+        jacobian[:] = J
+        feedforward[:] = xd
+
+    def displacement(
+        self, state_from: KinematicState, state_to: KinematicState, t: float = 0.0
+    ) -> NDArray[np.float64]:
+        """The change of the task quantity from one state to another, shape (dim,).
+
+        To first order it equals ``J @ dq`` for a small step dq between the two
+        configurations; :func:`pinodual.testing.check_task_jacobian` checks
+        exactly that. The default, ``error(state_from) - error(state_to)`` at a
+        fixed target, is right for every task whose error is a difference on
+        the task quantity (positions, joints, log-map errors); tasks whose
+        Jacobian maps to something else (eq. 10's rotation rows map to the
+        angular velocity) override it.
+        """
+        return np.asarray(self.error(state_from, t), dtype=float) - np.asarray(
+            self.error(state_to, t), dtype=float)
 
     def reset(self) -> None:
         """Reset the task's state (its gain provider's by default)."""

@@ -1,0 +1,262 @@
+"""The pose of any frame in any reference frame: one task for every pose task.
+
+``FrameTask(arm, frame="b_ee", reference="a_ee")`` is the paper's primary task
+(eq. 2's relative Jacobian), ``FrameTask(arm, frame="a_ee",
+reference="a_base")`` its secondary task, and ``reference=None`` a frame's pose
+in the world. Notation (docs/conventions.md): f is ``frame``, r is
+``reference``, ``T_rf = (R_rf, t_rf)`` the pose of f in r, ``T*_rf`` the target.
+
+Jacobian ``J_rf`` (6 x nv) maps qdot to ``[d/dt t_rf; w_rf]``, the rate of f's
+origin and the angular velocity of f relative to r, both in r axes. From the
+world ``LOCAL_WORLD_ALIGNED`` Jacobians J_f, J_r of the state::
+
+    J_rf = blkdiag(R_rw, R_rw) (J_f - J_r) + [[S(t_rf) R_rw J_r,w]; [0]]
+
+which is eq. (2)'s ``[-psi_23 Omega_21 J_A, Omega_24 J_B]`` for f = {3},
+r = {2}, and ``[J_A, 0]`` for f = {2}, r = {1}. It holds for any two frames of
+the model, including two frames of one chain.
+
+Errors (``error=``):
+
+- ``"paper"``: ``e = [t*_rf - t_rf; eq. 10 (R_rf, R*_rf)]``, with
+  ``J = J_rf`` and ``xdot_d = [d/dt t*; w*]``. Eq. 10 gives ``sin(theta) k``
+  for a rotation error of angle theta about k: it vanishes at 180 degrees,
+  where the task stalls.
+- ``"log"``: the log map of the error, with its exact Jacobian, so that any
+  reorientation converges. Orientation rows: ``e_r = log3(R_e)``,
+  ``R_e = R* R_rf^T`` (in r axes), ``J_r = Jlog3(R_e) J_rf,w``,
+  ``xdot_d,r = Jlog3(R_e) R_e^T w*``. Pose: ``e = log6(T_e)``,
+  ``T_e = T* T_rf^-1``, ``J = Jlog6(T_e) P(t_rf) J_rf``,
+  ``xdot_d = Jlog6(T_e) Ad(T_e^-1) P(t*) [d/dt t*; w*]`` with
+  ``P(t) = [[I, S(t)], [0, I]]`` (the change from ``[d/dt t; w]`` to the
+  spatial twist). In both, ``d/dt e = xdot_d - J qdot`` exactly. The
+  translation-only mode is the same for both error types.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from pinodual._validate import choice
+from pinodual.control._kernels import frame_terms
+from pinodual.control.gains.provider import GainProvider
+from pinodual.control.state import KinematicState
+from pinodual.control.tasks.targets import TargetLike, as_trajectory
+from pinodual.control.tasks.task import Mode, Task, TaskTerms, mode_rows
+from pinodual.exceptions import FrameNotFound
+
+if TYPE_CHECKING:
+    from pinodual.models.dual_arm import DualArm
+
+__all__ = ["ERRORS", "ErrorType", "FrameTask", "frame_pose", "frame_relative_jacobian"]
+
+ErrorType = Literal["paper", "log"]
+ERRORS: tuple[ErrorType, ...] = ("paper", "log")
+
+_EYE4 = np.eye(4)
+_EYE4.setflags(write=False)
+
+
+def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _to_spatial(t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """P(t) = [[I, S(t)], [0, I]]: [d/dt t; w] -> spatial twist [d/dt t - w x t; w]."""
+    P = np.eye(6)
+    P[:3, 3:] = _skew(t)
+    return P
+
+
+class FrameTask(Task):
+    """Pose (or position, or orientation) of ``frame`` in ``reference``.
+
+    Args:
+        arm: The dual-arm model.
+        frame: Name of the moving frame f.
+        target: T*_rf as ``pin.SE3`` (constant), a trajectory or a callable
+            (see :mod:`pinodual.control.tasks.targets`), in r's axes.
+        gain: Gain provider.
+        reference: Name of the reference frame r; ``None`` for the world.
+        mode: ``"pose"`` (6 rows [t; r]), ``"position"`` (3) or ``"orientation"`` (3).
+        error: ``"paper"`` (eq. 10) or ``"log"`` (log map, exact Jacobian).
+        name: Name in results (default ``frame``, or ``frame@reference``).
+        weight: Weight inside the task's priority level.
+
+    Raises:
+        FrameNotFound: A frame is not in the model.
+        OptionError: Unknown mode or error type.
+
+    """
+
+    def __init__(
+        self,
+        arm: DualArm,
+        frame: str,
+        target: TargetLike,
+        gain: GainProvider,
+        reference: str | None = None,
+        mode: Mode = "pose",
+        error: ErrorType = "paper",
+        name: str | None = None,
+        weight: float = 1.0,
+    ) -> None:
+        rows = mode_rows(mode)
+        choice(error, "error", ERRORS)
+        names = [f.name for f in arm.model.frames]
+        for fr in (frame, reference):
+            if fr is not None and not arm.model.existFrame(fr):
+                raise FrameNotFound(fr, names)
+        frames = (frame,) if reference is None else (reference, frame)
+        if name is None:
+            name = frame if reference is None else f"{frame}@{reference}"
+        super().__init__(arm, name, rows.stop - rows.start, gain, frames, weight)
+        self.frame = frame
+        self.reference = reference
+        self.mode = mode
+        self.error_type = error
+        self.rows = rows
+        self.target = as_trajectory(target)
+        self._r0, self._r1 = rows.start, rows.stop
+        self._log = error == "log" and mode != "position"
+        self._e6 = np.zeros(6)
+        self._J6 = np.zeros((6, arm.nv))
+        self._x6 = np.zeros(6)
+        self._T = np.eye(4)
+        self._Jzero = np.zeros((6, arm.nv))
+        self._slot: tuple[KinematicState, int, int, bool] | None = None
+
+    # -- the state's entries for this task, looked up once per state object ---------
+    def _lookup(self, state: KinematicState) -> tuple[int, int, bool]:
+        slot = self._slot
+        if slot is not None and slot[0] is state:
+            return slot[1], slot[2], slot[3]
+        f = state.index(self.frame)
+        if self.reference is None:
+            r, moves = -1, False
+        else:
+            r = state.index(self.reference)
+            moves = state.moves(self.reference)
+        self._slot = (state, f, r, moves)
+        return f, r, moves
+
+    def _paper_terms(
+        self, state: KinematicState, H_d: NDArray[np.float64], vel: NDArray[np.float64],
+        r0: int, r1: int, e: NDArray[np.float64], J: NDArray[np.float64],
+        xd: NDArray[np.float64],
+    ) -> None:
+        f, r, moves = self._lookup(state)
+        Hs, Js = state._Hs, state._Js
+        if r < 0:
+            H_r, J_r = _EYE4, self._Jzero
+        else:
+            H_r, J_r = Hs[r], Js[r]
+        frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, r0, r1, e, J, xd, self._T)
+
+    def _log_terms(
+        self, H_d: NDArray[np.float64], vel: NDArray[np.float64],
+        e: NDArray[np.float64], J: NDArray[np.float64], xd: NDArray[np.float64],
+    ) -> None:
+        """Log-map rows from the full paper terms in self._J6 and the pose self._T."""
+        T = self._T
+        if self.mode == "orientation":
+            R_e = H_d[:3, :3] @ T[:3, :3].T
+            Jl = pin.Jlog3(R_e)
+            e[:] = pin.log3(R_e)
+            J[:] = Jl @ self._J6[3:]
+            xd[:] = Jl @ (R_e.T @ vel[3:])
+            return
+        M = pin.SE3(np.array(H_d)) * pin.SE3(np.array(T)).inverse()
+        Jl6 = pin.Jlog6(M)
+        e[:] = pin.log6(M).vector
+        J[:] = Jl6 @ (_to_spatial(T[:3, 3]) @ self._J6)
+        xd[:] = Jl6 @ (M.inverse().action @ (_to_spatial(H_d[:3, 3]) @ vel))
+
+    # -- the task interface -----------------------------------------------------------
+    def terms_into(
+        self, state: KinematicState, t: float, error: NDArray[np.float64],
+        jacobian: NDArray[np.float64], feedforward: NDArray[np.float64],
+    ) -> None:
+        """Write the rows of e, J and xdot_d for this mode (compiled for ``"paper"``)."""
+        H_d, vel = self.target.sample_arrays(t)
+        if self._log:
+            self._paper_terms(state, H_d, vel, 0, 6, self._e6, self._J6, self._x6)
+            self._log_terms(H_d, vel, error, jacobian, feedforward)
+        else:
+            self._paper_terms(state, H_d, vel, self._r0, self._r1, error, jacobian,
+                              feedforward)
+
+    def terms(self, state: KinematicState, t: float) -> TaskTerms:
+        """Error, Jacobian and feed-forward as new arrays."""
+        e = np.empty(self.dim)
+        J = np.empty((self.dim, self.nv))
+        xd = np.empty(self.dim)
+        self.terms_into(state, t, e, J, xd)
+        return TaskTerms(e, J, xd)
+
+    def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
+        """E for this mode and error type [m, rad]."""
+        return self.terms(state, t).error
+
+    def jacobian(self, state: KinematicState, t: float = 0.0) -> NDArray[np.float64]:
+        """J for this mode and error type, shape (dim, nv) (target at ``t`` [s] for ``"log"``)."""
+        return self.terms(state, t).jacobian
+
+    def feedforward(self, state: KinematicState, t: float) -> NDArray[np.float64]:
+        """xdot_d: the target twist rows in r axes, mapped by the log Jacobian for ``"log"``."""
+        return self.terms(state, t).feedforward
+
+    def pose(self, state: KinematicState) -> pin.SE3:
+        """T_rf, the current pose of the frame in the reference."""
+        return frame_pose(state, self.frame, self.reference)
+
+    def displacement(
+        self, state_from: KinematicState, state_to: KinematicState, t: float = 0.0
+    ) -> NDArray[np.float64]:
+        """For ``"paper"``: [t_to - t_from; log3(R_to R_from^T)] rows, in r axes.
+
+        That is what J_rf maps ``qdot dt`` to (the angular rows are the relative
+        angular velocity, not the rate of eq. 10). For ``"log"``: the change of
+        the error, as the base class.
+        """
+        if self._log:
+            return super().displacement(state_from, state_to, t)
+        a, b = self.pose(state_from), self.pose(state_to)
+        d = np.concatenate([b.translation - a.translation,
+                            pin.log3(b.rotation @ a.rotation.T)])
+        return d[self.rows]
+
+    def __repr__(self) -> str:
+        ref = "world" if self.reference is None else self.reference
+        return (f"{type(self).__name__}(name={self.name!r}, frame={self.frame!r}, "
+                f"reference={ref!r}, mode={self.mode!r}, error={self.error_type!r}, "
+                f"gain={self.gain!r})")
+
+
+def frame_pose(state: KinematicState, frame: str, reference: str | None = None) -> pin.SE3:
+    """T_rf: the pose of ``frame`` in ``reference`` (the world when ``None``) at the state."""
+    H_f = state.homogeneous(frame)
+    if reference is None:
+        return pin.SE3(np.array(H_f))
+    return pin.SE3(np.array(state.homogeneous(reference))).actInv(pin.SE3(np.array(H_f)))
+
+
+def frame_relative_jacobian(
+    state: KinematicState, frame: str, reference: str | None = None
+) -> NDArray[np.float64]:
+    """J_rf (6 x nv): qdot -> [d/dt t_rf; w_rf] in r axes (the module docstring's formula)."""
+    nv = state.model.nv
+    if reference is None:
+        H_r, J_r, moves = _EYE4, np.zeros((6, nv)), False
+    else:
+        H_r, J_r, moves = (state.homogeneous(reference), state.jacobian(reference),
+                           state.moves(reference))
+    J = np.empty((6, nv))
+    frame_terms(H_r, state.homogeneous(frame), J_r, state.jacobian(frame), moves, _EYE4,
+                np.zeros(6), 0, 6,
+                np.empty(6), J, np.empty(6), np.eye(4))
+    return J

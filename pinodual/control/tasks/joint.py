@@ -1,0 +1,159 @@
+"""Joint-space tasks: a subset of joints towards target angles, and the whole posture."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from pinodual._validate import finite_array
+from pinodual.control._kernels import joint_terms
+from pinodual.control.gains.provider import GainProvider
+from pinodual.control.state import KinematicState
+from pinodual.control.tasks.task import Task, TaskTerms
+from pinodual.exceptions import DimensionError, ModelError
+
+if TYPE_CHECKING:
+    from pinodual.models.dual_arm import DualArm
+
+__all__ = ["JointTask", "PostureTask"]
+
+
+def _joint_indices(arm: DualArm, joints: Sequence[str | int] | None) -> list[int]:
+    """Velocity (= configuration, for 1-DoF joints) indices of named or indexed joints."""
+    model = arm.model
+    if joints is None:
+        return list(range(model.nv))
+    out = []
+    names = list(model.names)[1:]
+    for j in joints:
+        if isinstance(j, str):
+            if not model.existJointName(j):
+                raise ModelError(f"joint '{j}' not found; joints are: {', '.join(names)}")
+            out.append(int(model.joints[model.getJointId(j)].idx_v))
+        elif isinstance(j, (int, np.integer)) and not isinstance(j, bool):
+            if not 0 <= int(j) < model.nv:
+                raise DimensionError(f"joint index {j} is outside 0..{model.nv - 1}")
+            out.append(int(j))
+        else:
+            raise DimensionError(f"a joint is a name or an index, got {j!r}")
+    if not out:
+        raise DimensionError("a joint task needs at least one joint")
+    if len(set(out)) != len(out):
+        raise DimensionError(f"joints must be distinct, got {list(joints)}")
+    return out
+
+
+class JointTask(Task):
+    """Chosen joints towards target angles.
+
+    Error: ``q*_j - q_j`` for each chosen joint j [rad]. Jacobian: the rows of
+    the nv x nv identity for those joints. Feed-forward: zero.
+
+    Args:
+        arm: The dual-arm model (1-DoF joints).
+        joints: Joint names or velocity indices, in task-row order.
+        target: Target angles, one per joint [rad].
+        gain: Gain provider.
+        name: Name in results.
+        weight: Weight inside the task's priority level.
+
+    Raises:
+        ModelError: A joint name is not in the model.
+        DimensionError: Bad indices, repeated joints, or a target of the wrong
+            length or not finite.
+
+    """
+
+    def __init__(
+        self, arm: DualArm, joints: Sequence[str | int], target: ArrayLike,
+        gain: GainProvider, name: str = "joints", weight: float = 1.0,
+    ) -> None:
+        idx = _joint_indices(arm, joints)
+        super().__init__(arm, name, len(idx), gain, (), weight)
+        self.indices = np.array(idx, dtype=np.int64)
+        self.indices.setflags(write=False)
+        self.target = finite_array(target, "joint target", (len(idx),))
+        self._J = np.zeros((len(idx), arm.nv))
+        self._J[np.arange(len(idx)), self.indices] = 1.0
+        self._J.setflags(write=False)
+
+    def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
+        """q*_j - q_j [rad], shape (dim,)."""
+        e = np.empty(self.dim)
+        joint_terms(state.q, self.indices, self.target, e)
+        return e
+
+    def jacobian(self, state: KinematicState, t: float = 0.0) -> NDArray[np.float64]:
+        """The selection rows, shape (dim, nv) (read-only)."""
+        return self._J
+
+    def terms(self, state: KinematicState, t: float) -> TaskTerms:
+        """Error, Jacobian (read-only) and zero feed-forward."""
+        return TaskTerms(self.error(state, t), self._J, self._zeros)
+
+    def terms_into(
+        self, state: KinematicState, t: float, error: NDArray[np.float64],
+        jacobian: NDArray[np.float64], feedforward: NDArray[np.float64],
+    ) -> None:
+        """Compiled error; the constant Jacobian copied; zero feed-forward."""
+        joint_terms(state.q, self.indices, self.target, error)
+        jacobian[:] = self._J
+        feedforward[:] = 0.0
+
+
+class PostureTask(Task):
+    """Pull every joint towards a reference configuration.
+
+    Error: ``pin.difference(model, q, q_ref)`` (q_ref - q for revolute joints) [rad].
+    Jacobian: the identity (nv x nv). Feed-forward: zero.
+
+    Args:
+        arm: The dual-arm model.
+        q_ref: Reference configuration, shape (nq,) [rad], finite.
+        gain: Gain provider.
+        name: Name in results.
+        weight: Weight inside the task's priority level.
+
+    """
+
+    def __init__(
+        self, arm: DualArm, q_ref: ArrayLike, gain: GainProvider, name: str = "posture",
+        weight: float = 1.0,
+    ) -> None:
+        super().__init__(arm, name, arm.nv, gain, (), weight)
+        self.q_ref = finite_array(q_ref, "q_ref", (arm.nq,))
+        self.q_ref.setflags(write=False)
+        self._J = np.eye(arm.nv)
+        self._J.setflags(write=False)
+        model = arm.model
+        self._simple = model.nq == model.nv and all(
+            model.joints[j].nq == 1 for j in range(1, model.njoints))
+        self._idx = np.arange(model.nv, dtype=np.int64)
+
+    def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
+        """q_ref - q on the configuration manifold [rad]."""
+        return np.asarray(pin.difference(self.arm.model, state.q, self.q_ref))
+
+    def jacobian(self, state: KinematicState, t: float = 0.0) -> NDArray[np.float64]:
+        """The nv x nv identity (read-only)."""
+        return self._J
+
+    def terms(self, state: KinematicState, t: float) -> TaskTerms:
+        """Error, the identity (read-only) and zero feed-forward."""
+        return TaskTerms(self.error(state, t), self._J, self._zeros)
+
+    def terms_into(
+        self, state: KinematicState, t: float, error: NDArray[np.float64],
+        jacobian: NDArray[np.float64], feedforward: NDArray[np.float64],
+    ) -> None:
+        """Compiled q_ref - q when every joint is 1-DoF, ``pin.difference`` otherwise."""
+        if self._simple:
+            joint_terms(state.q, self._idx, self.q_ref, error)
+        else:
+            error[:] = pin.difference(self.arm.model, state.q, self.q_ref)
+        jacobian[:] = self._J
+        feedforward[:] = 0.0
