@@ -7,10 +7,10 @@ import pytest
 from pinodual import (
     ArgumentTypeError,
     DimensionError,
-    OptionError,
     DualArm,
     FixedGain,
     FramePoseTask,
+    OptionError,
     PostureTask,
     RelativePoseTask,
     SinusoidalPose,

@@ -270,7 +270,7 @@ def test_simulate_records_any_providers_state():
     logged = res.gain_state["hand"]["integral"]
     assert logged.shape == (51, 3)
     np.testing.assert_allclose(logged[-1], res.errors["hand"].sum(axis=0) * 0.01, atol=1e-12)
-    names, table = res.columns()
+    names, _ = res.columns()
     assert "integral_hand_2" in names
     assert res.weights == {}
 
