@@ -46,6 +46,23 @@ _TOP_KEYS = ("name", "joints")
 _MAX_FILE_BYTES = 1 << 20
 
 
+def _show(value: object) -> str:
+    """``repr`` of a value, shortened to 40 characters for messages."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer beyond Python's digit limit for str()
+        return "an integer with thousands of digits"
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
+
+
+def _is_finite(value: int | float) -> bool:
+    """``math.isfinite`` that is False for integers too large for a float (>= 2**1024)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def dh_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:
     """Return the 4x4 homogeneous transform Rz(theta) Tz(d) Tx(a) Rx(alpha).
 
@@ -100,17 +117,17 @@ class DHJoint:
         for name in ("a", "alpha", "d", "theta_offset", "lower", "upper"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise DHTableError(f"'{name}' must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise DHTableError(f"'{name}' must be finite, got {value!r}")
+                raise DHTableError(f"'{name}' must be a number, got {_show(value)}")
+            if not _is_finite(value):
+                raise DHTableError(f"'{name}' must be finite, got {_show(value)}")
         for name in ("velocity", "effort"):
             value = getattr(self, name)
             if value is None:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise DHTableError(f"'{name}' must be a number, got {value!r}")
-            if not math.isfinite(value) or value <= 0.0:
-                raise DHTableError(f"'{name}' must be finite and positive, got {value!r}")
+                raise DHTableError(f"'{name}' must be a number, got {_show(value)}")
+            if not _is_finite(value) or value <= 0.0:
+                raise DHTableError(f"'{name}' must be finite and positive, got {_show(value)}")
         if not self.lower < self.upper:
             raise DHTableError(
                 f"lower limit {self.lower!r} must be below upper limit {self.upper!r}"
@@ -195,7 +212,13 @@ class DHTable:
 
     @classmethod
     def from_toml_string(cls, text: str | bytes, source: str | None = None) -> DHTable:
-        """Parse a table from TOML text; ``source`` names it in error messages."""
+        """Parse a table from TOML text; ``source`` names it in error messages.
+
+        Raises:
+            DHTableError: The text is not UTF-8, not TOML, nested too deeply for
+                the parser, or not a valid table (see :meth:`from_toml`).
+
+        """
         src = source if source is not None else "<string>"
         try:
             s = text.decode("utf-8") if isinstance(text, bytes) else text
@@ -204,6 +227,10 @@ class DHTable:
             raise DHTableError("file is not UTF-8 text", src) from None
         except tomllib.TOMLDecodeError as exc:
             raise DHTableError(f"invalid TOML ({exc})", src) from None
+        except ValueError as exc:  # e.g. an integer beyond Python's digit limit
+            raise DHTableError(f"invalid TOML ({str(exc).split(':')[0]})", src) from None
+        except RecursionError:
+            raise DHTableError("invalid TOML (arrays or tables nested too deeply)", src) from None
         return cls.from_dict(data, source=src)
 
     @classmethod
@@ -266,9 +293,9 @@ def _parse_joint(row: Mapping[str, Any], index: int, src: str) -> DHJoint:
     values: dict[str, float] = {}
     for key, value in row.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise DHTableError(f"'{key}' must be a number, got {value!r}", src, index)
-        if not math.isfinite(value):
-            raise DHTableError(f"'{key}' must be finite, got {value!r}", src, index)
+            raise DHTableError(f"'{key}' must be a number, got {_show(value)}", src, index)
+        if not _is_finite(value):
+            raise DHTableError(f"'{key}' must be finite, got {_show(value)}", src, index)
         values[key] = float(value)
     try:
         return DHJoint(**values)

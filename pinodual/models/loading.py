@@ -1,14 +1,33 @@
 """Load URDF models into Pinocchio safely, and read frame placements and Jacobians.
 
-The loader refuses any URDF that declares a DOCTYPE (URDF never needs a DTD,
-and entity declarations are how "billion laughs" and external-entity attacks
-work), checks that the text is well-formed XML with a ``<robot>`` root, and only
-then hands it to Pinocchio.
+Before Pinocchio sees a URDF, the loader
+
+1. decodes it (a byte-order mark, the XML declaration's ``encoding``, or
+   UTF-8), refusing text that does not decode;
+2. refuses any DOCTYPE or entity declaration outside comments (URDF never
+   needs a DTD, and entities are how "billion laughs" and external-entity
+   attacks work), before any XML parsing;
+3. parses it with lxml (no DTD, no entities, no network, lxml's default depth
+   limit) and checks the ``<robot>`` root;
+4. checks the joints on the parsed XML: at most :data:`MAX_URDF_JOINTS`
+   ``<joint>`` elements, no ``<mimic>`` joints (not supported), lower position
+   limit not above the upper one, a velocity limit that is a number > 0, and a
+   finite, non-zero axis;
+5. checks that no mesh file lies outside the allowed folders (see
+   :func:`resolve_meshes`).
+
+Each refusal is a :class:`~pinodual.ModelError` with a one-line message that
+names the URDF and, where it applies, the joint or the mesh.
 """
 
 from __future__ import annotations
 
+import codecs
+import math
+import os
 import re
+from collections.abc import Sequence
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -21,46 +40,296 @@ from pinodual.io import read_input_file
 
 __all__ = [
     "MAX_URDF_BYTES",
+    "MAX_URDF_JOINTS",
+    "decode_urdf",
     "frame_id",
     "frame_jacobian",
     "frame_placement",
     "load_model",
     "load_model_from_string",
+    "package_dirs",
+    "parse_urdf",
+    "resolve_meshes",
 ]
 
 MAX_URDF_BYTES = 32 << 20
 """Largest URDF accepted [bytes]."""
 
-_DOCTYPE = re.compile(rb"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
+MAX_URDF_JOINTS = 256
+"""Largest number of ``<joint>`` elements (children of ``<robot>``) a URDF may have."""
+
+_BOMS = (
+    (codecs.BOM_UTF32_LE, "utf-32-le"),
+    (codecs.BOM_UTF32_BE, "utf-32-be"),
+    (codecs.BOM_UTF8, "utf-8"),
+    (codecs.BOM_UTF16_LE, "utf-16-le"),
+    (codecs.BOM_UTF16_BE, "utf-16-be"),
+)
+# Without a byte-order mark, the first characters "<?" tell UTF-16/32 apart (XML 1.0, App. F).
+_SIGNATURES = (
+    (b"\x00\x00\x00<", "utf-32-be"),
+    (b"<\x00\x00\x00", "utf-32-le"),
+    (b"\x00<\x00?", "utf-16-be"),
+    (b"<\x00?\x00", "utf-16-le"),
+)
+_DECLARED = re.compile(
+    rb"""^<\?xml[^>]*?\sencoding\s*=\s*["']([A-Za-z][A-Za-z0-9._-]{0,39})["']""")
+_DECLARATION = re.compile(r"^<\?xml\b[^>]*\?>")
+_COMMENT = re.compile(r"<!--.*?(?:-->|\Z)", re.DOTALL)
+_DOCTYPE = re.compile(r"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
+_MOVING = ("revolute", "continuous", "prismatic", "planar")
+_LIMITED = ("revolute", "prismatic")
 
 
-def load_model_from_string(text: str | bytes, source: str = "<string>") -> pin.Model:
-    """Build a fixed-base Pinocchio model from URDF text.
+def decode_urdf(text: str | bytes, source: str = "<string>") -> str:
+    """URDF bytes as text: by their byte-order mark, their XML declaration, or UTF-8.
+
+    Returns:
+        The text without a byte-order mark or XML declaration (lxml and
+        Pinocchio are handed Unicode text).
 
     Raises:
-        ModelError: The text is too large, declares a DOCTYPE or entities, is not
-            well-formed XML, has no ``<robot>`` root, or Pinocchio rejects it.
+        ModelError: The text is larger than :data:`MAX_URDF_BYTES`, names an
+            unknown encoding, or does not decode in its encoding.
 
     """
-    raw = text.encode("utf-8") if isinstance(text, str) else bytes(text)
-    if len(raw) > MAX_URDF_BYTES:
-        raise ModelError(f"{source}: URDF is larger than {MAX_URDF_BYTES} bytes")
-    if _DOCTYPE.search(raw):
+    if isinstance(text, str):
+        if len(text) > MAX_URDF_BYTES:
+            raise ModelError(f"{source}: URDF is larger than {MAX_URDF_BYTES} bytes")
+        try:
+            text.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ModelError(f"{source}: URDF is not valid Unicode text") from None
+        decoded = text
+    else:
+        raw = bytes(text)
+        if len(raw) > MAX_URDF_BYTES:
+            raise ModelError(f"{source}: URDF is larger than {MAX_URDF_BYTES} bytes")
+        encoding, skip = "utf-8", 0
+        for bom, name in _BOMS:
+            if raw.startswith(bom):
+                encoding, skip = name, len(bom)
+                break
+        else:
+            for signature, name in _SIGNATURES:
+                if raw.startswith(signature):
+                    encoding = name
+                    break
+            else:
+                declared = _DECLARED.match(raw)
+                if declared:
+                    encoding = declared.group(1).decode("ascii")
+        try:
+            codecs.lookup(encoding)
+            decoded = raw[skip:].decode(encoding)
+        except LookupError:
+            raise ModelError(f"{source}: URDF declares an unknown encoding {encoding!r}") from None
+        except UnicodeDecodeError:
+            raise ModelError(f"{source}: URDF is not valid {encoding} text") from None
+    return _DECLARATION.sub("", decoded.lstrip("\ufeff"), count=1)
+
+
+def parse_urdf(text: str | bytes, source: str = "<string>") -> etree._Element:
+    """Decode, screen and parse URDF text; returns the ``<robot>`` element.
+
+    Raises:
+        ModelError: See the module docstring, steps 1 to 4.
+
+    """
+    return _screen(text, source)[1]
+
+
+def _screen(text: str | bytes, source: str) -> tuple[str, etree._Element]:
+    xml = decode_urdf(text, source)
+    if _DOCTYPE.search(_COMMENT.sub("", xml)):
         raise ModelError(f"{source}: URDF declares a DOCTYPE or entities, which is refused")
     parser = etree.XMLParser(
         resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False
     )
     try:
-        root = etree.fromstring(raw, parser=parser)
-    except etree.XMLSyntaxError as exc:
-        raise ModelError(f"{source}: not well-formed XML ({exc})") from None
+        root = etree.fromstring(xml, parser=parser)
+    except (etree.XMLSyntaxError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"{source}: not well-formed XML ({first})") from None
     if root is None or root.tag != "robot":
         tag = None if root is None else root.tag
         raise ModelError(f"{source}: root element is {tag!r}, expected 'robot'")
+    _check_joints(root, source)
+    return xml, root
+
+
+def _number(text: str | None, default: float, where: str, what: str) -> float:
+    if text is None:
+        return default
     try:
-        xml = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ModelError(f"{source}: URDF is not UTF-8 text") from None
+        return float(text)
+    except ValueError:
+        raise ModelError(f"{where}: {what} is not a number ({text!r})") from None
+
+
+def _check_joints(root: etree._Element, source: str) -> None:
+    joints = root.findall("joint")
+    if len(joints) > MAX_URDF_JOINTS:
+        raise ModelError(f"{source}: the URDF has {len(joints)} joints; "
+                         f"at most {MAX_URDF_JOINTS} are allowed")
+    for index, joint in enumerate(joints):
+        name = joint.get("name") or f"#{index}"
+        kind = joint.get("type", "")
+        where = f"{source}: joint '{name}'"
+        if joint.find("mimic") is not None:
+            raise ModelError(f"{where} is a mimic joint; mimic joints are not supported")
+        axis = joint.find("axis")
+        if kind in _MOVING and axis is not None:
+            parts = (axis.get("xyz") or "1 0 0").split()
+            if len(parts) != 3:
+                raise ModelError(f"{where}: axis needs 3 numbers, got {axis.get('xyz')!r}")
+            xyz = [_number(p, 0.0, where, "axis") for p in parts]
+            if not all(math.isfinite(v) for v in xyz):
+                raise ModelError(f"{where}: axis must be finite, got {axis.get('xyz')!r}")
+            if math.sqrt(sum(v * v for v in xyz)) < 1e-9:
+                raise ModelError(f"{where}: axis is zero ({axis.get('xyz')!r})")
+        limit = joint.find("limit")
+        if limit is None or kind not in _MOVING:
+            continue
+        lower = _number(limit.get("lower"), 0.0, where, "lower limit")
+        upper = _number(limit.get("upper"), 0.0, where, "upper limit")
+        if kind in _LIMITED:
+            if math.isnan(lower) or math.isnan(upper):
+                raise ModelError(f"{where}: position limits must be numbers, "
+                                 f"got lower={lower!r}, upper={upper!r}")
+            if lower > upper:
+                raise ModelError(f"{where}: lower limit {lower!r} is above upper limit {upper!r}")
+        if limit.get("velocity") is not None:
+            velocity = _number(limit.get("velocity"), 0.0, where, "velocity limit")
+            if not velocity > 0.0:
+                raise ModelError(f"{where}: velocity limit must be > 0, got {velocity!r}")
+
+
+def package_dirs() -> list[Path]:
+    """Folders that ``package://NAME/...`` mesh URIs are looked up in (``DIR/NAME/...``).
+
+    example-robot-data's ``share`` folder (its models use
+    ``package://example-robot-data/robots/...``), then each entry of the
+    ``ROS_PACKAGE_PATH`` environment variable, all with symbolic links resolved.
+    """
+    out: list[Path] = []
+    try:
+        share = Path(str(metadata.distribution("example-robot-data").locate_file(
+            "cmeel.prefix/share")))
+        if (share / "example-robot-data").is_dir():
+            out.append(share.resolve())
+    except metadata.PackageNotFoundError:  # pragma: no cover - a declared dependency
+        pass
+    for entry in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
+        if entry and Path(entry).is_dir():
+            out.append(Path(entry).resolve())
+    return out
+
+
+def _inside(path: Path, roots: Sequence[Path]) -> bool:
+    return any(path == root or root in path.parents for root in roots)
+
+
+def resolve_meshes(
+    root: etree._Element,
+    source: str,
+    urdf_dir: str | Path | None,
+    strict: bool = True,
+) -> dict[str, Path]:
+    """Resolve every ``<mesh filename>`` of a parsed URDF and check where it points.
+
+    A filename is ``package://NAME/PATH`` (looked up in :func:`package_dirs`),
+    ``file:///ABSOLUTE`` or an absolute path, or a path relative to the URDF's
+    folder ``urdf_dir``. Symbolic links and ``..`` are resolved first; the
+    file must then lie inside ``urdf_dir`` or one of the package folders.
+
+    Args:
+        root: The ``<robot>`` element (see :func:`parse_urdf`).
+        source: The URDF's name in messages.
+        urdf_dir: The folder the URDF was read from, or ``None`` when unknown.
+        strict: Also refuse meshes that cannot be found, relative paths when
+            ``urdf_dir`` is ``None`` and URI schemes other than ``package``
+            and ``file`` (what opening the meshes needs). With ``False`` only
+            files that resolve outside the allowed folders are refused.
+
+    Returns:
+        Each filename as written mapped to the resolved file (only those
+        that could be resolved when ``strict`` is false).
+
+    Raises:
+        ModelError: A mesh is outside the allowed folders (or, with
+            ``strict``, missing or not resolvable).
+
+    """
+    packages = package_dirs()
+    base = Path(urdf_dir).resolve() if urdf_dir is not None else None
+    roots = ([base] if base is not None else []) + packages
+    shown = ", ".join(str(r) for r in roots) or "none"
+    out: dict[str, Path] = {}
+    for element in root.iter("mesh"):
+        name = element.get("filename")
+        if name is None:
+            continue
+        where = f"{source}: mesh '{name}'"
+        candidate: Path | None = None
+        if name.startswith("package://"):
+            rest = name[len("package://"):]
+            for folder in packages:
+                if (folder / rest).exists():
+                    candidate = folder / rest
+                    break
+            if candidate is None:
+                if strict:
+                    raise ModelError(f"{where} is not in any package folder ({shown})")
+                continue
+        else:
+            path = name[len("file://"):] if name.startswith("file://") else name
+            if re.match(r"^[A-Za-z][A-Za-z0-9+.-]*://", path):
+                if strict:
+                    raise ModelError(f"{where}: only package:// and file:// URIs are supported")
+                continue
+            if os.path.isabs(path):
+                candidate = Path(path)
+            elif base is not None:
+                candidate = base / path
+            elif os.path.normpath(path).split(os.sep)[0] == os.pardir:
+                raise ModelError(f"{where} climbs out of the URDF's folder; "
+                                 f"meshes must be inside {shown}")
+            elif strict:
+                raise ModelError(f"{where} is relative but the URDF's folder is not known")
+            else:
+                continue
+        resolved = candidate.resolve()
+        if not _inside(resolved, roots):
+            raise ModelError(f"{where} resolves to {resolved}, outside the allowed folders "
+                             f"({shown})")
+        if strict and not resolved.is_file():
+            raise ModelError(f"{where}: no such file {resolved}")
+        out[name] = resolved
+    return out
+
+
+def load_model_from_string(
+    text: str | bytes, source: str = "<string>", urdf_dir: str | Path | None = None
+) -> pin.Model:
+    """Build a fixed-base Pinocchio model from URDF text.
+
+    Args:
+        text: The URDF (bytes in any encoding :func:`decode_urdf` reads, or text).
+        source: Its name in error messages.
+        urdf_dir: The folder it was read from; mesh paths are checked against
+            it (see :func:`resolve_meshes`, not strict: missing meshes are
+            only refused when the visual geometry is built).
+
+    Raises:
+        ModelError: The text is too large, undecodable, declares a DOCTYPE or
+            entities, is not well-formed XML, has no ``<robot>`` root, fails a
+            joint check, points at a mesh outside the allowed folders, or
+            Pinocchio rejects it.
+
+    """
+    xml, root = _screen(text, source)
+    resolve_meshes(root, source, urdf_dir, strict=False)
     try:
         return pin.buildModelFromXML(xml)
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
@@ -79,7 +348,7 @@ def load_model(path: str | Path) -> pin.Model:
         raw = read_input_file(path, MAX_URDF_BYTES)
     except OSError as exc:
         raise ModelError(f"{path}: {exc.strerror}") from None
-    return load_model_from_string(raw, source=str(path))
+    return load_model_from_string(raw, source=str(path), urdf_dir=Path(path).parent)
 
 
 def frame_id(model: pin.Model, name: str) -> int:

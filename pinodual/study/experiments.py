@@ -11,11 +11,26 @@ Targets: the primary target T*_23 is expressed in frame {2}, the secondary
 T*_12 in frame {1}; ``rotation = "initial"`` keeps the orientation of the start
 configuration, or give roll-pitch-yaw angles [rad]. A ``sinusoid`` sub-table
 adds ``amplitude * sin(2 pi frequency t + phase)`` to the translation.
+
+Physical bounds (a value beyond them is refused as above):
+
+- positions (base offsets, target translations, sinusoid amplitudes): each
+  component within +-:data:`MAX_POSITION_M` (100 m);
+- angles (base and target roll-pitch-yaw, sinusoid phase): within
+  +-:data:`MAX_ANGLE_RAD` (2 pi);
+- sinusoid frequency: at most :data:`MAX_FREQUENCY_HZ` (1 kHz) and at most the
+  Nyquist frequency 1 / (2 dt) of the simulation step;
+- gains, learning rates, ``u_max``, ``damping`` and initial weights: at most
+  :data:`MAX_GAIN` (1e6);
+- ``seed``: an integer in [0, 2**64);
+- ``duration / dt``: at most :data:`MAX_STEPS` (10 million) steps.
+
+Integers too large for a float, and arrays or tables nested too deeply for the
+TOML parser, are refused with the same one-line error.
 """
 
 from __future__ import annotations
 
-import copy
 import math
 import sys
 from collections.abc import Mapping
@@ -43,7 +58,13 @@ else:  # pragma: no cover
 
 __all__ = [
     "GAINS",
+    "MAX_ANGLE_RAD",
+    "MAX_FREQUENCY_HZ",
+    "MAX_GAIN",
+    "MAX_POSITION_M",
+    "MAX_STEPS",
     "Experiment",
+    "arm_from_model_section",
     "build_stack",
     "experiment_from_dict",
     "load_experiment",
@@ -56,40 +77,72 @@ GAINS = ("fixed", "nipid", "nipid-scaled")
 NI-PID with the documented changes of ``[nipid_scaled]``."""
 
 _MAX_BYTES = 1 << 20
-_MAX_STEPS = 10_000_000
+MAX_STEPS = 10_000_000
+"""Most integration steps (``duration / dt``) a run may have."""
+MAX_POSITION_M = 100.0
+"""Largest magnitude of each component of a position, translation or amplitude [m]."""
+MAX_ANGLE_RAD = 2 * math.pi
+"""Largest magnitude of a roll-pitch-yaw angle or a sinusoid phase [rad]."""
+MAX_FREQUENCY_HZ = 1000.0
+"""Largest sinusoid frequency [Hz] (it must also stay below the Nyquist frequency 1/(2 dt))."""
+MAX_GAIN = 1e6
+"""Largest gain, learning rate, ``u_max``, damping or initial weight."""
+_MAX_SEED = 2**64
 
 
 # --- schema -------------------------------------------------------------------
+def _show(value: Any) -> str:
+    """``repr`` of a value, shortened to 40 characters for messages."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer beyond Python's digit limit for str()
+        return "an integer with thousands of digits"
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
+
+
 def _num(value: Any, key: str, src: str, lo: float | None = None, lo_open: bool = False,
-         integer: bool = False) -> float:
+         integer: bool = False, hi: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"must be a number, got {value!r}", src, key)
+        raise ConfigError(f"must be a number, got {_show(value)}", src, key)
     if integer and not isinstance(value, int):
-        raise ConfigError(f"must be an integer, got {value!r}", src, key)
-    if not math.isfinite(value):
-        raise ConfigError(f"must be finite, got {value!r}", src, key)
+        raise ConfigError(f"must be an integer, got {_show(value)}", src, key)
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an integer too large for a float
+        raise ConfigError(f"is too large, got {_show(value)}", src, key) from None
+    if not finite:
+        raise ConfigError(f"must be finite, got {_show(value)}", src, key)
     if lo is not None and (value < lo or (lo_open and value == lo)):
         bound = f"> {lo}" if lo_open else f">= {lo}"
-        raise ConfigError(f"must be {bound}, got {value!r}", src, key)
+        raise ConfigError(f"must be {bound}, got {_show(value)}", src, key)
+    if hi is not None and value > hi:
+        raise ConfigError(f"must be <= {hi:g}, got {_show(value)}", src, key)
     return value
 
 
-def _vec(value: Any, key: str, src: str, sizes: tuple[int, ...] = (3,)) -> list[float]:
+def _vec(value: Any, key: str, src: str, sizes: tuple[int, ...] = (3,),
+         bound: float | None = None) -> list[float]:
     if not isinstance(value, list) or len(value) not in sizes:
         want = " or ".join(str(s) for s in sizes)
-        raise ConfigError(f"must be a list of {want} numbers, got {value!r}", src, key)
-    return [float(_num(v, f"{key}[{i}]", src)) for i, v in enumerate(value)]
+        raise ConfigError(f"must be a list of {want} numbers, got {_show(value)}", src, key)
+    out = [float(_num(v, f"{key}[{i}]", src)) for i, v in enumerate(value)]
+    if bound is not None:
+        for i, v in enumerate(out):
+            if abs(v) > bound:
+                raise ConfigError(f"must be within +-{bound:.6g}, got {_show(v)}", src,
+                                  f"{key}[{i}]")
+    return out
 
 
 def _enum(value: Any, key: str, src: str, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
-        raise ConfigError(f"must be one of {', '.join(choices)}, got {value!r}", src, key)
+        raise ConfigError(f"must be one of {', '.join(choices)}, got {_show(value)}", src, key)
     return value
 
 
 def _bool(value: Any, key: str, src: str) -> bool:
     if not isinstance(value, bool):
-        raise ConfigError(f"must be true or false, got {value!r}", src, key)
+        raise ConfigError(f"must be true or false, got {_show(value)}", src, key)
     return value
 
 
@@ -109,20 +162,31 @@ def _table(data: Any, key: str, src: str, required: tuple[str, ...],
     return dict(data)
 
 
-def _target(data: Any, key: str, src: str) -> dict[str, Any]:
+def _target(data: Any, key: str, src: str, dt: float) -> dict[str, Any]:
     t = _table(data, key, src, ("translation", "rotation"), ("sinusoid",))
-    out: dict[str, Any] = {"translation": _vec(t["translation"], f"{key}.translation", src)}
+    out: dict[str, Any] = {"translation": _vec(t["translation"], f"{key}.translation", src,
+                                               bound=MAX_POSITION_M)}
     rot = t["rotation"]
     if isinstance(rot, str):
         out["rotation"] = _enum(rot, f"{key}.rotation", src, ("initial",))
     else:
-        out["rotation"] = _vec(rot, f"{key}.rotation", src)
+        out["rotation"] = _vec(rot, f"{key}.rotation", src, bound=MAX_ANGLE_RAD)
     if "sinusoid" in t:
         s = _table(t["sinusoid"], f"{key}.sinusoid", src, ("amplitude", "frequency"), ("phase",))
+        f_key = f"{key}.sinusoid.frequency"
+        frequency = float(_num(s["frequency"], f_key, src, lo=0.0, hi=MAX_FREQUENCY_HZ))
+        if frequency > 0.5 / dt:
+            raise ConfigError(f"must not exceed the Nyquist frequency 1/(2 dt) = {0.5 / dt:g} Hz"
+                              f" of simulation.dt, got {frequency!r}", src, f_key)
+        phase = float(_num(s.get("phase", 0.0), f"{key}.sinusoid.phase", src))
+        if abs(phase) > MAX_ANGLE_RAD:
+            raise ConfigError(f"must be within +-{MAX_ANGLE_RAD:.6g}, got {phase!r}", src,
+                              f"{key}.sinusoid.phase")
         out["sinusoid"] = {
-            "amplitude": _vec(s["amplitude"], f"{key}.sinusoid.amplitude", src),
-            "frequency": float(_num(s["frequency"], f"{key}.sinusoid.frequency", src, lo=0.0)),
-            "phase": float(_num(s.get("phase", 0.0), f"{key}.sinusoid.phase", src)),
+            "amplitude": _vec(s["amplitude"], f"{key}.sinusoid.amplitude", src,
+                              bound=MAX_POSITION_M),
+            "frequency": frequency,
+            "phase": phase,
         }
     return out
 
@@ -134,22 +198,44 @@ _NIPID_OPTIONAL = ("history", "u_max", "inputs", "initial_weights")
 def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
     t = _table(data, key, src, _NIPID_KEYS, _NIPID_OPTIONAL)
     out: dict[str, Any] = {
-        "gain": float(_num(t["gain"], f"{key}.gain", src, lo=0.0, lo_open=True)),
-        "eta_i": float(_num(t["eta_i"], f"{key}.eta_i", src, lo=0.0)),
-        "eta_p": float(_num(t["eta_p"], f"{key}.eta_p", src, lo=0.0)),
-        "eta_d": float(_num(t["eta_d"], f"{key}.eta_d", src, lo=0.0)),
-        "seed": int(_num(t["seed"], f"{key}.seed", src, lo=0, integer=True)),
+        "gain": float(_num(t["gain"], f"{key}.gain", src, lo=0.0, lo_open=True, hi=MAX_GAIN)),
+        "eta_i": float(_num(t["eta_i"], f"{key}.eta_i", src, lo=0.0, hi=MAX_GAIN)),
+        "eta_p": float(_num(t["eta_p"], f"{key}.eta_p", src, lo=0.0, hi=MAX_GAIN)),
+        "eta_d": float(_num(t["eta_d"], f"{key}.eta_d", src, lo=0.0, hi=MAX_GAIN)),
+        "seed": _seed(t["seed"], f"{key}.seed", src),
         "history": _enum(t.get("history", "zero"), f"{key}.history", src, ("zero", "first")),
-        "u_max": float(_num(t.get("u_max", 0.0), f"{key}.u_max", src, lo=0.0)),
+        "u_max": float(_num(t.get("u_max", 0.0), f"{key}.u_max", src, lo=0.0, hi=MAX_GAIN)),
         "inputs": _enum(t.get("inputs", "paper"), f"{key}.inputs", src, ("paper", "time-scaled")),
     }
     if "initial_weights" in t:
-        w = _vec(t["initial_weights"], f"{key}.initial_weights", src)
+        w = _vec(t["initial_weights"], f"{key}.initial_weights", src, bound=MAX_GAIN)
         if min(w) < 0 or sum(w) <= 0:
             raise ConfigError("must be 3 numbers >= 0 with a positive sum", src,
                               f"{key}.initial_weights")
         out["initial_weights"] = w
     return out
+
+
+def _seed(value: Any, key: str, src: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"must be an integer, got {_show(value)}", src, key)
+    if not 0 <= value < _MAX_SEED:
+        raise ConfigError(f"must be an integer in [0, 2**64), got {_show(value)}", src, key)
+    return int(value)
+
+
+def _check_steps(duration: float, dt: float, src: str | None, key: str) -> None:
+    if duration / dt > MAX_STEPS:
+        raise ConfigError(f"duration / dt = {duration / dt:.3g} exceeds {MAX_STEPS} steps", src,
+                          key)
+
+
+def _model_section(data: Any, src: str) -> dict[str, Any]:
+    m = _table(data, "model", src, ("offset", "rpy", "a_offset", "a_rpy", "q0"))
+    model = {k: _vec(m[k], f"model.{k}", src, bound=MAX_POSITION_M if "offset" in k
+                     else MAX_ANGLE_RAD) for k in ("offset", "rpy", "a_offset", "a_rpy")}
+    model["q0"] = _vec(m["q0"], "model.q0", src, sizes=(7, 14))
+    return model
 
 
 def _validate(data: Mapping[str, Any], src: str) -> dict[str, Any]:
@@ -160,9 +246,7 @@ def _validate(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     desc = top.get("description", "")
     if not isinstance(desc, str):
         raise ConfigError("must be a string", src, "description")
-    m = _table(top["model"], "model", src, ("offset", "rpy", "a_offset", "a_rpy", "q0"))
-    model = {k: _vec(m[k], f"model.{k}", src) for k in ("offset", "rpy", "a_offset", "a_rpy")}
-    model["q0"] = _vec(m["q0"], "model.q0", src, sizes=(7, 14))
+    model = _model_section(top["model"], src)
     s = _table(top["simulation"], "simulation", src,
                ("dt", "duration", "projection", "damping"), ("position_limits", "velocity_limits"))
     sim: dict[str, Any] = {
@@ -170,7 +254,7 @@ def _validate(data: Mapping[str, Any], src: str) -> dict[str, Any]:
         "duration": float(_num(s["duration"], "simulation.duration", src, lo=0.0, lo_open=True)),
         "projection": _enum(s["projection"], "simulation.projection", src,
                             ("paper", "siciliano")),
-        "damping": float(_num(s["damping"], "simulation.damping", src, lo=0.0)),
+        "damping": float(_num(s["damping"], "simulation.damping", src, lo=0.0, hi=MAX_GAIN)),
         "position_limits": _enum(s.get("position_limits", "clamp"), "simulation.position_limits",
                                  src, ("clamp", "none")),
         "velocity_limits": _bool(s.get("velocity_limits", False), "simulation.velocity_limits",
@@ -179,18 +263,17 @@ def _validate(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     if sim["dt"] > sim["duration"]:
         raise ConfigError(f"must not exceed simulation.duration ({sim['duration']})", src,
                           "simulation.dt")
-    if sim["duration"] / sim["dt"] > _MAX_STEPS:
-        raise ConfigError(f"duration / dt exceeds {_MAX_STEPS} steps", src, "simulation.dt")
+    _check_steps(sim["duration"], sim["dt"], src, "simulation.dt")
     f = _table(top["fixed"], "fixed", src, ("K1", "K2"))
     out: dict[str, Any] = {
         "name": top["name"],
         "description": desc,
         "model": model,
         "simulation": sim,
-        "primary": _target(top["primary"], "primary", src),
-        "secondary": _target(top["secondary"], "secondary", src),
-        "fixed": {"K1": float(_num(f["K1"], "fixed.K1", src, lo=0.0)),
-                  "K2": float(_num(f["K2"], "fixed.K2", src, lo=0.0))},
+        "primary": _target(top["primary"], "primary", src, sim["dt"]),
+        "secondary": _target(top["secondary"], "secondary", src, sim["dt"]),
+        "fixed": {"K1": float(_num(f["K1"], "fixed.K1", src, lo=0.0, hi=MAX_GAIN)),
+                  "K2": float(_num(f["K2"], "fixed.K2", src, lo=0.0, hi=MAX_GAIN))},
         "nipid": _nipid(top["nipid"], "nipid", src),
     }
     if "nipid_scaled" in top:
@@ -218,21 +301,27 @@ class Experiment:
     def resolved(self, gains: str, seed: int | None = None) -> dict[str, Any]:
         """The full configuration of one run, with ``dt``, ``duration`` and ``seed`` on top.
 
+        The configuration is validated again (``data`` may have been changed
+        since loading), so every bound of the file format holds for the run.
+
         Raises:
-            ConfigError: Unknown ``gains``, or ``nipid-scaled`` without a
-                ``[nipid_scaled]`` section.
+            ConfigError: Unknown ``gains``, ``nipid-scaled`` without a
+                ``[nipid_scaled]`` section, a seed outside [0, 2**64), or a
+                configuration that no longer validates.
         """
         if gains not in GAINS:
-            raise ConfigError(f"--gains must be one of {', '.join(GAINS)}, got {gains!r}")
+            raise ConfigError(f"--gains must be one of {', '.join(GAINS)}, got {_show(gains)}")
         section = _section(gains)
         if section is not None and section not in self.data:
             raise ConfigError(f"gains '{gains}' need a [{section}] section", self.source)
-        cfg = copy.deepcopy(self.data)
+        cfg = _validate(self.data, self.source)
         run_seed = None
         if section is not None:
             if seed is not None:
-                if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-                    raise ConfigError(f"--seed must be an integer >= 0, got {seed!r}")
+                if (isinstance(seed, bool) or not isinstance(seed, int)
+                        or not 0 <= seed < _MAX_SEED):
+                    raise ConfigError(f"--seed must be an integer in [0, 2**64), "
+                                      f"got {_show(seed)}")
                 cfg[section]["seed"] = seed
             run_seed = cfg[section]["seed"]
         return {
@@ -255,7 +344,9 @@ def load_experiment(path: str | Path) -> Experiment:
     """Read and validate an experiment TOML file.
 
     Raises:
-        ConfigError: The file is missing, unreadable, not TOML, or invalid.
+        ConfigError: The file is missing, unreadable, not UTF-8, not TOML (or
+            nested too deeply for the parser), or invalid; the message names
+            the file and the key.
     """
     src = str(path)
     try:
@@ -268,6 +359,10 @@ def load_experiment(path: str | Path) -> Experiment:
         raise ConfigError("file is not UTF-8 text", src) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"invalid TOML ({exc})", src) from None
+    except ValueError as exc:  # e.g. an integer beyond Python's digit limit
+        raise ConfigError(f"invalid TOML ({str(exc).split(':')[0]})", src) from None
+    except RecursionError:
+        raise ConfigError("invalid TOML (arrays or tables nested too deeply)", src) from None
     return Experiment(_validate(data, src), src)
 
 
@@ -289,6 +384,18 @@ def make_arm(cfg: Mapping[str, Any]) -> DualArm:
         bad = [i for i in range(q.size) if not lo[i] <= q[i] <= up[i]]
         raise ConfigError(f"q0 entries {bad} are outside the joint limits", None, "model.q0")
     return DualArm(arm.model, q0=q.tolist(), urdf=arm.urdf)
+
+
+def arm_from_model_section(section: Any, source: str) -> DualArm:
+    """The dual Baxter of an experiment's ``[model]`` section, validated as in a file.
+
+    Raises:
+        ConfigError: The section is invalid (the message names ``source`` and the key).
+    """
+    try:
+        return make_arm({"model": _model_section(section, source)})
+    except ConfigError as exc:
+        raise ConfigError(exc.problem, source, exc.key) from None
 
 
 def _target_of(spec: Mapping[str, Any], initial: pin.SE3) -> TargetLike:
@@ -345,10 +452,20 @@ def run_experiment(
 
     Returns:
         The result and the resolved configuration (what was actually run).
+
+    Raises:
+        ConfigError: See :meth:`Experiment.resolved`; or ``duration`` is not a
+            finite number > 0, or with ``dt`` gives more than :data:`MAX_STEPS`
+            steps (checked before anything is allocated).
     """
     cfg = experiment.resolved(gains, seed)
     if duration is not None:
-        cfg["duration"] = cfg["simulation"]["duration"] = float(duration)
+        value = _num(duration, "duration", experiment.source, lo=0.0, lo_open=True)
+        if value < cfg["dt"]:
+            raise ConfigError(f"must not be below simulation.dt ({cfg['dt']}), got {value!r}",
+                              experiment.source, "duration")
+        _check_steps(float(value), cfg["dt"], experiment.source, "duration")
+        cfg["duration"] = cfg["simulation"]["duration"] = float(value)
     arm = make_arm(cfg)
     stack = build_stack(arm, cfg, gains)
     sim = cfg["simulation"]

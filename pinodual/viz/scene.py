@@ -8,7 +8,8 @@ a red sphere at the primary target (where frame {3} should be, i.e.
 - :func:`record` / :func:`record_run` write one HTML file holding meshcat's
   viewer, the scene and an animation clip; it plays in any browser from disk,
   with no server and no network.
-- :func:`show` starts a meshcat server on 127.0.0.1 and plays a run in real time.
+- :func:`show` starts a meshcat server (on 127.0.0.1 unless told otherwise) and
+  plays a run in real time.
 """
 
 from __future__ import annotations
@@ -28,7 +29,12 @@ from pinodual.exceptions import ResultsError, VisualizationError
 from pinodual.io import atomic_write_text
 from pinodual.models.dual_arm import FRAMES, DualArm
 
-__all__ = ["Recorder", "record", "record_run", "show", "targets_from_errors"]
+__all__ = ["MAX_FRAMES", "Recorder", "record", "record_run", "show", "targets_from_errors"]
+
+MAX_FRAMES = 100_000
+"""Most frames an animation clip may have (about 55 min at 30 frames/s)."""
+
+_MAX_METRICS_BYTES = 64 << 20
 
 _TRIAD = 0.08  # [m]
 _MARKER = 0.025  # [m]
@@ -128,14 +134,35 @@ for (var i = 0; i < pinodualCommands.length; i++) {{
 """
 
 
-def _visual_model(arm: DualArm) -> pin.GeometryModel:
+def _visual_model(arm: DualArm, urdf_path: str | Path | None = None) -> pin.GeometryModel:
+    """The arm's visual geometry, every mesh checked by :func:`resolve_meshes` first.
+
+    Mesh filenames are replaced by the files they were checked as, so Pinocchio
+    (and assimp) open exactly those.
+    """
+    from lxml import etree
+
+    from pinodual.models.loading import decode_urdf, parse_urdf, resolve_meshes
+
     if arm.urdf is None:
         raise VisualizationError("this model has no URDF text to take visual geometry from")
+    source = str(urdf_path) if urdf_path is not None else "the model's URDF"
+    root = parse_urdf(arm.urdf, source)
+    folder = Path(urdf_path).parent if urdf_path is not None else None
+    meshes = resolve_meshes(root, source, folder, strict=True)
+    if meshes:
+        for element in root.iter("mesh"):
+            name = element.get("filename")
+            if name is not None:
+                element.set("filename", str(meshes[name]))
+        xml = etree.tostring(root, encoding="unicode")
+    else:
+        xml = decode_urdf(arm.urdf, source)
     try:
-        return pin.buildGeomFromUrdfString(arm.model, arm.urdf.decode("utf-8"),
-                                           pin.GeometryType.VISUAL)
+        return pin.buildGeomFromUrdfString(arm.model, xml, pin.GeometryType.VISUAL)
     except Exception as exc:  # Pinocchio raises RuntimeError/ValueError
-        raise VisualizationError(f"cannot build the visual model ({exc})") from None
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise VisualizationError(f"cannot build the visual model ({first})") from None
 
 
 def targets_from_errors(
@@ -166,9 +193,20 @@ class Recorder:
     Args:
         arm: The model (it must carry its URDF text, as generated models do).
         viewer: A ``meshcat.Visualizer``; ``None`` records to memory.
+        urdf_path: The file ``arm.urdf`` was read from. Its folder is where
+            relative mesh paths are looked up, and with the package folders
+            the only place meshes may come from; ``None`` allows only the
+            package folders (generated models have no meshes).
+
+    Raises:
+        ModelError: A mesh is outside those folders, missing or unreadable
+            (see :func:`pinodual.models.loading.resolve_meshes`).
+        VisualizationError: The model has no URDF text or Pinocchio cannot
+            build its visual geometry.
     """
 
-    def __init__(self, arm: DualArm, viewer: Any = None) -> None:
+    def __init__(self, arm: DualArm, viewer: Any = None,
+                 urdf_path: str | Path | None = None) -> None:
         import meshcat
         import meshcat.geometry as mg
         from pinocchio.visualize import MeshcatVisualizer
@@ -176,7 +214,7 @@ class Recorder:
         self.arm = arm
         self.window = _SceneWindow() if viewer is None else None
         self.vis = viewer if viewer is not None else meshcat.Visualizer(window=self.window)
-        visual = _visual_model(arm)
+        visual = _visual_model(arm, urdf_path)
         self.viz = MeshcatVisualizer(arm.model, visual, visual)
         self.viz.initViewer(viewer=self.vis)
         self.viz.loadViewerModel(rootNodeName="pinodual")
@@ -221,13 +259,16 @@ class Recorder:
 
         Returns:
             The clip's duration [s].
+
+        Raises:
+            VisualizationError: ``fps`` is outside [1, 240] frames/s, ``t`` is
+                empty, not finite or not strictly increasing, or the clip would
+                have more than :data:`MAX_FRAMES` frames (checked before any
+                frame is computed).
         """
         from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
-        if not (np.isfinite(fps) and 1 <= fps <= 240):
-            raise VisualizationError(f"fps must be between 1 and 240, got {fps!r}")
-        duration = float(t[-1] - t[0])
-        n_frames = max(2, round(duration * fps) + 1)
+        n_frames = _frame_count(t, fps)
         times = t[0] + np.arange(n_frames) / fps
         idx = np.minimum(np.searchsorted(t, times - 1e-9), t.size - 1)
         names = [name for name, _ in self._node_poses(q[0])]
@@ -264,87 +305,183 @@ class Recorder:
         return self.window.html(title)
 
 
+def _frame_count(t: NDArray[np.float64], fps: float) -> int:
+    """Frames of a clip of samples ``t`` [s] at ``fps``, checked against :data:`MAX_FRAMES`."""
+    if not (np.isfinite(fps) and 1 <= fps <= 240):
+        raise VisualizationError(f"fps must be between 1 and 240, got {fps!r}")
+    if t.ndim != 1 or t.size < 1:
+        raise VisualizationError(f"t must be a non-empty 1-D array, got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise VisualizationError("t must be finite")
+    if not np.all(np.diff(t) > 0):
+        raise VisualizationError("t must be strictly increasing")
+    frames = float(t[-1] - t[0]) * fps + 1
+    if not frames <= MAX_FRAMES:
+        raise VisualizationError(
+            f"the clip would have {frames:.3g} frames ({float(t[-1] - t[0]):.3g} s at "
+            f"{fps:g} frames/s); at most {MAX_FRAMES} are allowed")
+    return max(2, round(frames))
+
+
 def record(arm: DualArm, t: Sequence[float] | NDArray[np.float64],
            q: NDArray[np.float64], path: str | Path, fps: float = 30.0,
            primary: NDArray[np.float64] | None = None,
-           secondary: NDArray[np.float64] | None = None, title: str = "pinodual") -> float:
+           secondary: NDArray[np.float64] | None = None, title: str = "pinodual",
+           urdf_path: str | Path | None = None) -> float:
     """Write an HTML animation of configurations ``q`` (N x nq) at times ``t`` (N) [s].
+
+    ``primary`` and ``secondary`` are the target positions (N x 3) [m];
+    ``urdf_path`` is passed to :class:`Recorder`.
 
     Returns:
         The clip's duration [s]. The file is written atomically.
+
+    Raises:
+        VisualizationError: Wrong shapes, non-finite values, ``t`` not strictly
+            increasing, or a clip of more than :data:`MAX_FRAMES` frames; nothing
+            is written then.
+        ModelError: A mesh is refused (see :class:`Recorder`).
     """
     tt = np.asarray(t, dtype=float)
     qq = np.asarray(q, dtype=float)
     if tt.ndim != 1 or qq.shape != (tt.size, arm.nq) or tt.size < 1:
         raise VisualizationError(f"need t of shape (N,) and q of shape (N, {arm.nq}), "
                                  f"got {tt.shape} and {qq.shape}")
-    rec = Recorder(arm)
+    if not np.all(np.isfinite(qq)):
+        raise VisualizationError("q must be finite")
+    for name, p in (("primary", primary), ("secondary", secondary)):
+        if p is not None:
+            pa = np.asarray(p, dtype=float)
+            if pa.shape != (tt.size, 3) or not np.all(np.isfinite(pa)):
+                raise VisualizationError(f"{name} targets must be finite, of shape "
+                                         f"({tt.size}, 3), got {pa.shape}")
+    _frame_count(tt, fps)
+    rec = Recorder(arm, urdf_path=urdf_path)
     duration = rec.animate(tt, qq, primary, secondary, fps)
     atomic_write_text(path, rec.html(title))
     return duration
 
 
-def _arm_for_run(folder: Path) -> DualArm:
+def _arm_for_run(folder: Path) -> tuple[DualArm, Path | None]:
+    """The arms of a run: from its ``model.urdf``, else from ``metrics.json``'s configuration.
+
+    Folders written before ``model.urdf`` was part of a run hold the arms'
+    placement only in ``metrics.json`` (``config.model``, validated like an
+    experiment file's ``[model]`` section). There is no default robot.
+    """
     import json
 
-    from pinodual.study.experiments import make_arm
+    from pinodual.exceptions import ConfigError, ModelError
+    from pinodual.io import read_input_file
+    from pinodual.study.experiments import arm_from_model_section
 
-    metrics = folder / "metrics.json"
-    if metrics.is_file():
+    urdf = folder / "model.urdf"
+    if urdf.exists():
         try:
-            cfg = json.loads(metrics.read_text())["config"]
-            return make_arm(cfg)
-        except (ValueError, KeyError, TypeError):
-            raise ResultsError(f"{metrics}: not a pinodual metrics file") from None
-    return DualArm.baxter()
+            return DualArm.from_urdf(urdf), urdf
+        except ModelError as exc:
+            raise ResultsError(f"invalid model.urdf: {exc}") from None
+    metrics = folder / "metrics.json"
+    missing = f"{folder}: no model.urdf in this folder (the arms' URDF that pinodual run writes)"
+    if not metrics.exists():
+        raise ResultsError(f"{missing}; the arms cannot be drawn without it")
+    try:
+        data = json.loads(read_input_file(metrics, _MAX_METRICS_BYTES))
+        section = data["config"]["model"]
+    except OSError as exc:
+        raise ResultsError(f"{missing}, and {metrics}: {exc.strerror}") from None
+    except RecursionError:
+        raise ResultsError(f"{missing}, and {metrics} is nested too deeply") from None
+    except (ValueError, KeyError, TypeError, IndexError):
+        raise ResultsError(f"{missing}, and {metrics} has no config.model section") from None
+    try:
+        return arm_from_model_section(section, f"{metrics}: config"), None
+    except ConfigError as exc:
+        raise ResultsError(f"{missing}, and {exc}") from None
 
 
 def record_run(folder: str | Path, path: str | Path, fps: float = 30.0) -> float:
-    """Record the run in ``folder`` (its timeseries.csv and metrics.json) as HTML.
+    """Record the run in ``folder`` (its ``timeseries.csv`` and ``model.urdf``) as HTML.
+
+    The arms are rebuilt from ``model.urdf``, never from a default robot; a
+    folder without ``model.urdf`` (written before it was part of a run) is read
+    through the arm placement in ``metrics.json``'s configuration instead.
 
     Raises:
-        ResultsError: No (valid) timeseries in the folder.
+        ResultsError: No (valid) timeseries in the folder, an invalid model.urdf,
+            neither model.urdf nor a valid ``metrics.json`` configuration, joint
+            columns that do not match the model, or times that are not finite
+            and strictly increasing.
+        VisualizationError: The clip would be too long (see :func:`record`).
     """
     from pinodual.study.results import read_timeseries
 
     run = Path(folder)
     header, table = read_timeseries(run)
+    csv_path = run / "timeseries.csv"
     col = {n: i for i, n in enumerate(header)}
-    arm = _arm_for_run(run)
+    arm, urdf_path = _arm_for_run(run)
+    q_columns = [n for n in header if n[:1] == "q" and n[1:].isdigit()]
+    if "t" not in col or len(q_columns) != arm.nq:
+        raise ResultsError(f"{csv_path}: needs a column t and the columns q0..q{arm.nq - 1} "
+                           f"of model.urdf's {arm.nq} joints, got {len(q_columns)} q columns")
     try:
         t = table[:, col["t"]]
         q = table[:, [col[f"q{i}"] for i in range(arm.nq)]]
     except KeyError as exc:
-        raise ResultsError(f"{run}/timeseries.csv: missing column {exc}") from None
+        raise ResultsError(f"{csv_path}: missing column {exc}") from None
+    if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+        raise ResultsError(f"{csv_path}: column t must be finite and strictly increasing")
+    if not np.all(np.isfinite(q)):
+        raise ResultsError(f"{csv_path}: joint columns must be finite")
     primary = secondary = None
     if all(f"eR{i}" in col for i in range(3)) and all(f"ek{i}" in col for i in range(3)):
         eR = table[:, [col[f"eR{i}"] for i in range(3)]]
         ek = table[:, [col[f"ek{i}"] for i in range(3)]]
-        pad = np.zeros((t.size, 3))
-        primary, secondary = targets_from_errors(arm, q, np.hstack([eR, pad]),
-                                                 np.hstack([ek, pad]))
-    return record(arm, t, q, path, fps, primary, secondary, title=f"pinodual: {run.name}")
+        if np.all(np.isfinite(eR)) and np.all(np.isfinite(ek)):
+            pad = np.zeros((t.size, 3))
+            primary, secondary = targets_from_errors(arm, q, np.hstack([eR, pad]),
+                                                     np.hstack([ek, pad]))
+    return record(arm, t, q, path, fps, primary, secondary, title=f"pinodual: {run.name}",
+                  urdf_path=urdf_path)
 
 
 def show(arm: DualArm, t: NDArray[np.float64] | None = None,
          q: NDArray[np.float64] | None = None, primary: NDArray[np.float64] | None = None,
          secondary: NDArray[np.float64] | None = None, port: int | None = None,
-         loop: bool = False) -> None:
-    """Open a live meshcat viewer on 127.0.0.1, print its URL and play a run in real time.
+         loop: bool = False, host: str = "127.0.0.1",
+         urdf_path: str | Path | None = None) -> None:
+    """Open a live meshcat viewer, print its URL and play a run in real time.
 
     With no ``q`` it shows ``arm.q0`` and waits. Returns on Ctrl-C.
 
+    Args:
+        arm: The model.
+        t: Sample times [s], shape (N,).
+        q: Configurations [rad], shape (N, nq).
+        primary: Primary target positions [m], shape (N, 3).
+        secondary: Secondary target positions [m], shape (N, 3).
+        port: Web port (1024-65535); ``None`` for the first free one from 7000.
+        loop: Replay the run until Ctrl-C.
+        host: Address the web server listens on. The default 127.0.0.1 keeps
+            the viewer on this machine; another address (``0.0.0.0``: all
+            IPv4 interfaces) exposes it. The ZMQ command socket always stays
+            on 127.0.0.1.
+        urdf_path: Passed to :class:`Recorder`.
+
     Raises:
-        VisualizationError: The port is in use or meshcat cannot start.
+        VisualizationError: The host is not an IP address, the port is in use,
+            or meshcat cannot start.
+        ModelError: A mesh is refused (see :class:`Recorder`).
     """
     from pinodual.viz._meshcat_server import start_server
 
-    server = start_server(port)
+    server = start_server(port, host)
     try:
         import meshcat
 
         vis = meshcat.Visualizer(zmq_url=server.zmq_url)
-        rec = Recorder(arm, viewer=vis)
+        rec = Recorder(arm, viewer=vis, urdf_path=urdf_path)
         print(f"meshcat viewer: {server.web_url}", flush=True)
         if q is None or t is None:
             rec.display(arm.q0)
