@@ -251,6 +251,9 @@ MESH_REFUSED_AT_LOAD = [
     ("relative-climbs-out", "../../../../../../etc/passwd", "climbs out of the URDF's folder"),
     ("relative-climbs-out-later", "meshes/../../x.stl", "climbs out of the URDF's folder"),
     ("file-uri-dotdot", "file:///usr/../etc/passwd", "resolves to /etc/passwd"),
+    ("package-absolute", "package:///etc/passwd", "resolves to /etc/passwd"),
+    ("file-uri-shadow", "file:///etc/shadow", "resolves to /etc/shadow"),
+    ("proc", "/proc/self/environ", "outside the allowed folders"),
 ]
 
 

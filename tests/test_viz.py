@@ -9,7 +9,7 @@ import pytest
 from cli_util import assert_usage_error, files_under, run_cli
 
 from pinodual import DualArm, VisualizationError
-from pinodual.study.experiments import load_experiment, run_experiment
+from pinodual.study.experiments import load_experiment, make_arm, run_experiment
 from pinodual.study.reproduce import default_experiment_dir
 from pinodual.study.results import write_run
 from pinodual.viz import record, targets_from_errors
@@ -28,6 +28,8 @@ def run_dir(tmp_path_factory):
     result, cfg = run_experiment(exp, "fixed", duration=3.0)
     folder = tmp_path_factory.mktemp("runs") / "sinusoidal-fixed"
     write_run(folder, result, cfg)
+    if not (folder / "model.urdf").exists():  # written by write_run once it records the model
+        (folder / "model.urdf").write_bytes(make_arm(cfg).urdf)
     return folder
 
 

@@ -120,8 +120,11 @@ def start_server(port: int | None = None, host: str = HOST) -> MeshcatServer:
         errors.close()
         raise VisualizationError(f"cannot start the meshcat server ({exc.strerror})") from None
     assert proc.stdout is not None
-    ready, _, _ = select.select([proc.stdout], [], [], _START_TIMEOUT)
-    line = proc.stdout.readline() if ready else ""
+    if sys.platform == "win32":  # select() takes only sockets there
+        line = proc.stdout.readline()
+    else:
+        ready, _, _ = select.select([proc.stdout], [], [], _START_TIMEOUT)
+        line = proc.stdout.readline() if ready else ""
     try:
         info = json.loads(line)
         server = MeshcatServer(proc, str(info["zmq_url"]), str(info["web_url"]))
