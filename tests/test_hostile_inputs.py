@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from lxml import etree
 
 from pinodual import (
@@ -289,7 +291,13 @@ def _symlink_dir_out(tmp_path, folder):
     os.symlink(tmp_path / "outside", folder / "meshes" / "sub")
 
 
+def _symlink_loop(tmp_path, folder):
+    os.symlink(folder / "meshes" / "loop2.stl", folder / "meshes" / "loop1.stl")
+    os.symlink(folder / "meshes" / "loop1.stl", folder / "meshes" / "loop2.stl")
+
+
 MESH_REFUSED_AT_RECORD = [
+    ("symlink-loop", "meshes/loop1.stl", _symlink_loop, "cannot be resolved"),
     ("symlink-to-outside", "meshes/link.stl", _symlink_out, "outside the allowed folders"),
     ("symlinked-folder", "meshes/sub/b.stl", _symlink_dir_out, "outside the allowed folders"),
     ("dotdot-outside", "meshes/../../secret.stl", None, "climbs out of the URDF's folder"),
@@ -783,3 +791,34 @@ def test_recorder_animate_bounds_frames_itself():
         rec.animate(np.array([0.0, 1e9]), np.tile(STUDY_ARM.q0, (2, 1)))
     with pytest.raises(VisualizationError, match="strictly increasing"):
         rec.animate(np.array([0.0, 0.0]), np.tile(STUDY_ARM.q0, (2, 1)))
+
+
+# --- property: the DOCTYPE screen sees through encodings and comments --------------------------
+
+_ENCODINGS = {  # name written in the declaration -> Python codec that writes the bytes
+    "UTF-8": "utf-8", "UTF-8-BOM": "utf-8-sig", "UTF-16": "utf-16", "UTF-16LE": "utf-16-le",
+    "UTF-16BE": "utf-16-be", "UTF-32": "utf-32", "ISO-8859-1": "latin-1",
+}
+_words = st.text(alphabet="abc XYZ 019!?", max_size=30)
+
+
+def _document(encoding, prolog):
+    declared = "UTF-8" if encoding == "UTF-8-BOM" else encoding.replace("LE", "").replace("BE", "")
+    return (f'<?xml version="1.0" encoding="{declared}"?>' + prolog + BODY).encode(
+        _ENCODINGS[encoding])
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(encoding=st.sampled_from(sorted(_ENCODINGS)), before=_words, after=_words,
+       keyword=st.sampled_from(["DOCTYPE", "doctype", "ENTITY", "DocType"]))
+def test_doctype_outside_comments_is_refused_in_every_encoding(encoding, before, after, keyword):
+    prolog = f"<!-- {before} --><!{keyword} robot><!-- {after} -->"
+    with pytest.raises(ModelError, match="declares a DOCTYPE or entities"):
+        load_model_from_string(_document(encoding, prolog))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(encoding=st.sampled_from(sorted(_ENCODINGS)), before=_words, after=_words)
+def test_doctype_inside_a_comment_is_accepted_in_every_encoding(encoding, before, after):
+    prolog = f'<!-- {before} <!DOCTYPE robot [<!ENTITY x "y">]> {after} -->'
+    assert load_model_from_string(_document(encoding, prolog)).nq == 14

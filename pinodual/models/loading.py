@@ -299,7 +299,10 @@ def resolve_meshes(
                 raise ModelError(f"{where} is relative but the URDF's folder is not known")
             else:
                 continue
-        resolved = candidate.resolve()
+        try:
+            resolved = candidate.resolve()
+        except (OSError, RuntimeError):  # a symbolic-link loop
+            raise ModelError(f"{where} cannot be resolved (symbolic-link loop?)") from None
         if not _inside(resolved, roots):
             raise ModelError(f"{where} resolves to {resolved}, outside the allowed folders "
                              f"({shown})")

@@ -1,5 +1,12 @@
-"""meshcat visualisation: self-contained HTML animations and a live viewer on 127.0.0.1."""
+"""meshcat visualisation: HTML animations and a live viewer (on loopback by default)."""
 
-from pinodual.viz.scene import Recorder, record, record_run, show, targets_from_errors
+from pinodual.viz.scene import (
+    MAX_FRAMES,
+    Recorder,
+    record,
+    record_run,
+    show,
+    targets_from_errors,
+)
 
-__all__ = ["Recorder", "record", "record_run", "show", "targets_from_errors"]
+__all__ = ["MAX_FRAMES", "Recorder", "record", "record_run", "show", "targets_from_errors"]
