@@ -315,12 +315,12 @@ def _frame_count(t: NDArray[np.float64], fps: float) -> int:
         raise VisualizationError("t must be finite")
     if not np.all(np.diff(t) > 0):
         raise VisualizationError("t must be strictly increasing")
-    frames = float(t[-1] - t[0]) * fps + 1
-    if not frames <= MAX_FRAMES:
+    duration = float(t[-1] - t[0])
+    if not duration * fps + 1 <= MAX_FRAMES:
         raise VisualizationError(
-            f"the clip would have {frames:.3g} frames ({float(t[-1] - t[0]):.3g} s at "
+            f"the clip would have {duration * fps + 1:.3g} frames ({duration:.3g} s at "
             f"{fps:g} frames/s); at most {MAX_FRAMES} are allowed")
-    return max(2, round(frames))
+    return max(2, round(duration * fps) + 1)
 
 
 def record(arm: DualArm, t: Sequence[float] | NDArray[np.float64],
