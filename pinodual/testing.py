@@ -1,4 +1,4 @@
-"""Checks for users' own tasks: is a task's Jacobian the derivative it claims to be."""
+"""Checks for users' own tasks: is a task's Jacobian the derivative it claims to be.
 
 :func:`check_task_jacobian` compares ``J @ v`` with a central finite
 difference of :meth:`Task.displacement` along configuration-space directions
