@@ -29,8 +29,8 @@ from pinodual import (
 from pinodual.cli import main as cli_main
 from pinodual.models.loading import (
     MAX_URDF_JOINTS,
-    load_model,
     load_model_from_string,
+    load_urdf_file,
     package_dirs,
 )
 from pinodual.study.experiments import load_experiment, run_experiment
@@ -300,7 +300,7 @@ MESH_REFUSED_AT_RECORD = [
     ("symlink-loop", "meshes/loop1.stl", _symlink_loop, "cannot be resolved"),
     ("symlink-to-outside", "meshes/link.stl", _symlink_out, "outside the allowed folders"),
     ("symlinked-folder", "meshes/sub/b.stl", _symlink_dir_out, "outside the allowed folders"),
-    ("dotdot-outside", "meshes/../../secret.stl", None, "climbs out of the URDF's folder"),
+    ("dotdot-outside", "meshes/../../secret.stl", None, "outside the allowed folders"),
     ("missing", "meshes/none.stl", None, "no such file"),
     ("http", "http://127.0.0.1:9/x.stl", None, "only package:// and file:// URIs"),
     ("unknown-package", "package://no_such_package/x.stl", None, "is not in any package folder"),
@@ -329,7 +329,7 @@ def test_meshes_are_checked_before_recording(tmp_path, filename, setup, fragment
 def test_load_model_checks_symlinks_in_the_urdf_folder(tmp_path):
     path = _mesh_folder(tmp_path, "meshes/link.stl", _symlink_out)
     with pytest.raises(ModelError, match=r"secret\.stl, outside the allowed folders"):
-        load_model(path)
+        load_urdf_file(path)[0]
 
 
 def test_relative_mesh_needs_the_urdf_folder_when_recording(tmp_path):
@@ -358,7 +358,7 @@ def test_file_uri_inside_the_urdf_folder_is_recorded(tmp_path):
     path.write_text(_with_mesh(f"file://{folder}/meshes/a.stl"))
     with pytest.raises(ModelError, match="outside the allowed folders"):  # folder not known
         load_model_from_string(path.read_bytes(), source=str(path))
-    arm = DualArm(load_model(path), urdf=path.read_bytes())
+    arm = DualArm(load_urdf_file(path)[0], urdf=path.read_bytes())
     record(arm, [0.0], STUDY_ARM.q0[None], tmp_path / "a.html", urdf_path=path)
     assert (tmp_path / "a.html").is_file()
 

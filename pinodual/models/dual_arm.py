@@ -32,9 +32,8 @@ from numpy.typing import NDArray
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.frame import frame_pose, frame_relative_jacobian
 from pinodual.exceptions import DimensionError, ModelError
-from pinodual.io import read_input_file
 from pinodual.models.dh import DHTable
-from pinodual.models.loading import MAX_URDF_BYTES, frame_id, load_model_from_string
+from pinodual.models.loading import frame_id, load_model_from_string, load_urdf_file
 
 __all__ = ["BAXTER_Q0_ARM", "FRAMES", "DualArm"]
 
@@ -154,11 +153,8 @@ class DualArm:
             ModelError: The file cannot be loaded or lacks what is needed.
 
         """
-        try:
-            text = read_input_file(path, MAX_URDF_BYTES)
-        except OSError as exc:
-            raise ModelError(f"{path}: {exc.strerror}") from None
-        return cls(load_model_from_string(text, source=str(path)), q0=q0, urdf=text)
+        model, text = load_urdf_file(path)
+        return cls(model, q0=q0, urdf=text)
 
     # -- basic queries ----------------------------------------------------
     @property

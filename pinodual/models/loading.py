@@ -30,10 +30,8 @@ from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 
-import numpy as np
 import pinocchio as pin
 from lxml import etree
-from numpy.typing import NDArray
 
 from pinodual.exceptions import FrameNotFound, ModelError
 from pinodual.io import read_input_file
@@ -43,10 +41,8 @@ __all__ = [
     "MAX_URDF_JOINTS",
     "decode_urdf",
     "frame_id",
-    "frame_jacobian",
-    "frame_placement",
-    "load_model",
     "load_model_from_string",
+    "load_urdf_file",
     "package_dirs",
     "parse_urdf",
     "resolve_meshes",
@@ -340,8 +336,10 @@ def load_model_from_string(
         raise ModelError(f"{source}: Pinocchio cannot build the model ({first})") from None
 
 
-def load_model(path: str | Path) -> pin.Model:
-    """Build a fixed-base Pinocchio model from a URDF file (see :func:`load_model_from_string`).
+def load_urdf_file(path: str | Path) -> tuple[pin.Model, bytes]:
+    """Read a URDF file and build its fixed-base Pinocchio model; returns (model, text).
+
+    Meshes are checked against the file's folder (see :func:`load_model_from_string`).
 
     Raises:
         ModelError: The file is missing, unreadable, or not a valid URDF.
@@ -351,7 +349,7 @@ def load_model(path: str | Path) -> pin.Model:
         raw = read_input_file(path, MAX_URDF_BYTES)
     except OSError as exc:
         raise ModelError(f"{path}: {exc.strerror}") from None
-    return load_model_from_string(raw, source=str(path), urdf_dir=Path(path).parent)
+    return load_model_from_string(raw, source=str(path), urdf_dir=Path(path).parent), raw
 
 
 def frame_id(model: pin.Model, name: str) -> int:
@@ -364,28 +362,3 @@ def frame_id(model: pin.Model, name: str) -> int:
     if not model.existFrame(name):
         raise FrameNotFound(name, [f.name for f in model.frames])
     return int(model.getFrameId(name))
-
-
-def frame_placement(
-    model: pin.Model, data: pin.Data, q: NDArray[np.float64], name: str
-) -> pin.SE3:
-    """World placement of frame ``name`` at configuration ``q`` (runs forward kinematics)."""
-    fid = frame_id(model, name)
-    pin.framesForwardKinematics(model, data, q)
-    return data.oMf[fid].copy()
-
-
-def frame_jacobian(
-    model: pin.Model,
-    data: pin.Data,
-    q: NDArray[np.float64],
-    name: str,
-    reference: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED,
-) -> NDArray[np.float64]:
-    """6 x nv Jacobian of frame ``name``, rows [v; w], in Pinocchio's ``reference`` frame.
-
-    With the default ``LOCAL_WORLD_ALIGNED`` the twist is that of the frame's
-    origin, expressed in world axes.
-    """
-    fid = frame_id(model, name)
-    return np.array(pin.computeFrameJacobian(model, data, q, fid, reference))
