@@ -1,28 +1,48 @@
-"""Sub-commands of ``pinodual`` beyond ``urdf``: run, reproduce, view, animate."""
+"""Sub-commands of ``pinodual`` beyond ``urdf``: run, reproduce, view, animate.
+
+Exit status as documented in :mod:`pinodual.cli`: 0, 2 for bad input (checked
+before anything is computed or written), 3 for a run that diverged.
+"""
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from pinodual.cli import EXIT_DIVERGED, EXIT_OK, NUMERIC_TYPES, path_arg, print_error
 from pinodual.exceptions import ConfigError
 
 __all__ = ["register"]
 
 
-def _positive_int(text: str) -> int:
+def _int_at_least(text: str, low: int) -> int:
+    text = text.strip()
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
     return value
 
 
+def _nonneg_int(text: str) -> int:
+    return _int_at_least(text, 0)
+
+
+def _int_at_least_1(text: str) -> int:
+    return _int_at_least(text, 1)
+
+
 def _positive_float(text: str) -> float:
+    text = text.strip()
     try:
         value = float(text)
     except ValueError:
@@ -32,26 +52,60 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _port(text: str) -> int:
+    text = text.strip()
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 1024 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be between 1024 and 65535, got {value}")
+    return value
+
+
+_HOST_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
+
+
+def _host(text: str) -> str:
+    """An IPv4/IPv6 address or a host name (RFC 1123 labels)."""
+    import ipaddress
+
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        pass
+    name = text[:-1] if text.endswith(".") else text
+    labels = name.split(".")
+    if (0 < len(name) <= 253 and all(_HOST_LABEL.match(label) for label in labels)
+            and not labels[-1].isdigit()):
+        return text
+    raise argparse.ArgumentTypeError(f"not an IP address or host name: {text!r}")
+
+
+NUMERIC_TYPES.update({_nonneg_int, _int_at_least_1, _positive_float, _port})
+
+
 def register(sub: Any) -> None:
     """Add the sub-commands to ``sub`` (an argparse sub-parser action)."""
     from pinodual.study.experiments import GAINS
 
     p = sub.add_parser("run", help="run one experiment with one controller")
-    p.add_argument("config", type=Path, metavar="CONFIG.toml", help="experiment file")
+    p.add_argument("config", type=path_arg, metavar="CONFIG.toml", help="experiment file")
     p.add_argument("--gains", choices=GAINS, required=True, help="controller")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="results folder")
-    p.add_argument("--seed", type=_positive_int, default=None,
-                   help="NI-PID weight seed (overrides the file's)")
+    p.add_argument("--out", type=path_arg, required=True, metavar="DIR",
+                   help="results folder: new, empty, or one pinodual wrote (then replaced)")
+    p.add_argument("--seed", type=_nonneg_int, default=None,
+                   help="NI-PID weight seed (overrides the file's; no effect with fixed gains)")
     p.add_argument("--duration", type=_positive_float, default=None,
                    help="override the simulated time [s]")
     p.set_defaults(handler=_cmd_run)
 
     p = sub.add_parser("reproduce", help="re-run the paper's study (the main job)")
-    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
-                   help="results folder (default results/)")
-    p.add_argument("--experiments", type=Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=path_arg, default="results", metavar="DIR",
+                   help="results folder: new, empty, or one pinodual wrote (default results/)")
+    p.add_argument("--experiments", type=path_arg, default=None, metavar="DIR",
                    help="folder with constant.toml and sinusoidal.toml (default: shipped ones)")
-    p.add_argument("--seeds", type=_positive_int, default=20,
+    p.add_argument("--seeds", type=_int_at_least_1, default=20,
                    help="NI-PID initialisations in the seed study (default 20)")
     p.add_argument("--duration", type=_positive_float, default=None,
                    help="override the simulated time of every run [s] (quick checks)")
@@ -59,32 +113,61 @@ def register(sub: Any) -> None:
     p.set_defaults(handler=_cmd_reproduce)
 
     p = sub.add_parser("view", help="live meshcat viewer (127.0.0.1) of q0 or of a run")
-    p.add_argument("config", type=Path, nargs="?", default=None, metavar="CONFIG.toml")
+    p.add_argument("config", type=path_arg, nargs="?", default=None, metavar="CONFIG.toml")
     p.add_argument("--gains", choices=GAINS, default=None, help="controller of the run")
-    p.add_argument("--port", type=int, default=None, help="web port (default: first free)")
+    p.add_argument("--host", type=_host, default="127.0.0.1",
+                   help="address the viewer listens on (default 127.0.0.1, this machine only)")
+    p.add_argument("--port", type=_port, default=None,
+                   help="web port, 1024-65535 (default: first free)")
     p.add_argument("--loop", action="store_true", help="replay the run until Ctrl-C")
     p.set_defaults(handler=_cmd_view)
 
     p = sub.add_parser("animate", help="record a run folder as a self-contained HTML file")
-    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="folder with timeseries.csv")
-    p.add_argument("--out", type=Path, required=True, metavar="FILE.html")
+    p.add_argument("run_dir", type=path_arg, metavar="RUN_DIR", help="folder with timeseries.csv")
+    p.add_argument("--out", type=path_arg, required=True, metavar="FILE.html",
+                   help="output file, replaced if it exists; its folder must exist")
     p.add_argument("--fps", type=_positive_float, default=30.0, help="frames per second")
     p.set_defaults(handler=_cmd_animate)
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from pinodual.study.experiments import load_experiment, run_experiment
-    from pinodual.study.results import write_run
+def _quiet() -> Any:
+    """Silence numpy's floating-point warnings where divergence is an expected outcome."""
+    from contextlib import ExitStack
 
+    stack = ExitStack()
+    stack.enter_context(np.errstate(all="ignore"))
+    stack.enter_context(warnings.catch_warnings())
+    warnings.simplefilter("ignore", RuntimeWarning)
+    return stack
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pinodual.io import check_output_dir
+    from pinodual.study.experiments import load_experiment, make_arm, run_experiment
+    from pinodual.study.reproduce import check_duration
+    from pinodual.study.results import diverged_at, write_run
+
+    out = check_output_dir(args.out)
     exp = load_experiment(args.config)
-    exp.resolved(args.gains, args.seed)  # validate before any work
-    result, cfg = run_experiment(exp, args.gains, seed=args.seed, duration=args.duration)
-    metrics = write_run(args.out, result, cfg)
+    cfg = exp.resolved(args.gains, args.seed)  # validate before any work
+    check_duration(args.duration, cfg["dt"], flag="--duration")
+    if args.seed is not None and args.gains == "fixed":
+        print_error(f"--seed {args.seed} has no effect with --gains fixed "
+                    "(fixed gains draw no random weights)", kind="note")
+    with _quiet():
+        result, cfg = run_experiment(exp, args.gains, seed=args.seed, duration=args.duration)
+        metrics = write_run(out, result, cfg, urdf=make_arm(cfg).urdf)
+    t_div = diverged_at(result)
+    if t_div is not None:
+        print(f"wrote {out}: the run diverged at t = {t_div:.6g} s")
+        print_error(f"the run diverged at t = {t_div:.6g} s (non-finite joint velocity); "
+                    f"{out} holds the samples before it")
+        return EXIT_DIVERGED
     p, s = metrics["primary"], metrics["secondary"]
-    print(f"wrote {args.out}: primary final {p['final_translation']:.3g} m / "
+    print(f"wrote {out}: primary final {p['final_translation']:.3g} m / "
           f"{p['final_rotation']:.3g} rad, secondary final {s['final_translation']:.3g} m / "
           f"{s['final_rotation']:.3g} rad")
-    return 0
+    return EXIT_OK
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -109,24 +192,59 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         bar.set_description(msg)
         bar.refresh()
 
+    from pinodual.io import check_output_dir
+    from pinodual.study.experiments import load_experiment
+    from pinodual.study.reproduce import EXPERIMENTS, check_duration, default_experiment_dir
+
+    out = check_output_dir(args.out)
+    folder = Path(args.experiments) if args.experiments else default_experiment_dir()
+    for name in EXPERIMENTS:
+        exp = load_experiment(folder / f"{name}.toml")
+        check_duration(args.duration, exp.data["simulation"]["dt"], flag="--duration",
+                       source=exp.source)
     try:
-        summary = reproduce(args.out, args.experiments, duration=args.duration,
+        summary = reproduce(out, folder, duration=args.duration,
                             seeds=args.seeds, animate=not args.no_animation, progress=say)
     finally:
         bar.close()
     for name, m in summary["runs"].items():
         print(f"{name:26s} converged={'yes' if m['converged'] else 'no ':3s} "
-              f"primary {m['primary']['final_translation']:.2e} m  "
-              f"secondary {m['secondary']['final_translation']:.2e} m")
+              f"primary {_fmt(m['primary']['final_translation'])} m  "
+              f"secondary {_fmt(m['secondary']['final_translation'])} m")
     for case, s in summary["seed_study"].items():
         print(f"seed study {case:22s} converged {s['converged']}/{s['runs']}")
-    print(f"wrote {args.out}/summary.md ({time.perf_counter() - start:.1f} s)")
-    return 0
+    print(f"wrote {out}/summary.md ({time.perf_counter() - start:.1f} s)")
+    if summary["diverged"]:
+        runs = ", ".join(f"{r} at t = {t:.6g} s" for r, t in summary["diverged"].items())
+        print_error(f"runs diverged: {runs} (non-finite joint velocity); their folders in "
+                    f"{out} hold the samples before it")
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2e}"
+
+
+def _viewer() -> Callable[..., None]:
+    """``pinodual.viz.show``; a version without its ``host`` keyword serves 127.0.0.1 only."""
+    import inspect
+
+    from pinodual.viz import show
+
+    if "host" in inspect.signature(show).parameters:
+        return show
+
+    def local_only(*args: Any, host: str, **kwargs: Any) -> None:
+        if host != "127.0.0.1":
+            raise ConfigError(f"--host {host}: this viewer serves 127.0.0.1 only")
+        show(*args, **kwargs)
+
+    return local_only
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from pinodual.viz import show
-
+    show = _viewer()
     if args.config is None:
         if args.gains is not None:
             raise ConfigError("--gains needs a CONFIG.toml")
@@ -135,12 +253,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
         # the arms as the study places them (experiment 1's model section)
         study = load_experiment(default_experiment_dir() / "constant.toml")
-        show(make_arm(study.data), port=args.port)
-        return 0
+        show(make_arm(study.data), port=args.port, host=args.host)
+        return EXIT_OK
     if args.gains is None:
         raise ConfigError("give --gains fixed|nipid|nipid-scaled with a CONFIG.toml")
-    import numpy as np
-
     from pinodual.study.experiments import load_experiment, make_arm, run_experiment
     from pinodual.viz import targets_from_errors
 
@@ -148,20 +264,21 @@ def _cmd_view(args: argparse.Namespace) -> int:
     result, cfg = run_experiment(exp, args.gains)
     arm = make_arm(cfg)
     prim, sec = targets_from_errors(arm, result.q, result.errors["R"], result.errors["k"])
-    show(arm, np.asarray(result.t), result.q, prim, sec, port=args.port, loop=args.loop)
-    return 0
+    show(arm, np.asarray(result.t), result.q, prim, sec, port=args.port, loop=args.loop,
+         host=args.host)
+    return EXIT_OK
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
+    from pinodual.io import MANIFEST, check_output_file
     from pinodual.viz import record_run
 
-    out: Path = args.out
-    if out.exists() and out.is_dir():
-        raise ConfigError(f"--out {out} is a directory")
-    if not out.parent.is_dir():
-        raise ConfigError(f"--out {out}: folder {out.parent} does not exist")
-    if not Path(args.run_dir).is_dir():
+    run_dir = Path(args.run_dir)
+    if not run_dir.is_dir():
         raise ConfigError(f"{args.run_dir}: not a folder")
-    duration = record_run(args.run_dir, out, fps=args.fps)
+    inputs = [run_dir / name for name in ("timeseries.csv", "metrics.json", "model.urdf",
+                                          MANIFEST)]
+    out = check_output_file(args.out, inputs=inputs)
+    duration = record_run(run_dir, out, fps=args.fps)
     print(f"wrote {out} ({duration:.1f} s clip)")
-    return 0
+    return EXIT_OK

@@ -11,13 +11,17 @@ Output folder layout (default ``results/``)::
     seeds.json                      every seed-study run's metrics
     summary.md, summary.json        the metrics table and the seed study
 
-Everything is first written to a hidden temporary folder and renamed into
-place at the end; an interrupted run leaves the previous results untouched.
+Every run folder also holds ``model.urdf`` and each folder a manifest
+``.pinodual-manifest.json``. Everything is first written to a hidden temporary
+folder and renamed into place at the end; an interrupted run leaves the
+previous results untouched. An existing output folder is replaced only when
+pinodual wrote it (see :func:`pinodual.io.atomic_dir`).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from importlib import resources
 from pathlib import Path
@@ -26,13 +30,32 @@ from typing import Any
 import numpy as np
 
 from pinodual.control.simulate import Result
-from pinodual.io import atomic_dir, atomic_write_text
-from pinodual.study.experiments import Experiment, load_experiment, run_experiment
+from pinodual.exceptions import ConfigError
+from pinodual.io import atomic_dir, atomic_write_text, check_output_dir
+from pinodual.study.experiments import (
+    _MAX_STEPS,
+    Experiment,
+    load_experiment,
+    make_arm,
+    run_experiment,
+)
 from pinodual.study.metrics import run_metrics
 from pinodual.study.plots import plot_comparison, plot_run, plot_weights
-from pinodual.study.results import versions, write_json, write_run
+from pinodual.study.results import (
+    diverged_at,
+    fill_run_folder,
+    json_text,
+    result_metrics,
+    run_record,
+    versions,
+    write_json,
+)
 
-__all__ = ["EXPERIMENTS", "RUN_GAINS", "default_experiment_dir", "reproduce"]
+__all__ = ["EXPERIMENTS", "MAX_STEPS", "RUN_GAINS", "check_duration", "default_experiment_dir",
+           "reproduce"]
+
+MAX_STEPS = _MAX_STEPS
+"""Most steps (duration / dt) a run may have, as for experiment files."""
 
 EXPERIMENTS = ("constant", "sinusoidal")
 RUN_GAINS = ("fixed", "nipid", "nipid-scaled")
@@ -46,17 +69,44 @@ def default_experiment_dir() -> Path:
     return Path(str(resources.files("pinodual.study") / "data"))
 
 
+def check_duration(duration: float | None, dt: float, flag: str = "duration",
+                   source: str | None = None) -> None:
+    """Check an overriding ``duration`` [s] against an experiment's step ``dt`` [s].
+
+    Raises:
+        ConfigError: ``duration`` is not finite and > 0, is shorter than ``dt``,
+            or gives more than :data:`MAX_STEPS` steps (checked before any
+            memory is allocated). The message names ``flag``.
+    """
+    if duration is None:
+        return
+    where = f" ({source})" if source else ""
+    if not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"{flag} must be a finite number > 0 [s], got {duration!r}")
+    if duration < dt:
+        raise ConfigError(f"{flag} {duration:g} s is shorter than the experiment's step "
+                          f"dt = {dt:g} s{where}")
+    if duration / dt > MAX_STEPS:
+        raise ConfigError(f"{flag} {duration:g} s at dt = {dt:g} s is {duration / dt:.3g} "
+                          f"steps; the limit is {MAX_STEPS} steps (duration / dt){where}")
+
+
 def _seed_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {"runs": len(rows), "converged": sum(r["converged"] for r in rows)}
     for task in ("primary", "secondary"):
         out[task] = {}
         for key in _METRIC_KEYS:
-            vals = np.array([r[task][key] for r in rows], dtype=float)
-            out[task][key] = {"median": float(np.median(vals)), "worst": float(vals.max())}
+            vals = np.array([r[task][key] for r in rows if r[task][key] is not None],
+                            dtype=float)
+            vals = vals[np.isfinite(vals)]
+            out[task][key] = ({"median": float(np.median(vals)), "worst": float(vals.max())}
+                              if vals.size else {"median": None, "worst": None})
     return out
 
 
-def _fmt(x: float) -> str:
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return "n/a"
     if not math.isfinite(x):
         return str(x)
     return f"{x:.3g}"
@@ -120,10 +170,22 @@ def reproduce(
         gains: Controllers to run on each experiment.
 
     Returns:
-        The summary written to ``summary.json``.
+        The summary written to ``summary.json``; ``summary["diverged"]`` maps
+        each main run that diverged to the time of divergence [s].
+
+    Raises:
+        ConfigError: An experiment file is invalid, or ``duration`` or
+            ``seeds`` are out of range; checked before anything is written.
+        ResultsError: ``out`` is refused (see :func:`pinodual.io.check_output_dir`)
+            or cannot be written.
     """
     folder = Path(experiment_dir) if experiment_dir is not None else default_experiment_dir()
     exps: dict[str, Experiment] = {n: load_experiment(folder / f"{n}.toml") for n in EXPERIMENTS}
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ConfigError(f"seeds must be an integer >= 1, got {seeds!r}")
+    for exp in exps.values():
+        check_duration(duration, exp.data["simulation"]["dt"], source=exp.source)
+    check_output_dir(out)
     n_main = sum(1 for e in exps.values() for g in gains
                  if g != "nipid-scaled" or "nipid_scaled" in e.data)
     n_seed = seeds * sum(1 for e in exps.values() for g in SEED_STUDY_GAINS
@@ -136,8 +198,9 @@ def reproduce(
             progress(msg, count["done"], total)
         count["done"] += 1
 
-    summary: dict[str, Any] = {"runs": {}, "seed_study": {}}
-    with atomic_dir(out) as tmp:
+    summary: dict[str, Any] = {"runs": {}, "seed_study": {}, "diverged": {}}
+    with atomic_dir(out) as tmp, np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
         for exp_name, exp in exps.items():
             results: dict[str, Result] = {}
             for g in gains:
@@ -146,17 +209,23 @@ def reproduce(
                 run = f"{exp_name}-{g}"
                 say(f"run {run}")
                 result, cfg = run_experiment(exp, g, duration=duration)
-                metrics = write_run(tmp / run, result, cfg)
+                metrics = run_record(result, cfg)
+                text = json_text(metrics, tmp / run / "metrics.json")
+                with atomic_dir(tmp / run) as run_dir:
+                    fill_run_folder(run_dir, result, text, make_arm(cfg).urdf)
+                    if animate:
+                        from pinodual.viz import record_run
+
+                        record_run(run_dir, run_dir / "animation.html")
+                t_div = diverged_at(result)
+                if t_div is not None:
+                    summary["diverged"][run] = t_div
                 results[run] = result
                 summary["runs"][run] = {k: v for k, v in metrics.items()
                                         if k not in ("config", "versions")}
                 plot_run(result, f"{run}: task errors", tmp / f"{run}.png")
                 if result.weights:
                     plot_weights(result, f"{run}: NI-PID weights", tmp / f"weights-{run}.png")
-                if animate:
-                    from pinodual.viz import record_run
-
-                    record_run(tmp / run, tmp / run / "animation.html")
             plot_comparison(results, f"{exp_name}: controllers compared",
                             tmp / f"compare-{exp_name}.png")
         seed_rows: dict[str, list[dict[str, Any]]] = {}
@@ -169,8 +238,11 @@ def reproduce(
                 for seed in range(seeds):
                     say(f"seed study {case}, seed {seed}")
                     result, _ = run_experiment(exp, g, seed=seed, duration=duration)
-                    m = run_metrics(result.errors["R"], result.errors["k"], result.dt,
-                                    result.diverged)
+                    m = result_metrics(result)
+                    for key in ("position_limited_samples", "velocity_scaled_samples",
+                                "max_joint_speed"):
+                        m.pop(key, None)
+                    m["notes"] = [n for n in m["notes"] if not n.startswith("joint ")]
                     m["seed"] = seed
                     rows.append(m)
                 seed_rows[case] = rows

@@ -4,16 +4,20 @@ A run folder holds ``timeseries.csv`` (one row per sample, see
 :meth:`pinodual.Result.columns`; the columns ``eR0..eR5`` and ``ek0..ek5`` are
 the primary and secondary errors), ``metrics.json`` (metrics, the full resolved
 configuration under ``"config"`` and the package versions under
-``"versions"``) and, when written by ``pinodual reproduce``, ``animation.html``.
-Folders are built under a temporary name and renamed into place; an
-interrupted write leaves a hidden ``.<name>.*.partial`` folder with an
-``INCOMPLETE`` marker and never a truncated file under the final name.
+``"versions"``; a diverged run has ``"diverged": true`` and ``"diverged_at"``
+[s]), ``model.urdf`` (the model the run used), the manifest
+``.pinodual-manifest.json`` and, when written by ``pinodual reproduce``,
+``animation.html``. Folders are built under a temporary name and renamed into
+place (see :func:`pinodual.io.atomic_dir`); an interrupted write leaves a
+hidden ``.<name>.*.partial`` folder with an ``INCOMPLETE`` marker and never a
+truncated file under the final name. JSON files are strict: no NaN or infinity.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 import platform
 from importlib import metadata
 from pathlib import Path
@@ -24,10 +28,20 @@ from numpy.typing import NDArray
 
 from pinodual.control.simulate import Result
 from pinodual.exceptions import ResultsError
-from pinodual.io import atomic_dir, atomic_write_text
+from pinodual.io import atomic_dir, atomic_write_bytes, atomic_write_text
 from pinodual.study.metrics import run_metrics
 
-__all__ = ["read_timeseries", "versions", "write_json", "write_run"]
+__all__ = [
+    "diverged_at",
+    "fill_run_folder",
+    "json_text",
+    "read_timeseries",
+    "result_metrics",
+    "run_record",
+    "versions",
+    "write_json",
+    "write_run",
+]
 
 
 def versions() -> dict[str, str]:
@@ -49,33 +63,141 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _non_finite_key(data: Any, prefix: str = "") -> str | None:
+    """Dotted key of the first NaN or infinity in ``data``, or None."""
+    if isinstance(data, np.ndarray):
+        data = data.tolist()
+    if isinstance(data, (float, np.floating)):
+        return None if math.isfinite(data) else (prefix or "<value>")
+    if isinstance(data, dict):
+        items: Any = ((f"{prefix}.{k}" if prefix else str(k), v) for k, v in data.items())
+    elif isinstance(data, (list, tuple)):
+        items = ((f"{prefix}[{i}]", v) for i, v in enumerate(data))
+    else:
+        return None
+    for key, value in items:
+        found = _non_finite_key(value, key)
+        if found is not None:
+            return found
+    return None
+
+
+def json_text(data: Any, path: str | Path) -> str:
+    """``data`` as indented, strict JSON (no NaN or infinity).
+
+    Raises:
+        ResultsError: ``data`` holds NaN, infinity or an object JSON cannot
+            hold; the message names ``path`` and the offending key.
+    """
+    try:
+        return json.dumps(data, indent=2, default=_json_default, allow_nan=False) + "\n"
+    except ValueError:
+        key = _non_finite_key(data)
+        raise ResultsError(f"cannot write {path}: '{key}' is not a finite number; results "
+                           "files hold finite numbers only") from None
+    except TypeError as exc:
+        raise ResultsError(f"cannot write {path}: {exc}") from None
+
+
 def write_json(path: str | Path, data: Any) -> None:
-    """Write ``data`` as indented JSON, atomically."""
-    atomic_write_text(path, json.dumps(data, indent=2, default=_json_default, allow_nan=False)
-                      + "\n")
+    """Write ``data`` as indented strict JSON, atomically.
+
+    Raises:
+        ResultsError: ``data`` holds NaN or infinity, or the file cannot be written.
+    """
+    atomic_write_text(path, json_text(data, path))
+
+
+def diverged_at(result: Result) -> float | None:
+    """Time [s] of the first sample a diverged run did not record; None if it did not diverge."""
+    if not result.diverged:
+        return None
+    return float(result.t[-1] + result.dt) if result.t.size else 0.0
+
+
+def _finite_or_none(data: Any) -> Any:
+    if isinstance(data, dict):
+        return {k: _finite_or_none(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_finite_or_none(v) for v in data]
+    if isinstance(data, float) and not math.isfinite(data):
+        return None
+    return data
 
 
 def result_metrics(result: Result) -> dict[str, Any]:
-    """Metrics of a two-task (``R``, ``k``) result."""
-    return run_metrics(result.errors["R"], result.errors["k"], result.dt, result.diverged,
-                       result.position_limited, result.velocity_scaled, result.qdot)
+    """Metrics of a two-task (``R``, ``k``) result.
 
-
-def write_run(folder: str | Path, result: Result, config: dict[str, Any],
-              extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write one run's folder atomically; returns the metrics written.
-
-    Raises:
-        ResultsError: The folder cannot be written.
+    A diverged run also gets ``"diverged_at"`` [s] and a note naming it; metric
+    values that are not finite (or cannot be computed because the run diverged
+    at its first sample) are ``None``.
     """
+    eR, ek = result.errors["R"], result.errors["k"]
+    if eR.shape[0] == 0:
+        empty = {f"{k}_{p}": None for k in ("final", "iae", "max", "rms")
+                 for p in ("translation", "rotation")}
+        out: dict[str, Any] = {"primary": dict(empty), "secondary": dict(empty), "samples": 0,
+                               "diverged": bool(result.diverged), "converged": False,
+                               "notes": []}
+    else:
+        with np.errstate(all="ignore"):
+            out = _finite_or_none(run_metrics(eR, ek, result.dt, result.diverged,
+                                              result.position_limited,
+                                              result.velocity_scaled, result.qdot))
+    t_div = diverged_at(result)
+    if t_div is not None:
+        out["diverged_at"] = t_div
+        note = (f"the run diverged at t = {t_div:.6g} s (the joint velocity became "
+                f"non-finite); the files hold the samples before it ({out['samples']} in all)")
+        out["notes"] = [note] + [n for n in out["notes"] if not n.startswith("the run stopped")]
+    return out
+
+
+def run_record(result: Result, config: dict[str, Any],
+               extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """What ``metrics.json`` holds: the metrics, ``"config"``, ``"versions"`` and ``extra``."""
     metrics = result_metrics(result)
     metrics["config"] = config
     metrics["versions"] = versions()
     if extra:
         metrics.update(extra)
+    return metrics
+
+
+def fill_run_folder(folder: Path, result: Result, metrics_json: str,
+                    urdf: bytes | str | None) -> None:
+    """Write ``timeseries.csv``, ``metrics.json`` and (if given) ``model.urdf`` into ``folder``.
+
+    Raises:
+        ResultsError: A file cannot be written.
+    """
+    result.to_csv(folder / "timeseries.csv")
+    atomic_write_text(folder / "metrics.json", metrics_json)
+    if urdf is not None:
+        atomic_write_bytes(folder / "model.urdf",
+                           urdf.encode("utf-8") if isinstance(urdf, str) else urdf)
+
+
+def write_run(folder: str | Path, result: Result, config: dict[str, Any],
+              extra: dict[str, Any] | None = None, *,
+              urdf: bytes | str | None = None) -> dict[str, Any]:
+    """Write one run's folder atomically; returns the metrics written.
+
+    The folder holds ``timeseries.csv``, ``metrics.json``, ``model.urdf`` (the
+    ``urdf`` text the run's model was built from, when given) and the manifest
+    :data:`pinodual.io.MANIFEST`. Everything is checked before anything is
+    written.
+
+    Raises:
+        ResultsError: ``config`` or ``extra`` hold NaN or infinity (nothing is
+            written), ``folder`` is refused (it holds files pinodual did not
+            write, is a file, ...; see :func:`pinodual.io.check_output_dir`), or
+            it cannot be written.
+    """
+    metrics = run_record(result, config, extra)
+    text = json_text(metrics, Path(folder) / "metrics.json")
     with atomic_dir(folder) as tmp:
-        result.to_csv(tmp / "timeseries.csv")
-        write_json(tmp / "metrics.json", metrics)
+        fill_run_folder(tmp, result, text, urdf)
     return metrics
 
 
