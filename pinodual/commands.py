@@ -175,7 +175,22 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from pinodual.study.reproduce import reproduce
+    from pinodual.io import check_output_dir
+    from pinodual.study.experiments import load_experiment
+    from pinodual.study.reproduce import (
+        EXPERIMENTS,
+        check_duration,
+        default_experiment_dir,
+        reproduce,
+    )
+
+    # every check before the first run: nothing is created when one fails
+    out = check_output_dir(args.out)
+    folder = Path(args.experiments) if args.experiments else default_experiment_dir()
+    for name in EXPERIMENTS:
+        exp = load_experiment(folder / f"{name}.toml")
+        check_duration(args.duration, exp.data["simulation"]["dt"], flag="--duration",
+                       source=exp.source)
 
     start = time.perf_counter()
     # A bar on a terminal; one line per run otherwise (logs, CI).
@@ -192,16 +207,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         bar.set_description(msg)
         bar.refresh()
 
-    from pinodual.io import check_output_dir
-    from pinodual.study.experiments import load_experiment
-    from pinodual.study.reproduce import EXPERIMENTS, check_duration, default_experiment_dir
-
-    out = check_output_dir(args.out)
-    folder = Path(args.experiments) if args.experiments else default_experiment_dir()
-    for name in EXPERIMENTS:
-        exp = load_experiment(folder / f"{name}.toml")
-        check_duration(args.duration, exp.data["simulation"]["dt"], flag="--duration",
-                       source=exp.source)
     try:
         summary = reproduce(out, folder, duration=args.duration,
                             seeds=args.seeds, animate=not args.no_animation, progress=say)
@@ -216,7 +221,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     print(f"wrote {out}/summary.md ({time.perf_counter() - start:.1f} s)")
     if summary["diverged"]:
         runs = ", ".join(f"{r} at t = {t:.6g} s" for r, t in summary["diverged"].items())
-        print_error(f"runs diverged: {runs} (non-finite joint velocity); their folders in "
+        what = "run diverged" if len(summary["diverged"]) == 1 else "runs diverged"
+        print_error(f"{what}: {runs} (non-finite joint velocity); their folders in "
                     f"{out} hold the samples before it")
         return EXIT_DIVERGED
     return EXIT_OK

@@ -155,6 +155,17 @@ def _unique(folder: Path, prefix: str, suffix: str) -> Iterator[Path]:
     raise FileExistsError(errno.EEXIST, "no free temporary name", str(folder))
 
 
+def _create_unique_file(folder: Path, prefix: str, suffix: str) -> tuple[int, Path]:
+    """Create a new file (mode 0666 minus the umask); its descriptor and path."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for candidate in _unique(folder, prefix, suffix):
+        try:
+            return os.open(candidate, flags, 0o666), candidate
+        except FileExistsError:
+            continue
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 def check_output_file(path: str | Path, inputs: Sequence[str | Path] = (),
                       flag: str = "--out") -> Path:
     """Check that ``path`` may be written as a regular file; return it as a Path.
@@ -222,19 +233,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
                            "not a regular file")
     tmp: Path | None = None
     try:
-        for candidate in _unique(folder, f".{target.name}.", ".tmp"):
-            try:
-                fd = os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL
-                             | getattr(os, "O_CLOEXEC", 0), 0o666)
-            except FileExistsError:
-                continue
-            tmp = candidate
-            break
+        fd, tmp = _create_unique_file(folder, f".{target.name}.", ".tmp")
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, target)  # type: ignore[arg-type]
+        os.replace(tmp, target)
     except OSError as exc:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
@@ -251,22 +255,32 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 
 # --- results folders ----------------------------------------------------------------
-def _is_marker(path: Path) -> bool:
+def _read_small(path: Path, max_bytes: int) -> bytes | None:
+    """The bytes of a regular file (not a link) of at most ``max_bytes``, else None."""
     try:
-        with path.open("rb") as fh:
-            head = fh.read(4096).decode("utf-8", "replace")
+        if not stat.S_ISREG(os.lstat(path).st_mode):
+            return None
+        return read_input_file(path, max_bytes)
     except OSError:
+        return None
+
+
+def _is_marker(path: Path) -> bool:
+    raw = _read_small(path, 4096)
+    if raw is None:
         return False
+    head = raw.decode("utf-8", "replace")
     return head.startswith(_MARKER_HEAD) or head == _OLD_MARKER_TEXT
 
 
 def _manifest_files(path: Path) -> set[str] | None:
     """The relative paths a manifest lists, or None if it is not pinodual's."""
+    raw = _read_small(path, 1 << 24)
+    if raw is None:
+        return None
     try:
-        if not stat.S_ISREG(os.lstat(path).st_mode) or os.lstat(path).st_size > 1 << 24:
-            return None
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        data = json.loads(raw.decode("utf-8"))
+    except ValueError:
         return None
     if not isinstance(data, dict) or "pinodual" not in data:
         return None
@@ -382,8 +396,8 @@ def _stale(partial: Path) -> bool:
     marker = partial / INCOMPLETE_MARKER
     if not _is_marker(marker):
         return False
-    fields = dict(line.split(" ", 1) for line in marker.read_text(errors="replace")
-                  .splitlines()[1:] if " " in line)
+    text = (_read_small(marker, 4096) or b"").decode("utf-8", "replace")
+    fields = dict(line.split(" ", 1) for line in text.splitlines()[1:] if " " in line)
     if not fields:
         return True  # an older pinodual's marker: no pid recorded
     if fields.get("host") != socket.gethostname():

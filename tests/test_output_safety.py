@@ -688,3 +688,85 @@ def test_check_output_dir_accepts_what_the_cli_accepts(tmp_path, template):
     (tmp_path / "empty").mkdir()
     for name in ("run", "empty", "new", "a/b"):
         assert check_output_dir(tmp_path / name) == tmp_path / name
+
+
+# --- concurrent writers and races -------------------------------------------------------
+def test_concurrent_writers_both_commit_and_leave_no_partial(tmp_path):
+    from pinodual.io import atomic_dir
+
+    out = tmp_path / "out"
+    with atomic_dir(out) as first:
+        (first / "x.txt").write_text("first")
+        with atomic_dir(out) as second:
+            (second / "x.txt").write_text("second")
+        assert (out / "x.txt").read_text() == "second"
+    assert (out / "x.txt").read_text() == "first"
+    assert sorted(os.listdir(tmp_path)) == ["out"]
+    assert sorted(os.listdir(out)) == [MANIFEST, "x.txt"]
+
+
+def test_user_folder_created_while_writing_is_kept(tmp_path):
+    from pinodual import ResultsError
+    from pinodual.io import atomic_dir
+
+    out = tmp_path / "out"
+    with pytest.raises(ResultsError, match="holds files pinodual did not write"), \
+            atomic_dir(out) as tmp:
+        (tmp / "x.txt").write_text("ours")
+        out.mkdir()
+        (out / "thesis.tex").write_text("mine")
+    assert sorted(snapshot(tmp_path)) == ["out", "out/thesis.tex"]
+    assert (out / "thesis.tex").read_text() == "mine"
+
+
+def test_user_file_arriving_during_the_replacement_is_put_back(tmp_path, template,
+                                                               monkeypatch):
+    from pinodual import ResultsError
+    from pinodual.io import atomic_dir
+
+    out = _copy(template, tmp_path / "out")
+    real = os.replace
+
+    def racing(src, dst):
+        if str(dst).endswith(".old"):
+            (Path(src) / "thesis.tex").write_text("mine")
+        return real(src, dst)
+
+    with pytest.raises(ResultsError, match=r"\(e.g. thesis.tex\)"):
+        with atomic_dir(out) as tmp:
+            (tmp / "x.txt").write_text("ours")
+            monkeypatch.setattr(os, "replace", racing)
+    assert (out / "thesis.tex").read_text() == "mine"
+    assert sorted(os.listdir(tmp_path)) == ["out"]
+    assert sorted(os.listdir(out)) == sorted(RUN_FILES | {"thesis.tex"})
+
+
+@pytest.mark.parametrize("kind", ["fifo", "link_to_dev_zero"])
+def test_a_special_file_named_like_a_marker_is_never_opened(tmp_path, kind):
+    partial = tmp_path / ".out.ab12cd34.partial"
+    partial.mkdir()
+    marker = partial / INCOMPLETE_MARKER
+    if kind == "fifo":
+        _mkfifo(marker)
+    else:
+        marker.symlink_to("/dev/zero")
+    before = snapshot(tmp_path)
+    box = _in_thread(lambda: cli(*_run_args(DATA / "constant.toml", tmp_path / "out")),
+                     marker if kind == "fifo" else tmp_path / "unused")
+    assert box["value"][0] == 0, box
+    assert {k: v for k, v in snapshot(tmp_path).items() if not k.startswith("out")} == before
+
+
+def test_an_interrupted_body_keeps_its_marked_partial(tmp_path):
+    from pinodual.io import atomic_dir
+
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt), atomic_dir(out) as tmp:
+        (tmp / "timeseries.csv").write_text("t\n0\n")
+        raise KeyboardInterrupt
+    (partial,) = tmp_path.iterdir()
+    assert partial.name.startswith(".out.") and partial.name.endswith(".partial")
+    assert (partial / INCOMPLETE_MARKER).read_text() == (
+        f"pinodual: this folder was not completely written\npid {os.getpid()}\n"
+        f"host {socket.gethostname()}\n")
+    assert sorted(os.listdir(partial)) == [INCOMPLETE_MARKER, "timeseries.csv"]
