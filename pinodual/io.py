@@ -452,7 +452,7 @@ def _commit(tmp: Path, target: Path) -> None:
     except OSError as exc:
         if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
             raise
-    check_output_dir(target)  # it holds files now: are they all pinodual's?
+    check_output_dir(target, flag="results folder")  # it holds files now: all pinodual's?
     old = _mkdir_unique(target.parent, f".{target.name}.", ".old")
     try:
         os.replace(target, old)
@@ -461,7 +461,7 @@ def _commit(tmp: Path, target: Path) -> None:
         raise
     if _foreign_entry(old) is not None:  # a file arrived in the meantime: put it all back
         os.replace(old, target)
-        check_output_dir(target)
+        check_output_dir(target, flag="results folder")
     try:
         os.replace(tmp, target)
     except OSError:
@@ -489,23 +489,25 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
         ResultsError: ``path`` is refused by :func:`check_output_dir`, or the
             folder cannot be created or renamed (the message says why).
     """
-    target = check_output_dir(path)
+    target = check_output_dir(path, flag="results folder")
+    created = _missing_parents(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         _remove_stale_partials(target)
         tmp = _mkdir_unique(target.parent, f".{target.name}.", ".partial")
     except OSError as exc:
+        _discard(None, created)
         raise ResultsError(f"cannot create {target}: {os_reason(exc)}") from None
     try:
         (tmp / INCOMPLETE_MARKER).write_text(_marker_text())
     except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _discard(tmp, created)
         raise ResultsError(f"cannot write {target}: {os_reason(exc)}") from None
     try:
         yield tmp
     except Exception as exc:
         if not _interrupted:  # an error, not a stop: leave nothing behind
-            shutil.rmtree(tmp, ignore_errors=True)
+            _discard(tmp, created)
         if isinstance(exc, OSError) and not isinstance(exc, ResultsError):
             raise ResultsError(f"cannot write {target}: {os_reason(exc)}") from None
         raise
@@ -515,7 +517,7 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
         _write_manifest(tmp)
         _commit(tmp, target)
     except BaseException as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _discard(tmp, created)
         if isinstance(exc, ResultsError):
             raise
         if isinstance(exc, OSError):
@@ -526,3 +528,24 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     except OSError as exc:
         raise ResultsError(f"wrote {target} but cannot remove its {INCOMPLETE_MARKER} marker: "
                            f"{os_reason(exc)}") from None
+
+
+def _missing_parents(target: Path) -> list[Path]:
+    """The folders above ``target`` that do not exist yet, deepest first."""
+    missing = []
+    parent = target.parent
+    while not os.path.lexists(parent) and parent != parent.parent:
+        missing.append(parent)
+        parent = parent.parent
+    return missing
+
+
+def _discard(tmp: Path | None, created: list[Path]) -> None:
+    """Remove our partial folder and the (still empty) parents we created for it."""
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    for folder in created:
+        try:
+            folder.rmdir()
+        except OSError:
+            break

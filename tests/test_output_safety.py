@@ -331,12 +331,12 @@ REASONS = {
 }
 
 
-@pytest.mark.parametrize("previous", ["absent", "pinodual_folder"])
+@pytest.mark.parametrize("previous", ["absent", "absent_with_parents", "pinodual_folder"])
 @pytest.mark.parametrize("reason", sorted(REASONS))
 def test_failed_commit_leaves_no_partial_and_the_previous_folder(tmp_path, template,
                                                                  monkeypatch, reason, previous):
     exc, text = REASONS[reason]
-    out = tmp_path / "out"
+    out = tmp_path / ("a/b/out" if previous == "absent_with_parents" else "out")
     if previous == "pinodual_folder":
         _copy(template, out)
     before = snapshot(tmp_path)

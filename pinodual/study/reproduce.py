@@ -185,7 +185,7 @@ def reproduce(
         raise ConfigError(f"seeds must be an integer >= 1, got {seeds!r}")
     for exp in exps.values():
         check_duration(duration, exp.data["simulation"]["dt"], source=exp.source)
-    check_output_dir(out)
+    check_output_dir(out, flag="results folder")
     n_main = sum(1 for e in exps.values() for g in gains
                  if g != "nipid-scaled" or "nipid_scaled" in e.data)
     n_seed = seeds * sum(1 for e in exps.values() for g in SEED_STUDY_GAINS
