@@ -459,17 +459,27 @@ def _commit(tmp: Path, target: Path) -> None:
     except OSError:
         old.rmdir()
         raise
-    if _foreign_entry(old) is not None:  # a file arrived in the meantime: put it all back
+    foreign = _foreign_or_unknown(old)
+    if foreign is not None:  # a file arrived in the meantime: put it all back
         os.replace(old, target)
-        check_output_dir(target, flag="results folder")
+        raise ResultsError(f"results folder {target} holds files pinodual did not write "
+                           f"(e.g. {foreign}); choose a new folder or remove it")
     try:
         os.replace(tmp, target)
     except OSError:
         with suppress(OSError):
             os.replace(old, target)
         raise
-    if _foreign_entry(old) is None:
+    if _foreign_or_unknown(old) is None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def _foreign_or_unknown(folder: Path) -> str | None:
+    """:func:`_foreign_entry`, or the folder itself when it cannot be listed."""
+    try:
+        return _foreign_entry(folder)
+    except OSError:
+        return folder.name
 
 
 @contextmanager

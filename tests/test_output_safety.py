@@ -770,3 +770,18 @@ def test_an_interrupted_body_keeps_its_marked_partial(tmp_path):
         f"pinodual: this folder was not completely written\npid {os.getpid()}\n"
         f"host {socket.gethostname()}\n")
     assert sorted(os.listdir(partial)) == [INCOMPLETE_MARKER, "timeseries.csv"]
+
+
+def test_marker_is_removed_only_after_the_final_rename(tmp_path, monkeypatch):
+    real, seen = os.replace, []
+
+    def watching(src, dst):
+        if str(src).endswith(".partial"):
+            seen.append(sorted(os.listdir(src)))
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", watching)
+    code, _, err = cli(*_run_args(DATA / "constant.toml", tmp_path / "out"))
+    assert (code, err) == (0, "")
+    assert seen == [sorted(RUN_FILES | {INCOMPLETE_MARKER})]
+    assert sorted(os.listdir(tmp_path / "out")) == sorted(RUN_FILES)

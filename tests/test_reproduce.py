@@ -23,11 +23,14 @@ def short_study(tmp_path_factory):
 def test_short_reproduce_writes_every_artifact(short_study):
     out, summary = short_study
     for run in RUNS:
-        for name in ("timeseries.csv", "metrics.json", "animation.html"):
+        for name in ("timeseries.csv", "metrics.json", "animation.html", "model.urdf",
+                     ".pinodual-manifest.json"):
             assert (out / run / name).is_file(), f"{run}/{name}"
         assert (out / f"{run}.png").is_file()
+        listed = json.loads((out / run / ".pinodual-manifest.json").read_text())["files"]
+        assert listed == ["animation.html", "metrics.json", "model.urdf", "timeseries.csv"]
     for name in ("compare-constant.png", "compare-sinusoidal.png", "weights-constant-nipid.png",
-                 "summary.md", "summary.json", "seeds.json"):
+                 "summary.md", "summary.json", "seeds.json", ".pinodual-manifest.json"):
         assert (out / name).is_file(), name
     assert set(RUNS) <= set(summary["runs"])
     assert summary["seed_study"]["constant-nipid"]["runs"] == 3
