@@ -148,6 +148,8 @@ def _build_parser() -> _Parser:
     parser = _Parser(
         prog="pinodual",
         description="Dual-arm models, relative Jacobians and NI-PID task-priority control.",
+        epilog="exit status: 0 done, 2 usage or input error, 3 a run diverged, "
+               "130/143 interrupted",
     )
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
