@@ -10,7 +10,6 @@ import argparse
 import re
 import sys
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -232,25 +231,9 @@ def _fmt(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.2e}"
 
 
-def _viewer() -> Callable[..., None]:
-    """``pinodual.viz.show``; a version without its ``host`` keyword serves 127.0.0.1 only."""
-    import inspect
-
+def _cmd_view(args: argparse.Namespace) -> int:
     from pinodual.viz import show
 
-    if "host" in inspect.signature(show).parameters:
-        return show
-
-    def local_only(*args: Any, host: str, **kwargs: Any) -> None:
-        if host != "127.0.0.1":
-            raise ConfigError(f"--host {host}: this viewer serves 127.0.0.1 only")
-        show(*args, **kwargs)
-
-    return local_only
-
-
-def _cmd_view(args: argparse.Namespace) -> int:
-    show = _viewer()
     if args.config is None:
         if args.gains is not None:
             raise ConfigError("--gains needs a CONFIG.toml")

@@ -213,6 +213,16 @@ def test_good_host_parses(host):
 
 
 # --- divergence: exit 3, the folder says so, no warnings --------------------------------
+# Experiment files bound gains to MAX_GAIN (1e6), and with bounded gains the kinematic loop
+# stays finite (errors are bounded, q grows at most linearly). The tests lift the bound to
+# drive a run into overflow, as a hand-built stack can.
+@pytest.fixture
+def unbounded_gains(monkeypatch):
+    import pinodual.study.experiments as experiments
+
+    monkeypatch.setattr(experiments, "MAX_GAIN", math.inf)
+
+
 def _diverging(tmp_path, section="fixed"):
     text = (DATA / "constant.toml").read_text().replace("velocity_limits = true",
                                                         "velocity_limits = false")
@@ -226,7 +236,7 @@ def _diverging(tmp_path, section="fixed"):
 
 
 @pytest.mark.parametrize("gains", ["fixed", "nipid"])
-def test_diverged_run_exits_3_and_says_when(tmp_path, gains):
+def test_diverged_run_exits_3_and_says_when(tmp_path, gains, unbounded_gains):
     cfg = _diverging(tmp_path, gains)
     out = tmp_path / "out"
     with warnings.catch_warnings(record=True) as caught:
@@ -248,14 +258,16 @@ def test_diverged_run_exits_3_and_says_when(tmp_path, gains):
 
 def test_diverged_run_prints_no_runtime_warning_in_a_real_process(tmp_path):
     cfg = _diverging(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "pinodual", "run", str(cfg), "--gains", "fixed",
+    code = ("import math, sys; import pinodual.study.experiments as e; e.MAX_GAIN = math.inf; "
+            "from pinodual.cli import main; sys.exit(main(sys.argv[1:]))")
+    proc = subprocess.run([sys.executable, "-c", code, "run", str(cfg), "--gains", "fixed",
                            "--duration", "0.05", "--out", str(tmp_path / "out")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 3
     assert_one_line(proc.stderr, fragment="the run diverged at t = 0.01 s")
 
 
-def test_reproduce_with_diverging_runs_exits_3(tmp_path):
+def test_reproduce_with_diverging_runs_exits_3(tmp_path, unbounded_gains):
     exp = tmp_path / "exp"
     exp.mkdir()
     for name in ("constant.toml", "sinusoidal.toml"):
@@ -279,7 +291,7 @@ def test_reproduce_with_diverging_runs_exits_3(tmp_path):
 def _empty_result(diverged=True):
     z = np.zeros((0, 6))
     return Result(t=np.zeros(0), q=np.zeros((0, 14)), qdot=np.zeros((0, 14)),
-                  errors={"R": z, "k": z}, commands={"R": z, "k": z}, weights={},
+                  errors={"R": z, "k": z}, commands={"R": z, "k": z}, gain_state={},
                   position_limited=np.zeros(0, bool), velocity_scaled=np.zeros(0, bool),
                   dt=0.01, diverged=diverged)
 

@@ -156,12 +156,12 @@ def test_bad_argument_raises_one_clear_line(call, exc, fragment):
 
 def test_too_long_a_simulation_is_refused_before_allocating():
     t0 = time.perf_counter()
-    with pytest.raises(pd.OptionError, match="samples"):
+    with pytest.raises(pd.OptionError, match="steps"):
         pd.simulate(ARM, _stack(), duration=1e9, dt=0.01)
     big = pd.TaskStack([_rel(), pd.PostureTask(ARM, ARM.q0, pd.FixedGain(1.0)),
                         pd.JointTask(ARM, range(14), ARM.q0, pd.FixedGain(1.0))])
     with pytest.raises(pd.OptionError, match="GiB"):
-        pd.simulate(ARM, big, duration=9e4, dt=0.01)  # 9 M samples of 778 bytes: 6.5 GiB
+        pd.simulate(ARM, big, duration=9e4, dt=0.01)  # 9 M steps of 778 bytes: 6.5 GiB
     assert time.perf_counter() - t0 < 1.0
 
 

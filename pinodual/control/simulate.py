@@ -31,12 +31,12 @@ from pinodual.exceptions import DimensionError, ModelError, OptionError
 from pinodual.io import atomic_write_bytes, atomic_write_text
 from pinodual.models.dual_arm import DualArm
 
-__all__ = ["MAX_RESULT_BYTES", "MAX_SAMPLES", "Result", "simulate"]
+__all__ = ["MAX_RESULT_BYTES", "MAX_STEPS", "Result", "simulate"]
 
 _PROGRESS_MIN_STEPS = 20_000
 
-MAX_SAMPLES = 10_000_000
-"""Most samples one run may record (duration / dt + 1)."""
+MAX_STEPS = 10_000_000
+"""Most steps one run may take (duration / dt); the run records one sample more."""
 
 MAX_RESULT_BYTES = 4 << 30
 """Most memory the recorded arrays of one run may take [bytes] (4 GiB)."""
@@ -189,7 +189,7 @@ def simulate(
 
     Raises:
         OptionError: Bad ``duration``, ``dt`` or option, or more than
-            :data:`MAX_SAMPLES` samples or :data:`MAX_RESULT_BYTES` of results.
+            :data:`MAX_STEPS` steps or :data:`MAX_RESULT_BYTES` of results.
         DimensionError: Bad ``q0``, or a task error that is not finite at a
             finite configuration (a target that is not a real pose).
         ModelError: The stack's tasks act on another arm.
@@ -214,11 +214,11 @@ def simulate(
               for task in stack.tasks}
     per_sample = 8 * (1 + model.nq + model.nv + 2 * sum(t.dim for t in stack.tasks)
                       + sum(int(np.prod(s)) for d in logged.values() for s in d.values())) + 2
-    if n > MAX_SAMPLES or n * per_sample > MAX_RESULT_BYTES:
+    if duration / dt > MAX_STEPS or n * per_sample > MAX_RESULT_BYTES:
         raise OptionError(
-            f"duration {duration:g} s at dt {dt:g} s gives {n} samples "
-            f"({n * per_sample / 2**30:.1f} GiB of results); the limits are {MAX_SAMPLES} "
-            f"samples and {MAX_RESULT_BYTES / 2**30:.0f} GiB"
+            f"duration {duration:g} s at dt {dt:g} s gives {duration / dt:.3g} steps "
+            f"({n * per_sample / 2**30:.1f} GiB of results); the limits are {MAX_STEPS} "
+            f"steps and {MAX_RESULT_BYTES / 2**30:.0f} GiB"
         )
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     vmax = model.velocityLimit.copy()

@@ -42,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinodual.control.gains import NIPID, FixedGain, GainProvider
-from pinodual.control.simulate import Result, simulate
+from pinodual.control.simulate import MAX_STEPS, Result, simulate
 from pinodual.control.stack import TaskStack
 from pinodual.control.tasks import FramePoseTask, RelativePoseTask, SinusoidalPose
 from pinodual.control.tasks.targets import TargetLike
@@ -62,7 +62,6 @@ __all__ = [
     "MAX_FREQUENCY_HZ",
     "MAX_GAIN",
     "MAX_POSITION_M",
-    "MAX_STEPS",
     "Experiment",
     "arm_from_model_section",
     "build_stack",
@@ -77,7 +76,6 @@ GAINS = ("fixed", "nipid", "nipid-scaled")
 NI-PID with the documented changes of ``[nipid_scaled]``."""
 
 _MAX_BYTES = 1 << 20
-MAX_STEPS = 10_000_000
 """Most integration steps (``duration / dt``) a run may have."""
 MAX_POSITION_M = 100.0
 """Largest magnitude of each component of a position, translation or amplitude [m]."""

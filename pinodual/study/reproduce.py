@@ -29,11 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from pinodual.control.simulate import Result
+from pinodual.control.simulate import MAX_STEPS, Result
 from pinodual.exceptions import ConfigError
 from pinodual.io import atomic_dir, atomic_write_text, check_output_dir
 from pinodual.study.experiments import (
-    _MAX_STEPS,
     Experiment,
     load_experiment,
     make_arm,
@@ -51,10 +50,9 @@ from pinodual.study.results import (
     write_json,
 )
 
-__all__ = ["EXPERIMENTS", "MAX_STEPS", "RUN_GAINS", "check_duration", "default_experiment_dir",
+__all__ = ["EXPERIMENTS", "RUN_GAINS", "check_duration", "default_experiment_dir",
            "reproduce"]
 
-MAX_STEPS = _MAX_STEPS
 """Most steps (duration / dt) a run may have, as for experiment files."""
 
 EXPERIMENTS = ("constant", "sinusoidal")
