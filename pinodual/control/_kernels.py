@@ -19,7 +19,9 @@ from numba import njit
 __all__ = [
     "COND_LIMIT",
     "all_finite",
+    "copy_finite",
     "frame_terms",
+    "gain_into",
     "joint_terms",
     "nipid_step",
     "orientation_error_into",
@@ -40,6 +42,27 @@ def all_finite(x: np.ndarray) -> bool:
         if not math.isfinite(x[i]):
             return False
     return True
+
+
+@_jit
+def copy_finite(src: np.ndarray, dst: np.ndarray) -> bool:
+    """Copy the 1-D array ``src`` into ``dst`` if every entry is finite; return whether it was."""
+    for i in range(src.shape[0]):
+        if not math.isfinite(src[i]):
+            return False
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+    return True
+
+
+@_jit
+def gain_into(K: np.ndarray, e: np.ndarray, xd: np.ndarray, u: np.ndarray,
+              r: np.ndarray) -> None:
+    """Write u = K * e (K a vector, one gain per component) and r = xd + u, in place."""
+    for i in range(e.shape[0]):
+        ui = K[i] * e[i]
+        u[i] = ui
+        r[i] = xd[i] + ui
 
 
 @_jit

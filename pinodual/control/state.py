@@ -28,10 +28,16 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.control._kernels import all_finite
+from pinodual.control._kernels import copy_finite
 from pinodual.exceptions import DimensionError, FrameNotFound
 
 __all__ = ["KinematicState"]
+
+
+def _read_only(arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    view = arr.view()
+    view.setflags(write=False)
+    return view
 
 
 class KinematicState:
@@ -74,11 +80,10 @@ class KinematicState:
         self.q = self._q.view()
         self.q.setflags(write=False)
         pin.framesForwardKinematics(model, self._data, self._q)
-        # One array per frame, replaced (not copied into) at every update; read-only.
+        # One array per frame, replaced (never written into) at every update; the
+        # accessors hand out read-only views of them.
         self._Hs: list[NDArray[np.float64]] = [self._data.oMf[fid].homogeneous for fid in ids]
         self._Js: list[NDArray[np.float64]] = [np.zeros((6, model.nv)) for _ in ids]
-        for arr in (*self._Hs, *self._Js):
-            arr.setflags(write=False)
         self._update_moving = [(i, fid) for i, fid in enumerate(ids) if self._moving[i]]
         self.update(self._q if q is None else q)
 
@@ -96,19 +101,14 @@ class KinematicState:
         qa = q if type(q) is np.ndarray and q.dtype == np.float64 else np.asarray(q, float)
         if qa.shape != self._q.shape:
             raise DimensionError(f"q must have shape {self._q.shape}, got {qa.shape}")
-        if not all_finite(qa):
+        if not copy_finite(qa, self._q):
             raise DimensionError("q must be finite")
-        self._q[:] = qa
         model, data = self.model, self._data
         pin.computeJointJacobians(model, data, self._q)
         Hs, Js, lwa = self._Hs, self._Js, pin.LOCAL_WORLD_ALIGNED
         for i, fid in self._update_moving:
-            H = pin.updateFramePlacement(model, data, fid).homogeneous
-            J = pin.getFrameJacobian(model, data, fid, lwa)
-            H.flags.writeable = False
-            J.flags.writeable = False
-            Hs[i] = H
-            Js[i] = J
+            Hs[i] = pin.updateFramePlacement(model, data, fid).homogeneous
+            Js[i] = pin.getFrameJacobian(model, data, fid, lwa)
         return self
 
     @property
@@ -135,7 +135,7 @@ class KinematicState:
 
     def homogeneous(self, frame: str) -> NDArray[np.float64]:
         """H_wf of ``frame``, 4x4 (read-only; the next update replaces it, never changes it)."""
-        return self._Hs[self.index(frame)]
+        return _read_only(self._Hs[self.index(frame)])
 
     def placement(self, frame: str) -> pin.SE3:
         """T_wf of ``frame`` as a new ``pin.SE3``."""
@@ -143,7 +143,7 @@ class KinematicState:
 
     def jacobian(self, frame: str) -> NDArray[np.float64]:
         """J_f, 6 x nv, [v; w] in world axes (read-only; the next update replaces it)."""
-        return self._Js[self.index(frame)]
+        return _read_only(self._Js[self.index(frame)])
 
     def moves(self, frame: str) -> bool:
         """False when ``frame`` is fixed to the world (its Jacobian is zero at every q)."""

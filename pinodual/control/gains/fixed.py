@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual.control._kernels import gain_into
 from pinodual.control.gains.provider import GainProvider
 from pinodual.exceptions import GainError
 
@@ -50,6 +51,7 @@ class FixedGain(GainProvider):
         self._matrix = arr.ndim == 2
         self.dim = None if arr.ndim == 0 else int(arr.shape[0])
         self._u: NDArray[np.float64] | None = None
+        self._Kvec: NDArray[np.float64] | None = None
 
     def __call__(self, error: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
         """Return ``K e``; ``dt`` [s] is not used."""
@@ -67,11 +69,11 @@ class FixedGain(GainProvider):
         """
         if self._matrix:
             return super().command_into(error, dt, feedforward, out)
-        u = self._u
-        if u is None or u.shape != error.shape:
+        u, K = self._u, self._Kvec
+        if u is None or K is None or u.shape != error.shape:
             u = self._u = np.empty(error.shape)
-        np.multiply(self.K, error, out=u)
-        np.add(feedforward, u, out=out)
+            K = self._Kvec = np.broadcast_to(self.K, error.shape).astype(float)
+        gain_into(K, error, feedforward, u, out)
         return u
 
     def __repr__(self) -> str:

@@ -144,19 +144,6 @@ class FrameTask(Task):
         self._slot = (state, f, r, moves)
         return f, r, moves
 
-    def _paper_terms(
-        self, state: KinematicState, H_d: NDArray[np.float64], vel: NDArray[np.float64],
-        r0: int, r1: int, e: NDArray[np.float64], J: NDArray[np.float64],
-        xd: NDArray[np.float64],
-    ) -> None:
-        f, r, moves = self._lookup(state)
-        Hs, Js = state._Hs, state._Js
-        if r < 0:
-            H_r, J_r = _EYE4, self._Jzero
-        else:
-            H_r, J_r = Hs[r], Js[r]
-        frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, r0, r1, e, J, xd, self._T)
-
     def _log_terms(
         self, H_d: NDArray[np.float64], vel: NDArray[np.float64],
         e: NDArray[np.float64], J: NDArray[np.float64], xd: NDArray[np.float64],
@@ -183,12 +170,21 @@ class FrameTask(Task):
     ) -> None:
         """Write the rows of e, J and xdot_d for this mode (compiled for ``"paper"``)."""
         H_d, vel = self.target.sample_arrays(t)
+        slot = self._slot
+        if slot is None or slot[0] is not state:
+            self._lookup(state)
+            slot = self._slot
+        assert slot is not None
+        _, f, r, moves = slot
+        Hs, Js = state._Hs, state._Js
+        H_r, J_r = (_EYE4, self._Jzero) if r < 0 else (Hs[r], Js[r])
         if self._log:
-            self._paper_terms(state, H_d, vel, 0, 6, self._e6, self._J6, self._x6)
+            frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, 0, 6, self._e6, self._J6,
+                        self._x6, self._T)
             self._log_terms(H_d, vel, error, jacobian, feedforward)
         else:
-            self._paper_terms(state, H_d, vel, self._r0, self._r1, error, jacobian,
-                              feedforward)
+            frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, self._r0, self._r1, error,
+                        jacobian, feedforward, self._T)
 
     def terms(self, state: KinematicState, t: float) -> TaskTerms:
         """Error, Jacobian and feed-forward as new arrays."""
