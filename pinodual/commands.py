@@ -66,19 +66,14 @@ _HOST_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
 
 
 def _host(text: str) -> str:
-    """An IPv4/IPv6 address or a host name (RFC 1123 labels)."""
+    """An IPv4 or IPv6 address literal (the viewer resolves no host names)."""
     import ipaddress
 
     try:
         return str(ipaddress.ip_address(text))
     except ValueError:
-        pass
-    name = text[:-1] if text.endswith(".") else text
-    labels = name.split(".")
-    if (0 < len(name) <= 253 and all(_HOST_LABEL.match(label) for label in labels)
-            and not labels[-1].isdigit()):
-        return text
-    raise argparse.ArgumentTypeError(f"not an IP address or host name: {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"not an IP address: {text!r} (give one, e.g. 127.0.0.1 or ::1)") from None
 
 
 NUMERIC_TYPES.update({_nonneg_int, _int_at_least_1, _positive_float, _port})

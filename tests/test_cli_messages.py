@@ -189,9 +189,9 @@ def test_seed_with_fixed_gains_is_a_one_line_note(tmp_path, gains, note):
 
 # --- --host for the viewer ---------------------------------------------------------
 BAD_HOSTS = ["bad host", "", "-a.com", "a-.com", "a..b", "300.1.1.1", "a" * 64, "exa_mple.com",
-             "http://x", "1.2.3.4:80", ".", "x." * 127 + "y", "1.2.3", "::g"]
-GOOD_HOSTS = ["127.0.0.1", "::1", "0.0.0.0", "localhost", "my-host.example.org", "fe80::1",
-              "example.com.", "a1", "192.168.1.10", "xn--bcher-kva.example"]
+             "http://x", "1.2.3.4:80", ".", "x." * 127 + "y", "1.2.3", "::g", "localhost",
+             "my-host.example.org", "example.com."]
+GOOD_HOSTS = ["127.0.0.1", "::1", "0.0.0.0", "fe80::1", "192.168.1.10", "10.0.0.1", "::"]
 
 
 @pytest.mark.parametrize(("host", "form"), [(h, f) for h in BAD_HOSTS
@@ -202,7 +202,7 @@ def test_bad_host_is_refused_before_a_viewer_starts(host, form):
     args = ["--host", host] if form == "separate" else [f"--host={host}"]
     code, stdout, err = cli("view", *args)
     assert (code, stdout) == (2, "")
-    assert_one_line(err, fragment=f"argument --host: not an IP address or host name: {host!r}")
+    assert_one_line(err, fragment=f"argument --host: not an IP address: {host!r}")
 
 
 @pytest.mark.parametrize("host", GOOD_HOSTS)
