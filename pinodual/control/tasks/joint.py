@@ -6,7 +6,6 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from pinodual._validate import finite_array
@@ -105,11 +104,12 @@ class JointTask(Task):
         feedforward[:] = 0.0
 
 
-class PostureTask(Task):
+class PostureTask(JointTask):
     """Pull every joint towards a reference configuration.
 
-    Error: ``pin.difference(model, q, q_ref)`` (q_ref - q for revolute joints) [rad].
-    Jacobian: the identity (nv x nv). Feed-forward: zero.
+    Error: ``q_ref - q`` (the configuration difference of 1-DoF joints, which every
+    :class:`~pinodual.DualArm` has) [rad]. Jacobian: the identity (nv x nv).
+    Feed-forward: zero. A :class:`JointTask` on every joint.
 
     Args:
         arm: The dual-arm model.
@@ -124,36 +124,9 @@ class PostureTask(Task):
         self, arm: DualArm, q_ref: ArrayLike, gain: GainProvider, name: str = "posture",
         weight: float = 1.0,
     ) -> None:
-        super().__init__(arm, name, arm.nv, gain, (), weight)
-        self.q_ref = finite_array(q_ref, "q_ref", (arm.nq,))
+        q = finite_array(q_ref, "q_ref", (arm.nq,))
+        if arm.nq != arm.nv:
+            raise ModelError("a posture task needs 1-DoF joints (nq = nv)")
+        super().__init__(arm, range(arm.nv), q, gain, name=name, weight=weight)
+        self.q_ref = self.target
         self.q_ref.setflags(write=False)
-        self._J = np.eye(arm.nv)
-        self._J.setflags(write=False)
-        model = arm.model
-        self._simple = model.nq == model.nv and all(
-            model.joints[j].nq == 1 for j in range(1, model.njoints))
-        self._idx = np.arange(model.nv, dtype=np.int64)
-
-    def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
-        """q_ref - q on the configuration manifold [rad]."""
-        return np.asarray(pin.difference(self.arm.model, state.q, self.q_ref))
-
-    def jacobian(self, state: KinematicState, t: float = 0.0) -> NDArray[np.float64]:
-        """The nv x nv identity (read-only)."""
-        return self._J
-
-    def terms(self, state: KinematicState, t: float) -> TaskTerms:
-        """Error, the identity (read-only) and zero feed-forward."""
-        return TaskTerms(self.error(state, t), self._J, self._zeros)
-
-    def terms_into(
-        self, state: KinematicState, t: float, error: NDArray[np.float64],
-        jacobian: NDArray[np.float64], feedforward: NDArray[np.float64],
-    ) -> None:
-        """Compiled q_ref - q when every joint is 1-DoF, ``pin.difference`` otherwise."""
-        if self._simple:
-            joint_terms(state.q, self._idx, self.q_ref, error)
-        else:
-            error[:] = pin.difference(self.arm.model, state.q, self.q_ref)
-        jacobian[:] = self._J
-        feedforward[:] = 0.0
