@@ -178,3 +178,53 @@ def priority_velocity(Js, rs, projection="paper"):
         stacked = np.vstack([stacked, J])
         N = np.eye(n) - np.linalg.pinv(stacked, rcond=1e-10) @ stacked
     return qdot
+
+
+def mdh_frames(rows, q, T_base=None, flange=None) -> list[np.ndarray]:
+    """World poses of modified-DH (Craig) frames 0..n, plus the flange frame if given.
+
+    Craig's link transform: T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i);
+    rows are (a_{i-1}, alpha_{i-1}, d_i, theta_offset_i) as manufacturers print
+    them; flange is (a, alpha, d, theta), one more constant row.
+    """
+    T = np.eye(4) if T_base is None else T_base.copy()
+    out = [T]
+    for (a, alpha, d, off), th in zip(rows, q, strict=True):
+        T = T @ rot_x(alpha) @ trans(a, 0, 0) @ rot_z(th + off) @ trans(0, 0, d)
+        out.append(T)
+    if flange is not None:
+        a, alpha, d, th = flange
+        out.append(T @ rot_x(alpha) @ trans(a, 0, 0) @ rot_z(th) @ trans(0, 0, d))
+    return out
+
+
+def mdh_geometric_jacobian(rows, q, T_base=None, flange=None) -> np.ndarray:
+    """6 x n geometric Jacobian of the last frame, [z_i x (p_e - p_i); z_i], world axes.
+
+    In modified DH joint i turns about z of frame i (not i-1).
+    """
+    F = mdh_frames(rows, q, T_base, flange)
+    pe = F[-1][:3, 3]
+    J = np.zeros((6, len(rows)))
+    for i in range(len(rows)):
+        z = F[i + 1][:3, 2]
+        p = F[i + 1][:3, 3]
+        J[:3, i] = np.cross(z, pe - p)
+        J[3:, i] = z
+    return J
+
+
+PANDA_MDH_ROWS = [
+    (0.0, 0.0, 0.333, 0.0),
+    (0.0, -np.pi / 2, 0.0, 0.0),
+    (0.0, np.pi / 2, 0.316, 0.0),
+    (0.0825, np.pi / 2, 0.0, 0.0),
+    (-0.0825, -np.pi / 2, 0.384, 0.0),
+    (0.0, np.pi / 2, 0.0, 0.0),
+    (0.088, np.pi / 2, 0.0, 0.0),
+]
+"""Franka's modified-DH table ("Robot and interface specifications"), typed in again:
+(a_{i-1} [m], alpha_{i-1} [rad], d_i [m], theta offset [rad]) per joint."""
+
+PANDA_FLANGE = (0.0, 0.0, 0.107, 0.0)
+"""Franka's flange row: a, alpha, d, theta."""

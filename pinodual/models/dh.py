@@ -1,14 +1,27 @@
-"""Standard Denavit-Hartenberg tables.
+"""Denavit-Hartenberg tables, standard (distal) and modified (proximal, Craig).
 
-Convention (standard, "distal" DH, as in Spong and in the paper's Table 1):
-the transform from DH frame ``i-1`` to DH frame ``i`` is::
+Standard DH (Spong; the paper's Table 1), :class:`DHJoint`: the transform from
+DH frame ``i-1`` to DH frame ``i`` is::
 
     T_i = Rz(theta_i + theta_offset_i) @ Tz(d_i) @ Tx(a_i) @ Rx(alpha_i)
 
-so joint ``i`` rotates about the z axis of frame ``i-1``. Lengths ``a`` and
-``d`` are in metres, angles ``alpha``, ``theta_offset``, ``lower`` and
-``upper`` in radians. Modified (proximal, Craig) DH is a different
-convention and is not accepted here.
+so joint ``i`` rotates about the z axis of frame ``i-1`` (see :func:`dh_transform`).
+
+Modified DH (Craig), :class:`ModifiedDHJoint`: row ``i`` holds
+``a_{i-1}``, ``alpha_{i-1}``, ``d_i`` and the transform from frame ``i-1`` to
+frame ``i`` is::
+
+    T_i = Rx(alpha_{i-1}) @ Tx(a_{i-1}) @ Rz(theta_i + theta_offset_i) @ Tz(d_i)
+
+so joint ``i`` rotates about the z axis of frame ``i`` itself (see
+:func:`mdh_transform`). The two conventions are two joint classes; a
+:class:`DHTable` holds joints of one class, and its ``convention`` is read
+from that class, never set by a flag.
+
+Lengths ``a`` and ``d`` are in metres, angles ``alpha``, ``theta_offset``,
+``lower`` and ``upper`` in radians. An optional :class:`Flange` is a constant
+transform from DH frame ``n`` to the end-effector frame, written as one more
+row of the table's convention with a fixed angle.
 
 A joint declared without ``lower``/``upper`` gets the range [-pi, pi]: it
 becomes a bounded revolute joint (one coordinate in q), never a URDF
@@ -19,10 +32,12 @@ from __future__ import annotations
 
 import math
 import sys
+from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,14 +50,30 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["MAX_JOINTS", "DHJoint", "DHTable", "baxter_table", "dh_transform"]
+__all__ = [
+    "CONVENTIONS",
+    "MAX_JOINTS",
+    "DHJoint",
+    "DHParameters",
+    "DHTable",
+    "Flange",
+    "ModifiedDHJoint",
+    "baxter_table",
+    "dh_transform",
+    "mdh_transform",
+    "panda_table",
+]
+
+CONVENTIONS = ("standard", "modified")
+"""Valid values of a TOML table's ``convention`` key (``"standard"`` when absent)."""
 
 MAX_JOINTS = 64
 """Largest number of joints a table may have."""
 
 _JOINT_KEYS = ("a", "alpha", "d", "theta_offset", "lower", "upper", "velocity", "effort")
 _REQUIRED_KEYS = ("a", "alpha", "d")
-_TOP_KEYS = ("name", "joints")
+_FLANGE_KEYS = ("a", "alpha", "d", "theta")
+_TOP_KEYS = ("name", "convention", "joints", "flange")
 _MAX_FILE_BYTES = 1 << 20
 
 
@@ -63,8 +94,16 @@ def _is_finite(value: int | float) -> bool:
         return False
 
 
+def _check_number(name: str, value: object) -> None:
+    """Raise DHTableError unless ``value`` is a finite int or float (booleans refused)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise DHTableError(f"'{name}' must be a number, got {_show(value)}")
+    if not _is_finite(value):
+        raise DHTableError(f"'{name}' must be finite, got {_show(value)}")
+
+
 def dh_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:
-    """Return the 4x4 homogeneous transform Rz(theta) Tz(d) Tx(a) Rx(alpha).
+    """Return the standard-DH link transform Rz(theta) Tz(d) Tx(a) Rx(alpha), 4x4.
 
     Args:
         a: Link length along the new x axis [m].
@@ -88,9 +127,37 @@ def dh_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.f
     )
 
 
+def mdh_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:
+    """Return the modified-DH (Craig) link transform Rx(alpha) Tx(a) Rz(theta) Tz(d), 4x4.
+
+    Args:
+        a: Link length ``a_{i-1}`` along the previous x axis [m].
+        alpha: Link twist ``alpha_{i-1}`` about the previous x axis [rad].
+        d: Link offset ``d_i`` along the new z axis (joint ``i``'s axis) [m].
+        theta: Joint angle ``theta_i`` about the new z axis, offset included [rad].
+
+    Returns:
+        The pose of DH frame ``i`` in DH frame ``i-1``.
+
+    """
+    ct, st = math.cos(theta), math.sin(theta)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    return np.array(
+        [
+            [ct, -st, 0.0, a],
+            [st * ca, ct * ca, -sa, -sa * d],
+            [st * sa, ct * sa, ca, ca * d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
 @dataclass(frozen=True)
-class DHJoint:
-    """One revolute joint of a standard DH table.
+class DHParameters(ABC):
+    """One revolute joint row of a DH table; the convention is the subclass.
+
+    Use :class:`DHJoint` (standard) or :class:`ModifiedDHJoint` (modified);
+    this base holds the fields and their checks only.
 
     Attributes:
         a: Link length [m].
@@ -104,6 +171,8 @@ class DHJoint:
 
     """
 
+    convention: ClassVar[str]
+
     a: float
     alpha: float
     d: float
@@ -115,11 +184,7 @@ class DHJoint:
 
     def __post_init__(self) -> None:
         for name in ("a", "alpha", "d", "theta_offset", "lower", "upper"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise DHTableError(f"'{name}' must be a number, got {_show(value)}")
-            if not _is_finite(value):
-                raise DHTableError(f"'{name}' must be finite, got {_show(value)}")
+            _check_number(name, getattr(self, name))
         for name in ("velocity", "effort"):
             value = getattr(self, name)
             if value is None:
@@ -133,23 +198,98 @@ class DHJoint:
                 f"lower limit {self.lower!r} must be below upper limit {self.upper!r}"
             )
 
+    @staticmethod
+    @abstractmethod
+    def link_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:
+        """Link transform of the subclass's convention (frame ``i`` in frame ``i-1``), 4x4."""
+
     def transform(self, theta: float) -> NDArray[np.float64]:
         """Pose of this joint's DH frame in the previous one at angle ``theta`` [rad]."""
-        return dh_transform(self.a, self.alpha, self.d, theta + self.theta_offset)
+        return self.link_transform(self.a, self.alpha, self.d, theta + self.theta_offset)
+
+
+@dataclass(frozen=True)
+class DHJoint(DHParameters):
+    """One revolute joint of a standard DH table (see :func:`dh_transform`).
+
+    ``a``, ``alpha`` and ``d`` are ``a_i``, ``alpha_i`` and ``d_i``: joint ``i``
+    turns about z of frame ``i-1``; ``d`` runs along that axis, then ``a``
+    along, and ``alpha`` about, the new x axis.
+    """
+
+    convention: ClassVar[str] = "standard"
+
+    @staticmethod
+    def link_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:
+        """Rz(theta) Tz(d) Tx(a) Rx(alpha) (:func:`dh_transform`), 4x4."""
+        return dh_transform(a, alpha, d, theta)
+
+
+@dataclass(frozen=True)
+class ModifiedDHJoint(DHParameters):
+    """One revolute joint of a modified (Craig) DH table (see :func:`mdh_transform`).
+
+    Row ``i`` holds ``a = a_{i-1}`` and ``alpha = alpha_{i-1}`` (along and
+    about x of frame ``i-1``) and ``d = d_i`` (along joint ``i``'s axis, z of
+    frame ``i``), as manufacturers such as Franka Emika print their tables.
+    """
+
+    convention: ClassVar[str] = "modified"
+
+    @staticmethod
+    def link_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:
+        """Rx(alpha) Tx(a) Rz(theta) Tz(d) (:func:`mdh_transform`), 4x4."""
+        return mdh_transform(a, alpha, d, theta)
+
+
+_JOINT_CLASSES: dict[str, type[DHParameters]] = {
+    "standard": DHJoint,
+    "modified": ModifiedDHJoint,
+}
+
+
+@dataclass(frozen=True)
+class Flange:
+    """Constant transform from DH frame ``n`` to the end-effector frame (``p_ee``).
+
+    It is one more row of the table's convention with a fixed angle: standard
+    ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``, modified ``Rx(alpha) Tx(a) Rz(theta) Tz(d)``.
+    The Panda's flange is ``d = 0.107`` m after joint 7 in Franka's modified table.
+
+    Attributes:
+        a: Length [m].
+        alpha: Twist [rad].
+        d: Offset [m].
+        theta: Angle [rad].
+
+    """
+
+    a: float = 0.0
+    alpha: float = 0.0
+    d: float = 0.0
+    theta: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in _FLANGE_KEYS:
+            _check_number(name, getattr(self, name))
 
 
 @dataclass(frozen=True)
 class DHTable:
-    """An ordered standard-DH table of revolute joints, base to tip.
+    """An ordered DH table of revolute joints, base to tip, in one convention.
 
     Attributes:
-        joints: The joints, joint 1 first.
+        joints: The joints, joint 1 first: all :class:`DHJoint` (standard) or all
+            :class:`ModifiedDHJoint` (modified).
         name: A short name used in generated models.
+        flange: Transform from DH frame ``n`` to the end effector, or ``None``
+            for the identity.
 
     """
 
-    joints: tuple[DHJoint, ...]
+    joints: tuple[DHParameters, ...]
     name: str = "arm"
+    flange: Flange | None = None
     _source: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -161,6 +301,27 @@ class DHTable:
                 self._source,
             )
         object.__setattr__(self, "joints", tuple(self.joints))
+        first = type(self.joints[0])
+        for i, joint in enumerate(self.joints):
+            if type(joint) not in _JOINT_CLASSES.values():
+                raise DHTableError(
+                    f"expected a DHJoint or ModifiedDHJoint, got {_show(joint)}", self._source, i
+                )
+            if type(joint) is not first:
+                raise DHTableError(
+                    f"joint is {joint.convention} DH but joint 0 is {first.convention} DH; "
+                    "a table has one convention",
+                    self._source,
+                    i,
+                )
+        if self.flange is not None and not isinstance(self.flange, Flange):
+            raise DHTableError(f"'flange' must be a Flange, got {_show(self.flange)}",
+                               self._source)
+
+    @property
+    def convention(self) -> str:
+        """``"standard"`` or ``"modified"``, from the class of the joints."""
+        return self.joints[0].convention
 
     @property
     def n(self) -> int:
@@ -177,8 +338,19 @@ class DHTable:
         """Upper joint limits [rad], shape (n,)."""
         return np.array([j.upper for j in self.joints])
 
+    def flange_transform(self) -> NDArray[np.float64]:
+        """Pose of the end-effector frame in DH frame ``n``, 4x4 (identity without flange)."""
+        if self.flange is None:
+            return np.eye(4)
+        f = self.flange
+        return type(self.joints[0]).link_transform(f.a, f.alpha, f.d, f.theta)
+
     def forward(self, q: Sequence[float] | NDArray[np.float64]) -> list[NDArray[np.float64]]:
         """DH frames 0..n in frame 0 at joint angles ``q`` [rad].
+
+        In standard DH joint ``i`` turns about z of frame ``i-1``; in modified
+        DH about z of frame ``i``. The flange is not applied (see
+        :meth:`end_effector`).
 
         Returns:
             ``n + 1`` 4x4 transforms; entry ``i`` is the pose of DH frame ``i``
@@ -192,6 +364,10 @@ class DHTable:
         for joint, theta in zip(self.joints, qa, strict=True):
             frames.append(frames[-1] @ joint.transform(float(theta)))
         return frames
+
+    def end_effector(self, q: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
+        """Pose of the end-effector frame (DH frame ``n`` times the flange) in frame 0, 4x4."""
+        return self.forward(q)[-1] @ self.flange_transform()
 
     @classmethod
     def from_toml(cls, path: str | Path) -> DHTable:
@@ -235,7 +411,12 @@ class DHTable:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> DHTable:
-        """Build a table from the mapping a TOML file parses to."""
+        """Build a table from the mapping a TOML file parses to.
+
+        ``convention`` (``"standard"`` when absent, or ``"modified"``) picks the
+        joint class; ``flange`` is an optional table with keys ``a``, ``alpha``,
+        ``d``, ``theta`` (each 0 when absent).
+        """
         src = source if source is not None else "<dict>"
         if not isinstance(data, Mapping):
             raise DHTableError("the table must be a mapping", src)
@@ -249,6 +430,14 @@ class DHTable:
         name = data.get("name", "arm")
         if not isinstance(name, str) or not name.isidentifier():
             raise DHTableError(f"'name' must be an identifier string, got {name!r}", src)
+        convention = data.get("convention", "standard")
+        if not isinstance(convention, str) or convention not in _JOINT_CLASSES:
+            raise DHTableError(
+                f"unknown convention {_show(convention)}; "
+                f"valid conventions are {', '.join(map(repr, CONVENTIONS))}",
+                src,
+            )
+        flange = _parse_flange(data["flange"], src) if "flange" in data else None
         if "joints" not in data:
             raise DHTableError("missing key 'joints' (an array of [[joints]] tables)", src)
         rows = data["joints"]
@@ -260,12 +449,20 @@ class DHTable:
             raise DHTableError(
                 f"the table has {len(rows)} joints; at most {MAX_JOINTS} are allowed", src
             )
-        joints = [_parse_joint(row, i, src) for i, row in enumerate(rows)]
-        return cls(tuple(joints), name=name, _source=src)
+        joint_class = _JOINT_CLASSES[convention]
+        joints = [_parse_joint(row, i, src, joint_class) for i, row in enumerate(rows)]
+        return cls(tuple(joints), name=name, flange=flange, _source=src)
 
     def to_toml(self) -> str:
-        """The table as TOML text that :meth:`from_toml_string` reads back exactly."""
-        lines = [f'name = "{self.name}"', ""]
+        """The table as TOML text that :meth:`from_toml_string` reads back exactly.
+
+        A standard table is written without a ``convention`` key (the default),
+        so its text is the same as before modified DH existed.
+        """
+        lines = [f'name = "{self.name}"']
+        if self.convention != "standard":
+            lines.append(f'convention = "{self.convention}"')
+        lines.append("")
         for j in self.joints:
             lines.append("[[joints]]")
             for key in _JOINT_KEYS:
@@ -273,10 +470,33 @@ class DHTable:
                 if value is not None:
                     lines.append(f"{key} = {float(value)!r}")
             lines.append("")
+        if self.flange is not None:
+            lines.append("[flange]")
+            for key in _FLANGE_KEYS:
+                lines.append(f"{key} = {float(getattr(self.flange, key))!r}")
+            lines.append("")
         return "\n".join(lines)
 
 
-def _parse_joint(row: Mapping[str, Any], index: int, src: str) -> DHJoint:
+def _parse_flange(raw: object, src: str) -> Flange:
+    if not isinstance(raw, Mapping):
+        raise DHTableError("'flange' must be a table ([flange])", src)
+    unknown = sorted(set(raw) - set(_FLANGE_KEYS))
+    if unknown:
+        raise DHTableError(
+            f"flange: unknown key(s) {', '.join(map(repr, unknown))}; "
+            f"valid keys are {', '.join(_FLANGE_KEYS)}",
+            src,
+        )
+    try:
+        return Flange(**{key: raw[key] for key in _FLANGE_KEYS if key in raw})
+    except DHTableError as exc:
+        raise DHTableError(f"flange: {exc.problem}", src) from None
+
+
+def _parse_joint(
+    row: Mapping[str, Any], index: int, src: str, joint_class: type[DHParameters]
+) -> DHParameters:
     unknown = sorted(set(row) - set(_JOINT_KEYS))
     if unknown:
         raise DHTableError(
@@ -298,7 +518,7 @@ def _parse_joint(row: Mapping[str, Any], index: int, src: str) -> DHJoint:
             raise DHTableError(f"'{key}' must be finite, got {_show(value)}", src, index)
         values[key] = float(value)
     try:
-        return DHJoint(**values)
+        return joint_class(**values)
     except DHTableError as exc:
         raise DHTableError(exc.problem, src, index) from None
 
@@ -355,3 +575,20 @@ def baxter_table(limits: bool = True) -> DHTable:
         else:
             joints.append(DHJoint(a, alpha, d))
     return DHTable(tuple(joints), name="baxter")
+
+
+def panda_table() -> DHTable:
+    """The Franka Emika Panda arm from Franka's modified-DH table (package data).
+
+    Read from ``pinodual/models/data/panda_mdh.toml``: the a, d, alpha of each
+    joint and the flange ``d = 0.107`` m as printed in Franka's "Robot and
+    interface specifications", with the joint position, velocity and effort
+    limits of Franka's datasheet. The end effector (``p_ee``) is the flange,
+    example-robot-data's ``panda_link8``; the hand is not part of the arm.
+
+    Returns:
+        A 7-joint modified-DH table named ``"panda"``, all theta offsets zero.
+
+    """
+    text = resources.files("pinodual.models.data").joinpath("panda_mdh.toml").read_bytes()
+    return DHTable.from_toml_string(text, source="pinodual/models/data/panda_mdh.toml")

@@ -1,19 +1,27 @@
 """DH table to URDF, through yourdfpy's data model.
 
 Layout of a generated arm with prefix ``p`` (``a_``, ``b_``, ...) and ``n``
-joints, all names fixed::
+joints, all names fixed, for both DH conventions::
 
     world --p_base_joint (fixed: offset, rpy)--> p_base            = DH frame 0
     p_base --p_joint1 (revolute about z)--> p_link1
     p_link{i-1} --p_joint{i} (revolute about z)--> p_link{i}
-    p_link{n} --p_ee_joint (fixed)--> p_ee                         = DH frame n
+    p_link{n} --p_ee_joint (fixed)--> p_ee          = DH frame n times the flange
 
-Joint ``i`` sits at DH frame ``i-1`` and turns about its z axis; its origin is
-``M_{i-1} Rz(theta_offset_i)`` with ``M_k = Tz(d_k) Tx(a_k) Rx(alpha_k)``
-(``M_0 = I``), so link ``p_link{i}`` carries the frame
-``F_{i-1} Rz(theta_i + theta_offset_i)`` and DH frame ``i`` is
-``p_link{i} @ M_i``. For the dual arm, ``a_base`` is the paper's frame {1},
-``a_ee`` {2}, ``b_ee`` {3} and ``b_base`` {4}.
+Standard DH: joint ``i`` sits at DH frame ``i-1`` and turns about its z axis;
+its origin is ``M_{i-1} Rz(theta_offset_i)`` with ``M_k = Tz(d_k) Tx(a_k)
+Rx(alpha_k)`` (``M_0 = I``), so link ``p_link{i}`` carries the frame
+``F_{i-1} Rz(theta_i + theta_offset_i)``, DH frame ``i`` is ``p_link{i} @ M_i``
+and ``p_ee_joint``'s origin is ``M_n`` times the flange.
+
+Modified (Craig) DH: joint ``i`` sits at DH frame ``i`` and turns about its own
+z axis; its origin in ``p_link{i-1}`` (= DH frame ``i-1``) is
+``Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_offset_i) Tz(d_i)``. Rz and Tz commute,
+so ``p_link{i}`` carries exactly DH frame ``i`` and ``p_ee_joint``'s origin is
+the flange.
+
+For the dual arm, ``a_base`` is the paper's frame {1}, ``a_ee`` {2}, ``b_ee``
+{3} and ``b_base`` {4}.
 
 Base placements use URDF's roll-pitch-yaw convention, R = Rz(yaw) Ry(pitch)
 Rx(roll), the same as ``pinocchio.rpy.rpyToMatrix``. Offsets are in metres in
@@ -37,7 +45,7 @@ from numpy.typing import NDArray
 
 from pinodual.exceptions import DimensionError
 from pinodual.io import atomic_write_bytes
-from pinodual.models.dh import DHTable, baxter_table
+from pinodual.models.dh import DHParameters, DHTable, baxter_table, mdh_transform
 
 __all__ = [
     "PAPER_B_OFFSET",
@@ -180,12 +188,144 @@ def _link_visuals(a: float, d: float, material: str, prefix: str, i: int) -> lis
     return visuals
 
 
+def _segment(
+    name: str, p0: NDArray[np.float64], p1: NDArray[np.float64], material: str
+) -> list[yourdfpy.Visual]:
+    """A cylinder from point ``p0`` to point ``p1`` of one link frame [m]; none below 1 nm."""
+    axis = p1 - p0
+    length = float(np.linalg.norm(axis))
+    if length < 1e-9:
+        return []
+    z = axis / length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    origin = np.eye(4)
+    origin[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    origin[:3, 3] = (p0 + p1) / 2
+    return [
+        yourdfpy.Visual(
+            name=name,
+            origin=origin,
+            geometry=yourdfpy.Geometry(
+                cylinder=yourdfpy.Cylinder(radius=_LINK_RADIUS, length=length)
+            ),
+            material=yourdfpy.Material(name=material),
+        )
+    ]
+
+
+def _joint_sphere(prefix: str, i: int) -> yourdfpy.Visual:
+    return yourdfpy.Visual(
+        name=f"{prefix}link{i}_joint",
+        origin=np.eye(4),
+        geometry=yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=_JOINT_RADIUS)),
+        material=yourdfpy.Material(name="joint"),
+    )
+
+
+def _limit(dj: DHParameters) -> yourdfpy.Limit:
+    return yourdfpy.Limit(
+        effort=dj.effort if dj.effort is not None else 100.0,
+        velocity=dj.velocity if dj.velocity is not None else 10.0,
+        lower=dj.lower,
+        upper=dj.upper,
+    )
+
+
+def _standard_chain(
+    arm: ArmPlacement, mat: str
+) -> tuple[list[yourdfpy.Link], list[yourdfpy.Joint], NDArray[np.float64]]:
+    """Links and revolute joints of a standard-DH arm, and the p_ee origin in p_link{n}.
+
+    Joint ``i``'s origin in ``p_link{i-1}`` is ``M_{i-1} Rz(theta_offset_i)``
+    with ``M_k = Tz(d_k) Tx(a_k) Rx(alpha_k)``, ``M_0 = I``: the joint sits at
+    DH frame ``i-1``, turning about its z axis.
+    """
+    p = arm.prefix
+    links: list[yourdfpy.Link] = []
+    joints: list[yourdfpy.Joint] = []
+    parent = f"{p}base"
+    prev_fixed = np.eye(4)
+    for i, dj in enumerate(arm.table.joints, start=1):
+        link = f"{p}link{i}"
+        links.append(yourdfpy.Link(name=link, visuals=_link_visuals(dj.a, dj.d, mat, p, i)))
+        joints.append(
+            yourdfpy.Joint(
+                name=f"{p}joint{i}",
+                type="revolute",
+                parent=parent,
+                child=link,
+                origin=prev_fixed @ _rot_z(dj.theta_offset),
+                axis=np.array([0.0, 0.0, 1.0]),
+                limit=_limit(dj),
+            )
+        )
+        parent = link
+        prev_fixed = _fixed_part(dj.a, dj.alpha, dj.d)
+    if arm.table.flange is None:
+        return links, joints, prev_fixed
+    ee_origin = prev_fixed @ arm.table.flange_transform()
+    links[-1].visuals.extend(
+        _segment(f"{p}link{arm.table.n}_flange", prev_fixed[:3, 3], ee_origin[:3, 3], mat)
+    )
+    return links, joints, ee_origin
+
+
+def _modified_chain(
+    arm: ArmPlacement, mat: str, base: yourdfpy.Link
+) -> tuple[list[yourdfpy.Link], list[yourdfpy.Joint], NDArray[np.float64]]:
+    """Links and revolute joints of a modified-DH arm, and the p_ee origin in p_link{n}.
+
+    Joint ``i``'s origin in ``p_link{i-1}`` (DH frame ``i-1``) is
+    ``Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_offset_i) Tz(d_i)``: the joint sits at
+    DH frame ``i`` and turns about its z axis, so ``p_link{i}`` is DH frame ``i``.
+    Each link draws the path to the next joint: ``a`` along its x axis, then
+    ``d`` along the next joint's axis. ``base`` receives the path to joint 1.
+    """
+    p = arm.prefix
+    table = arm.table
+    links: list[yourdfpy.Link] = []
+    joints: list[yourdfpy.Joint] = []
+    parent = f"{p}base"
+    parent_visuals = base.visuals
+    origin0 = np.zeros(3)
+    for i, dj in enumerate(table.joints, start=1):
+        origin = mdh_transform(dj.a, dj.alpha, dj.d, dj.theta_offset)
+        corner = np.array([dj.a, 0.0, 0.0])
+        parent_visuals.extend(_segment(f"{parent}_a", origin0, corner, mat))
+        parent_visuals.extend(_segment(f"{parent}_d", corner, origin[:3, 3], mat))
+        link = f"{p}link{i}"
+        links.append(yourdfpy.Link(name=link, visuals=[_joint_sphere(p, i)]))
+        joints.append(
+            yourdfpy.Joint(
+                name=f"{p}joint{i}",
+                type="revolute",
+                parent=parent,
+                child=link,
+                origin=origin,
+                axis=np.array([0.0, 0.0, 1.0]),
+                limit=_limit(dj),
+            )
+        )
+        parent = link
+        parent_visuals = links[-1].visuals
+    ee_origin = table.flange_transform()
+    if table.flange is not None:
+        corner = np.array([table.flange.a, 0.0, 0.0])
+        parent_visuals.extend(_segment(f"{parent}_flange_a", origin0, corner, mat))
+        parent_visuals.extend(_segment(f"{parent}_flange_d", corner, ee_origin[:3, 3], mat))
+    return links, joints, ee_origin
+
+
 def build_robot(arms: Sequence[ArmPlacement], name: str = "pinodual") -> yourdfpy.Robot:
     """Build the yourdfpy model of one or more DH arms fixed to a ``world`` link.
 
-    Arms appear in the file, and in Pinocchio's q, in the order given; give
-    prefixes in alphabetical order (``a_``, ``b_``, ...) so that Pinocchio's
-    URDF parser, which visits sibling subtrees by joint name, keeps that order.
+    Each arm's table may be standard or modified DH (see the module docstring
+    for where each convention puts the joints). Arms appear in the file, and
+    in Pinocchio's q, in the order given; give prefixes in alphabetical order
+    (``a_``, ``b_``, ...) so that Pinocchio's URDF parser, which visits sibling
+    subtrees by joint name, keeps that order.
     """
     links: list[yourdfpy.Link] = [yourdfpy.Link(name="world")]
     joints: list[yourdfpy.Joint] = []
@@ -200,7 +340,8 @@ def build_robot(arms: Sequence[ArmPlacement], name: str = "pinodual") -> yourdfp
             geometry=yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=0.07, length=0.02)),
             material=yourdfpy.Material(name="joint"),
         )
-        links.append(yourdfpy.Link(name=f"{p}base", visuals=[pedestal]))
+        base = yourdfpy.Link(name=f"{p}base", visuals=[pedestal])
+        links.append(base)
         joints.append(
             yourdfpy.Joint(
                 name=f"{p}base_joint",
@@ -210,32 +351,12 @@ def build_robot(arms: Sequence[ArmPlacement], name: str = "pinodual") -> yourdfp
                 origin=arm.base_transform(),
             )
         )
-        parent = f"{p}base"
-        prev_fixed = np.eye(4)
-        for i, dj in enumerate(arm.table.joints, start=1):
-            link = f"{p}link{i}"
-            links.append(
-                yourdfpy.Link(name=link, visuals=_link_visuals(dj.a, dj.d, mat, p, i))
-            )
-            limit = yourdfpy.Limit(
-                effort=dj.effort if dj.effort is not None else 100.0,
-                velocity=dj.velocity if dj.velocity is not None else 10.0,
-                lower=dj.lower,
-                upper=dj.upper,
-            )
-            joints.append(
-                yourdfpy.Joint(
-                    name=f"{p}joint{i}",
-                    type="revolute",
-                    parent=parent,
-                    child=link,
-                    origin=prev_fixed @ _rot_z(dj.theta_offset),
-                    axis=np.array([0.0, 0.0, 1.0]),
-                    limit=limit,
-                )
-            )
-            parent = link
-            prev_fixed = _fixed_part(dj.a, dj.alpha, dj.d)
+        if arm.table.convention == "modified":
+            arm_links, arm_joints, ee_origin = _modified_chain(arm, mat, base)
+        else:
+            arm_links, arm_joints, ee_origin = _standard_chain(arm, mat)
+        links.extend(arm_links)
+        joints.extend(arm_joints)
         tip = yourdfpy.Visual(
             name=f"{p}ee_tip",
             origin=np.eye(4),
@@ -245,8 +366,8 @@ def build_robot(arms: Sequence[ArmPlacement], name: str = "pinodual") -> yourdfp
         links.append(yourdfpy.Link(name=f"{p}ee", visuals=[tip]))
         joints.append(
             yourdfpy.Joint(
-                name=f"{p}ee_joint", type="fixed", parent=parent, child=f"{p}ee",
-                origin=prev_fixed,
+                name=f"{p}ee_joint", type="fixed", parent=f"{p}link{arm.table.n}",
+                child=f"{p}ee", origin=ee_origin,
             )
         )
     return yourdfpy.Robot(name=name, links=links, joints=joints, materials=materials)

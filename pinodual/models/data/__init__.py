@@ -1,0 +1,1 @@
+"""Packaged robot tables (package data): Franka Emika Panda in modified DH."""
