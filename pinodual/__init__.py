@@ -17,6 +17,9 @@ _EXPORTS: dict[str, str] = {
     # models
     "DHJoint": "pinodual.models.dh",
     "DHTable": "pinodual.models.dh",
+    "Flange": "pinodual.models.dh",
+    "ModifiedDHJoint": "pinodual.models.dh",
+    "panda_table": "pinodual.models.dh",
     "baxter_table": "pinodual.models.dh",
     "dual_arm_urdf": "pinodual.models.urdf",
     "multi_arm_urdf": "pinodual.models.urdf",
@@ -72,6 +75,7 @@ __all__ = [
     "DimensionError",
     "DualArm",
     "FixedGain",
+    "Flange",
     "FrameNotFound",
     "FramePoseTask",
     "FrameTask",
@@ -80,6 +84,7 @@ __all__ = [
     "JointTask",
     "KinematicState",
     "ModelError",
+    "ModifiedDHJoint",
     "OptionError",
     "PinodualError",
     "PostureTask",
@@ -99,6 +104,7 @@ __all__ = [
     "dual_arm_urdf",
     "multi_arm_urdf",
     "orientation_error",
+    "panda_table",
     "pseudo_inverse",
     "simulate",
     "single_arm_urdf",
@@ -156,6 +162,13 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         ResultsError,
         VisualizationError,
     )
-    from pinodual.models.dh import DHJoint, DHTable, baxter_table
+    from pinodual.models.dh import (
+        DHJoint,
+        DHTable,
+        Flange,
+        ModifiedDHJoint,
+        baxter_table,
+        panda_table,
+    )
     from pinodual.models.dual_arm import FRAMES, DualArm
     from pinodual.models.urdf import dual_arm_urdf, multi_arm_urdf, single_arm_urdf

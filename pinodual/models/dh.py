@@ -42,6 +42,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual._validate import shown
 from pinodual.exceptions import DHTableError
 from pinodual.io import read_input_file
 
@@ -77,15 +78,6 @@ _TOP_KEYS = ("name", "convention", "joints", "flange")
 _MAX_FILE_BYTES = 1 << 20
 
 
-def _show(value: object) -> str:
-    """``repr`` of a value, shortened to 40 characters for messages."""
-    try:
-        text = repr(value)
-    except ValueError:  # an integer beyond Python's digit limit for str()
-        return "an integer with thousands of digits"
-    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
-
-
 def _is_finite(value: int | float) -> bool:
     """``math.isfinite`` that is False for integers too large for a float (>= 2**1024)."""
     try:
@@ -97,9 +89,9 @@ def _is_finite(value: int | float) -> bool:
 def _check_number(name: str, value: object) -> None:
     """Raise DHTableError unless ``value`` is a finite int or float (booleans refused)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise DHTableError(f"'{name}' must be a number, got {_show(value)}")
+        raise DHTableError(f"'{name}' must be a number, got {shown(value)}")
     if not _is_finite(value):
-        raise DHTableError(f"'{name}' must be finite, got {_show(value)}")
+        raise DHTableError(f"'{name}' must be finite, got {shown(value)}")
 
 
 def dh_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:
@@ -190,9 +182,9 @@ class DHParameters(ABC):
             if value is None:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise DHTableError(f"'{name}' must be a number, got {_show(value)}")
+                raise DHTableError(f"'{name}' must be a number, got {shown(value)}")
             if not _is_finite(value) or value <= 0.0:
-                raise DHTableError(f"'{name}' must be finite and positive, got {_show(value)}")
+                raise DHTableError(f"'{name}' must be finite and positive, got {shown(value)}")
         if not self.lower < self.upper:
             raise DHTableError(
                 f"lower limit {self.lower!r} must be below upper limit {self.upper!r}"
@@ -305,7 +297,7 @@ class DHTable:
         for i, joint in enumerate(self.joints):
             if type(joint) not in _JOINT_CLASSES.values():
                 raise DHTableError(
-                    f"expected a DHJoint or ModifiedDHJoint, got {_show(joint)}", self._source, i
+                    f"expected a DHJoint or ModifiedDHJoint, got {shown(joint)}", self._source, i
                 )
             if type(joint) is not first:
                 raise DHTableError(
@@ -315,7 +307,7 @@ class DHTable:
                     i,
                 )
         if self.flange is not None and not isinstance(self.flange, Flange):
-            raise DHTableError(f"'flange' must be a Flange, got {_show(self.flange)}",
+            raise DHTableError(f"'flange' must be a Flange, got {shown(self.flange)}",
                                self._source)
 
     @property
@@ -433,7 +425,7 @@ class DHTable:
         convention = data.get("convention", "standard")
         if not isinstance(convention, str) or convention not in _JOINT_CLASSES:
             raise DHTableError(
-                f"unknown convention {_show(convention)}; "
+                f"unknown convention {shown(convention)}; "
                 f"valid conventions are {', '.join(map(repr, CONVENTIONS))}",
                 src,
             )
@@ -513,9 +505,9 @@ def _parse_joint(
     values: dict[str, float] = {}
     for key, value in row.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise DHTableError(f"'{key}' must be a number, got {_show(value)}", src, index)
+            raise DHTableError(f"'{key}' must be a number, got {shown(value)}", src, index)
         if not _is_finite(value):
-            raise DHTableError(f"'{key}' must be finite, got {_show(value)}", src, index)
+            raise DHTableError(f"'{key}' must be finite, got {shown(value)}", src, index)
         values[key] = float(value)
     try:
         return joint_class(**values)

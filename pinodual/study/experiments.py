@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from pinodual._validate import shown
 from pinodual.control.gains import NIPID, FixedGain, GainProvider
 from pinodual.control.simulate import MAX_STEPS, Result, simulate
 from pinodual.control.stack import TaskStack
@@ -89,32 +90,23 @@ _MAX_SEED = 2**64
 
 
 # --- schema -------------------------------------------------------------------
-def _show(value: Any) -> str:
-    """``repr`` of a value, shortened to 40 characters for messages."""
-    try:
-        text = repr(value)
-    except ValueError:  # an integer beyond Python's digit limit for str()
-        return "an integer with thousands of digits"
-    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
-
-
 def _num(value: Any, key: str, src: str, lo: float | None = None, lo_open: bool = False,
          integer: bool = False, hi: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"must be a number, got {_show(value)}", src, key)
+        raise ConfigError(f"must be a number, got {shown(value)}", src, key)
     if integer and not isinstance(value, int):
-        raise ConfigError(f"must be an integer, got {_show(value)}", src, key)
+        raise ConfigError(f"must be an integer, got {shown(value)}", src, key)
     try:
         finite = math.isfinite(value)
     except OverflowError:  # an integer too large for a float
-        raise ConfigError(f"is too large, got {_show(value)}", src, key) from None
+        raise ConfigError(f"is too large, got {shown(value)}", src, key) from None
     if not finite:
-        raise ConfigError(f"must be finite, got {_show(value)}", src, key)
+        raise ConfigError(f"must be finite, got {shown(value)}", src, key)
     if lo is not None and (value < lo or (lo_open and value == lo)):
         bound = f"> {lo}" if lo_open else f">= {lo}"
-        raise ConfigError(f"must be {bound}, got {_show(value)}", src, key)
+        raise ConfigError(f"must be {bound}, got {shown(value)}", src, key)
     if hi is not None and value > hi:
-        raise ConfigError(f"must be <= {hi:g}, got {_show(value)}", src, key)
+        raise ConfigError(f"must be <= {hi:g}, got {shown(value)}", src, key)
     return value
 
 
@@ -122,25 +114,25 @@ def _vec(value: Any, key: str, src: str, sizes: tuple[int, ...] = (3,),
          bound: float | None = None) -> list[float]:
     if not isinstance(value, list) or len(value) not in sizes:
         want = " or ".join(str(s) for s in sizes)
-        raise ConfigError(f"must be a list of {want} numbers, got {_show(value)}", src, key)
+        raise ConfigError(f"must be a list of {want} numbers, got {shown(value)}", src, key)
     out = [float(_num(v, f"{key}[{i}]", src)) for i, v in enumerate(value)]
     if bound is not None:
         for i, v in enumerate(out):
             if abs(v) > bound:
-                raise ConfigError(f"must be within +-{bound:.6g}, got {_show(v)}", src,
+                raise ConfigError(f"must be within +-{bound:.6g}, got {shown(v)}", src,
                                   f"{key}[{i}]")
     return out
 
 
 def _enum(value: Any, key: str, src: str, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
-        raise ConfigError(f"must be one of {', '.join(choices)}, got {_show(value)}", src, key)
+        raise ConfigError(f"must be one of {', '.join(choices)}, got {shown(value)}", src, key)
     return value
 
 
 def _bool(value: Any, key: str, src: str) -> bool:
     if not isinstance(value, bool):
-        raise ConfigError(f"must be true or false, got {_show(value)}", src, key)
+        raise ConfigError(f"must be true or false, got {shown(value)}", src, key)
     return value
 
 
@@ -216,9 +208,9 @@ def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
 
 def _seed(value: Any, key: str, src: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"must be an integer, got {_show(value)}", src, key)
+        raise ConfigError(f"must be an integer, got {shown(value)}", src, key)
     if not 0 <= value < _MAX_SEED:
-        raise ConfigError(f"must be an integer in [0, 2**64), got {_show(value)}", src, key)
+        raise ConfigError(f"must be an integer in [0, 2**64), got {shown(value)}", src, key)
     return int(value)
 
 
@@ -308,7 +300,7 @@ class Experiment:
                 configuration that no longer validates.
         """
         if gains not in GAINS:
-            raise ConfigError(f"--gains must be one of {', '.join(GAINS)}, got {_show(gains)}")
+            raise ConfigError(f"--gains must be one of {', '.join(GAINS)}, got {shown(gains)}")
         section = _section(gains)
         if section is not None and section not in self.data:
             raise ConfigError(f"gains '{gains}' need a [{section}] section", self.source)
@@ -319,7 +311,7 @@ class Experiment:
                 if (isinstance(seed, bool) or not isinstance(seed, int)
                         or not 0 <= seed < _MAX_SEED):
                     raise ConfigError(f"--seed must be an integer in [0, 2**64), "
-                                      f"got {_show(seed)}")
+                                      f"got {shown(seed)}")
                 cfg[section]["seed"] = seed
             run_seed = cfg[section]["seed"]
         return {
