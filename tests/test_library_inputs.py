@@ -170,3 +170,27 @@ def test_a_stack_accepts_any_iterable_of_levels():
     a = pd.TaskStack(levels).velocity(ARM.q0 + 0.05, 0.0, 0.01)
     b = _stack().velocity(ARM.q0 + 0.05, 0.0, 0.01)
     np.testing.assert_array_equal(a, b)
+
+
+def test_fast_paths_refuse_wrong_buffers_and_foreign_states():
+    """The compiled kernels check shapes, so a wrong buffer never writes out of bounds."""
+    task = pd.FrameTask(ARM, "b_ee", T23, pd.FixedGain(1.0), reference="a_ee")
+    state = ARM.state(ARM.q0)
+    e, xd = np.zeros(6), np.zeros(6)
+    with pytest.raises(pd.DimensionError, match="jacobian buffer has shape"):
+        task.terms_into(state, 0.0, e, np.zeros((6, 7)), xd)
+    with pytest.raises(pd.DimensionError, match="error buffer has shape"):
+        task.terms_into(state, 0.0, np.zeros(3), np.zeros((6, 14)), xd)
+    log = pd.FrameTask(ARM, "b_ee", T23, pd.FixedGain(1.0), reference="a_ee", error="log")
+    with pytest.raises(pd.DimensionError, match="jacobian buffer"):
+        log.terms_into(state, 0.0, e, np.zeros((6, 20)), xd)
+    other = pd.DualArm.baxter(offset=(0, -0.5, 0))
+    with pytest.raises(pd.ModelError, match="another model"):
+        task.terms(other.state(other.q0), 0.0)
+    with pytest.raises(pd.ModelError, match="another model"):
+        pd.TaskStack([task]).velocity_at(other.state(other.q0), 0.0, 0.01)
+    joint = pd.JointTask(ARM, ["a_joint1", "b_joint2"], [0.0, 0.0], pd.FixedGain(1.0))
+    with pytest.raises(pd.DimensionError, match="error buffer"):
+        joint.terms_into(state, 0.0, np.zeros(5), np.zeros((2, 14)), np.zeros(2))
+    with pytest.raises(pd.GainError, match="must have shape"):
+        pd.FixedGain([1.0, 2.0]).command_into(np.zeros(2), 0.01, np.zeros(3), np.zeros(2))

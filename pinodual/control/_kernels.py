@@ -57,12 +57,19 @@ def copy_finite(src: np.ndarray, dst: np.ndarray) -> bool:
 
 @_jit
 def gain_into(K: np.ndarray, e: np.ndarray, xd: np.ndarray, u: np.ndarray,
-              r: np.ndarray) -> None:
-    """Write u = K * e (K a vector, one gain per component) and r = xd + u, in place."""
-    for i in range(e.shape[0]):
+              r: np.ndarray) -> bool:
+    """Write u = K * e (K a vector, one gain per component) and r = xd + u, in place.
+
+    Returns False (nothing written) when the lengths differ.
+    """
+    m = e.shape[0]
+    if K.shape[0] != m or xd.shape[0] != m or u.shape[0] != m or r.shape[0] != m:
+        return False
+    for i in range(m):
         ui = K[i] * e[i]
         u[i] = ui
         r[i] = xd[i] + ui
+    return True
 
 
 @_jit
@@ -91,8 +98,8 @@ def frame_terms(
     H_wr: np.ndarray, H_wf: np.ndarray, J_r: np.ndarray, J_f: np.ndarray, ref_moves: bool,
     Hd: np.ndarray, vel: np.ndarray, r0: int, r1: int,
     e: np.ndarray, J: np.ndarray, xd: np.ndarray, T: np.ndarray,
-) -> None:
-    """Rows r0:r1 of the paper-error terms of frame f's pose in reference frame r.
+) -> bool:
+    """Rows r0:r1 (0:6, 0:3 or 3:6) of the paper-error terms of frame f's pose in frame r.
 
     Inputs: world placements H_wr, H_wf (4x4), LOCAL_WORLD_ALIGNED Jacobians
     J_r, J_f (6 x nv; J_r is ignored unless ``ref_moves``), the desired pose
@@ -105,8 +112,16 @@ def frame_terms(
       eq. (2) for f = {3}, r = {2} (docs/conventions.md);
     - xd[i - r0]: vel[i];
     - T: the 4x4 placement T_rf.
+
+    Returns False, having written nothing, when an array has the wrong shape.
     """
     nv = J_f.shape[1]
+    m = r1 - r0
+    rows_ok = (r0 == 0 and (r1 == 3 or r1 == 6)) or (r0 == 3 and r1 == 6)
+    if (not rows_ok or J_f.shape[0] != 6 or J_r.shape[0] != 6 or J_r.shape[1] != nv
+            or J.shape[0] != m or J.shape[1] != nv or e.shape[0] != m or xd.shape[0] != m
+            or vel.shape[0] != 6 or H_wr.shape != (4, 4) or H_wf.shape != (4, 4) or Hd.shape != (4, 4) or T.shape != (4, 4)):
+        return False
     t = np.zeros(3)
     R = np.zeros((3, 3))
     for i in range(3):
@@ -169,13 +184,24 @@ def frame_terms(
                     J[i - r0, c] = s_lin
                 if ang:
                     J[i + 3 - r0, c] = s_ang
+    return True
 
 
 @_jit
-def joint_terms(q: np.ndarray, idx: np.ndarray, target: np.ndarray, e: np.ndarray) -> None:
-    """e[i] = target[i] - q[idx[i]] (1-DoF joints: the configuration difference) [rad]."""
-    for i in range(idx.shape[0]):
+def joint_terms(q: np.ndarray, idx: np.ndarray, target: np.ndarray, e: np.ndarray) -> bool:
+    """e[i] = target[i] - q[idx[i]] (1-DoF joints: the configuration difference) [rad].
+
+    Returns False (nothing written) when the lengths differ or an index is outside q.
+    """
+    m = idx.shape[0]
+    if target.shape[0] != m or e.shape[0] != m:
+        return False
+    for i in range(m):
+        if idx[i] < 0 or idx[i] >= q.shape[0]:
+            return False
+    for i in range(m):
         e[i] = target[i] - q[idx[i]]
+    return True
 
 
 @_jit

@@ -81,7 +81,7 @@ class TaskStack:
             every task must act on the same arm.
         projection: ``"paper"`` or ``"siciliano"`` (see the module docstring).
         damping: Damping of the pseudo-inverses (0: exact pseudo-inverse), >= 0.
-        rcond: Relative singular-value threshold of the rank decision, in [0, 1).
+        rcond: Relative singular-value threshold of the rank decision, in [0, 1].
         solver: ``"fast"`` (default): compiled Gram-Schmidt solution of the same
             equations, falling back to the SVD whenever a (projected) Jacobian has
             an infinity-norm condition number above 1e6; ``"svd"``: always the
@@ -187,6 +187,8 @@ class TaskStack:
         stack.frames)`` or the stack's own :attr:`state`). ``errors`` and
         ``commands`` then hold this step's values. Returns a new array.
         """
+        if state.model is not self.arm.model:
+            raise ModelError("the state is of another model than the stack's arm")
         commands = self.commands
         k = 0
         for task, e, J, xd, r, sw in self._items:

@@ -103,6 +103,8 @@ class KinematicState:
             raise DimensionError(f"q must have shape {self._q.shape}, got {qa.shape}")
         if not copy_finite(qa, self._q):
             raise DimensionError("q must be finite")
+        if not self._update_moving:
+            return self
         model, data = self.model, self._data
         pin.computeJointJacobians(model, data, self._q)
         Hs, Js, lwa = self._Hs, self._Js, pin.LOCAL_WORLD_ALIGNED

@@ -23,7 +23,7 @@ Physical bounds (a value beyond them is refused as above):
 - gains, learning rates, ``u_max``, ``damping`` and initial weights: at most
   :data:`MAX_GAIN` (1e6);
 - ``seed``: an integer in [0, 2**64);
-- ``duration / dt``: at most :data:`MAX_STEPS` (10 million) steps.
+- ``duration / dt``: at most :data:`pinodual.control.simulate.MAX_STEPS` (10 million) steps.
 
 Integers too large for a float, and arrays or tables nested too deeply for the
 TOML parser, are refused with the same one-line error.
@@ -77,7 +77,7 @@ GAINS = ("fixed", "nipid", "nipid-scaled")
 NI-PID with the documented changes of ``[nipid_scaled]``."""
 
 _MAX_BYTES = 1 << 20
-"""Most integration steps (``duration / dt``) a run may have."""
+"""Largest experiment file read [bytes]."""
 MAX_POSITION_M = 100.0
 """Largest magnitude of each component of a position, translation or amplitude [m]."""
 MAX_ANGLE_RAD = 2 * math.pi

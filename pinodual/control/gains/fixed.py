@@ -73,7 +73,9 @@ class FixedGain(GainProvider):
         if u is None or K is None or u.shape != error.shape:
             u = self._u = np.empty(error.shape)
             K = self._Kvec = np.broadcast_to(self.K, error.shape).astype(float)
-        gain_into(K, error, feedforward, u, out)
+        if not gain_into(K, error, feedforward, u, out):
+            raise GainError(f"FixedGain: error, feed-forward and output must have shape "
+                            f"{u.shape}, got {error.shape}, {feedforward.shape}, {out.shape}")
         return u
 
     def __repr__(self) -> str:

@@ -47,7 +47,7 @@ from pinodual.control.gains.provider import GainProvider
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.targets import TargetLike, as_trajectory
 from pinodual.control.tasks.task import Mode, Task, TaskTerms, mode_rows
-from pinodual.exceptions import FrameNotFound
+from pinodual.exceptions import DimensionError, FrameNotFound, ModelError
 
 if TYPE_CHECKING:
     from pinodual.models.dual_arm import DualArm
@@ -131,10 +131,20 @@ class FrameTask(Task):
         self._slot: tuple[KinematicState, int, int, bool] | None = None
 
     # -- the state's entries for this task, looked up once per state object ---------
+    def _check_buffers(self, *buffers: NDArray[np.float64]) -> None:
+        shapes = ((self.dim,), (self.dim, self.nv), (self.dim,))
+        for what, buf, shape in zip(("error", "jacobian", "feedforward"), buffers, shapes,
+                                    strict=True):
+            if buf.shape != shape:
+                raise DimensionError(
+                    f"task '{self.name}': {what} buffer has shape {buf.shape}, expected {shape}")
+
     def _lookup(self, state: KinematicState) -> tuple[int, int, bool]:
         slot = self._slot
         if slot is not None and slot[0] is state:
             return slot[1], slot[2], slot[3]
+        if state.model is not self.arm.model:
+            raise ModelError(f"task '{self.name}': the state is of another model than its arm's")
         f = state.index(self.frame)
         if self.reference is None:
             r, moves = -1, False
@@ -179,12 +189,17 @@ class FrameTask(Task):
         Hs, Js = state._Hs, state._Js
         H_r, J_r = (_EYE4, self._Jzero) if r < 0 else (Hs[r], Js[r])
         if self._log:
-            frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, 0, 6, self._e6, self._J6,
-                        self._x6, self._T)
-            self._log_terms(H_d, vel, error, jacobian, feedforward)
+            ok = frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, 0, 6, self._e6,
+                             self._J6, self._x6, self._T)
+            if ok:
+                self._check_buffers(error, jacobian, feedforward)
+                self._log_terms(H_d, vel, error, jacobian, feedforward)
         else:
-            frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, self._r0, self._r1, error,
-                        jacobian, feedforward, self._T)
+            ok = frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, self._r0, self._r1,
+                             error, jacobian, feedforward, self._T)
+        if not ok:
+            self._check_buffers(error, jacobian, feedforward)
+            raise DimensionError(f"task '{self.name}': target arrays have the wrong shape")
 
     def terms(self, state: KinematicState, t: float) -> TaskTerms:
         """Error, Jacobian and feed-forward as new arrays."""

@@ -83,7 +83,7 @@ class JointTask(Task):
     def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
         """q*_j - q_j [rad], shape (dim,)."""
         e = np.empty(self.dim)
-        joint_terms(state.q, self.indices, self.target, e)
+        self.terms_into(state, t, e, np.empty((self.dim, self.nv)), np.empty(self.dim))
         return e
 
     def jacobian(self, state: KinematicState, t: float = 0.0) -> NDArray[np.float64]:
@@ -99,7 +99,11 @@ class JointTask(Task):
         jacobian: NDArray[np.float64], feedforward: NDArray[np.float64],
     ) -> None:
         """Compiled error; the constant Jacobian copied; zero feed-forward."""
-        joint_terms(state.q, self.indices, self.target, error)
+        if state.model is not self.arm.model or not joint_terms(
+                state.q, self.indices, self.target, error):
+            raise DimensionError(
+                f"task '{self.name}': the state is of another model, or the error buffer has "
+                f"shape {error.shape}, expected ({self.dim},)")
         jacobian[:] = self._J
         feedforward[:] = 0.0
 
