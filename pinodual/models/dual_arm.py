@@ -1,9 +1,10 @@
 """The dual-arm model: frames {1}..{4}, placements, arm and relative Jacobians.
 
-Frames (the paper's Fig. 1), each a frame of the Pinocchio model:
+Frames (the paper's Fig. 1), each a frame of the Pinocchio model, named in
+``arm.frames`` (the defaults are those of the generated models):
 
 =====  ==========  ==========================================
-frame  name        what
+frame  default     what
 =====  ==========  ==========================================
 {1}    ``a_base``  base of arm A (DH frame 0 of arm A)
 {2}    ``a_ee``    end effector of arm A (DH frame 7 of arm A)
@@ -15,6 +16,15 @@ frame  name        what
 coordinates ``T_ij p_j`` in {i}); ``R_ij`` and ``t_ij`` are its rotation and
 translation. Twists are ordered [v; w] (linear, then angular), as in Pinocchio.
 
+Any robot (docs/robots.md): :meth:`DualArm.from_urdf` loads a URDF holding
+both arms, each arm given by its joints (a list of names or a name prefix) and
+its base and end-effector frames; every other joint is locked
+(``pin.buildReducedModel``). :meth:`DualArm.from_arms` places two single-arm
+URDFs in one world (``pin.appendModel``). :meth:`DualArm.preset` builds the
+robots of :mod:`pinodual.models.presets`. Arm joints must be 1-DoF revolute
+or prismatic joints; continuous joints (nq = 2) are refused in an arm, and
+can only be locked.
+
 Every method computes from its own ``q`` argument, on a Pinocchio ``Data`` of
 its own: nothing is cached between calls, and what a user does to
 ``arm.data`` (which is there for other libraries) cannot change a result.
@@ -22,7 +32,10 @@ its own: nothing is cached between calls, and what a user does to
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import difflib
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,14 +44,20 @@ from numpy.typing import NDArray
 
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.frame import frame_pose, frame_relative_jacobian
-from pinodual.exceptions import DimensionError, ModelError
+from pinodual.exceptions import DimensionError, FrameNotFound, ModelError
+from pinodual.io import read_input_file
 from pinodual.models.dh import DHTable
-from pinodual.models.loading import frame_id, load_model_from_string, load_urdf_file
+from pinodual.models.loading import (
+    MAX_URDF_BYTES,
+    decode_urdf,
+    frame_id,
+    load_model_from_string,
+)
 
-__all__ = ["BAXTER_Q0_ARM", "FRAMES", "DualArm"]
+__all__ = ["BAXTER_Q0_ARM", "FRAMES", "DualArm", "JointSpec"]
 
 FRAMES = {1: "a_base", 2: "a_ee", 3: "b_ee", 4: "b_base"}
-"""The paper's frame numbers and the model frame names they map to."""
+"""The paper's frame numbers and the default model frame names they map to."""
 
 BAXTER_Q0_ARM = (0.0, 0.6, 0.0, 1.2, 0.0, 0.9, 0.0)
 """Start joint angles of each Baxter arm [rad] (Table 1 coordinates).
@@ -48,66 +67,368 @@ stretched-elbow nor the aligned-wrist singularity is near, inside the real
 arm's limits; see docs/reproduction.md for how it was chosen.
 """
 
+JointSpec = str | Sequence[str]
+"""An arm's joints: a name prefix (``"left_"``: every joint whose name starts
+with it, in model order) or a list of joint names (in that order)."""
+
+_ROLES = {1: "a_base", 2: "a_ee", 3: "b_ee", 4: "b_base"}  # keyword naming each frame
+
+
+# -- helpers: names, candidates, mimic joints -----------------------------------------
+def _closest(name: str, names: Sequence[str]) -> list[str]:
+    """Up to 5 of ``names`` closest to ``name`` (difflib ratio, then substrings)."""
+    close = difflib.get_close_matches(name, list(names), n=5, cutoff=0.6)
+    low = name.lower()
+    for other in names:
+        if len(close) >= 5:
+            break
+        if other not in close and low and (low in other.lower() or other.lower() in low):
+            close.append(other)
+    return close
+
+
+def _listing(what: str, names: Sequence[str], limit: int = 40) -> str:
+    shown = ", ".join(names[:limit])
+    more = "" if len(names) <= limit else f", ... ({len(names)} in all)"
+    return f"{what} are: {shown}{more}"
+
+
+def _missing_frames(model: pin.Model, wanted: Sequence[tuple[str, str]]) -> None:
+    """Raise FrameNotFound if a ``(name, role)`` frame is missing, listing candidates.
+
+    The message names every missing frame with its role (the keyword or frame
+    number it was given for), the closest names of the model, then all frames.
+    """
+    missing = [(n, r) for n, r in wanted if not model.existFrame(n)]
+    if not missing:
+        return
+    frames = [f.name for f in model.frames]
+    exc = FrameNotFound(missing[0][0], frames)
+    hints = []
+    for name, _ in missing:
+        close = _closest(name, frames)
+        if close:
+            to = "" if len(missing) == 1 else f" to {name}"
+            hints.append(f"closest{to}: {', '.join(close)}; ")
+    shown = ", ".join(f"{n} ({r})" for n, r in missing)
+    exc.args = (f"the model lacks frame(s) {shown}; {''.join(hints)}"
+                f"{_listing('frames', frames)}",)
+    raise exc
+
+
+def _joint_names(model: pin.Model) -> list[str]:
+    return [str(model.names[j]) for j in range(1, model.njoints)]
+
+
+@dataclass(frozen=True)
+class _Mimic:
+    """A ``<mimic>`` element removed from a joint: q = multiplier * q_master + offset."""
+
+    master: str
+    multiplier: float
+    offset: float
+
+
+# Linear-time patterns (the text is not screened yet): an unclosed comment runs to the
+# end, and a joint's body stops at the next <joint, so no match rescans the text.
+_COMMENT = re.compile(r"<!--.*?(?:-->|\Z)", re.DOTALL)
+_JOINT = re.compile(r"<joint\b([^<>]*)(?<!/)>((?:(?!<joint\b|</joint\s*>).)*)</joint\s*>",
+                    re.DOTALL)
+_MIMIC = re.compile(r"<mimic\b([^<>]*?)(?:/>|>\s*</mimic\s*>)", re.DOTALL)
+_ATTR = re.compile(r"""([A-Za-z_][\w.-]*)\s*=\s*(?:"([^"]*)"|'([^']*)')""")
+
+
+def _attrs(text: str) -> dict[str, str]:
+    return {m.group(1): m.group(2) if m.group(2) is not None else m.group(3)
+            for m in _ATTR.finditer(text)}
+
+
+def _strip_mimic(xml: str, source: str) -> tuple[str, dict[str, _Mimic]]:
+    """URDF text without comments and ``<mimic>`` elements, and the mimic joints found.
+
+    The loader refuses mimic joints; a mimic joint can still be locked (it then
+    follows its master's locked value). The returned text is screened in full
+    by :func:`~pinodual.models.loading.load_model_from_string` afterwards.
+    """
+    mimics: dict[str, _Mimic] = {}
+    if "<mimic" not in xml:
+        return xml, mimics
+    xml = _COMMENT.sub("", xml)
+
+    def joint(match: re.Match[str]) -> str:
+        body = match.group(2)
+        found = _MIMIC.search(body)
+        if found is None:
+            return match.group(0)
+        name = _attrs(match.group(1)).get("name", "")
+        a = _attrs(found.group(1))
+        try:
+            mimics[name] = _Mimic(a.get("joint", ""), float(a.get("multiplier", "1")),
+                                  float(a.get("offset", "0")))
+        except ValueError:
+            raise ModelError(f"{source}: joint '{name}': mimic multiplier or offset is not a "
+                             "number") from None
+        return f"<joint{match.group(1)}>{_MIMIC.sub('', body)}</joint>"
+
+    return _JOINT.sub(joint, xml), mimics
+
+
+def _load(path: str | Path) -> tuple[pin.Model, str | bytes, dict[str, _Mimic]]:
+    """Read and screen a URDF file: (full model, its text, its mimic joints).
+
+    The text is the file as read, or, when it has mimic joints, the decoded
+    text without comments and ``<mimic>`` tags (what the model was built from).
+    """
+    try:
+        raw = read_input_file(path, MAX_URDF_BYTES)
+    except OSError as exc:
+        raise ModelError(f"{path}: {exc.strerror}") from None
+    text, mimics = _strip_mimic(decode_urdf(raw, str(path)), str(path))
+    out: str | bytes = text if mimics else raw
+    model = load_model_from_string(out, source=str(path), urdf_dir=Path(path).parent)
+    return model, out, mimics
+
+
+def _select(model: pin.Model, spec: JointSpec, arm: str, keyword: str) -> list[str]:
+    """Joint names of one arm from a prefix or a list (see :data:`JointSpec`)."""
+    names = _joint_names(model)
+    if isinstance(spec, str):
+        chosen = [n for n in names if n.startswith(spec)]
+        if not chosen:
+            raise ModelError(f"arm {arm} ({keyword}={spec!r}): no joint name starts with "
+                             f"{spec!r}; {_listing('joints', names)}")
+        return chosen
+    chosen = [str(n) for n in spec]
+    if not chosen:
+        raise ModelError(f"arm {arm} ({keyword}): the joint list is empty; "
+                         f"{_listing('joints', names)}")
+    for n in chosen:
+        if n not in names:
+            close = _closest(n, names)
+            hint = f"closest: {', '.join(close)}; " if close else ""
+            raise ModelError(f"arm {arm} ({keyword}): joint '{n}' not found; {hint}"
+                             f"{_listing('joints', names)}")
+    if len(set(chosen)) != len(chosen):
+        raise ModelError(f"arm {arm} ({keyword}): a joint is listed twice: {chosen}")
+    return chosen
+
+
+def _lock_configuration(
+    model: pin.Model, keep: Sequence[str], locked: Mapping[str, float],
+    mimics: Mapping[str, _Mimic], source: str,
+) -> tuple[list[int], NDArray[np.float64], dict[str, float]]:
+    """Joints to lock, the reference configuration to lock them at, and their values.
+
+    A joint is locked at ``locked[name]``, else (a mimic joint whose master is
+    locked) at ``multiplier * master + offset``, else at its neutral value:
+    0 clamped into the joint's position range.
+    """
+    names = _joint_names(model)
+    for n in locked:
+        if n not in names:
+            close = _closest(n, names)
+            hint = f"closest: {', '.join(close)}; " if close else ""
+            raise ModelError(f"{source}: locked joint '{n}' not found; {hint}"
+                             f"{_listing('joints', names)}")
+        if n in keep:
+            raise ModelError(f"{source}: joint '{n}' is both an arm joint and locked")
+    q_ref = np.array(pin.neutral(model), dtype=float)
+    values: dict[str, float] = {}
+    lock_ids: list[int] = []
+    order = [n for n in names if n not in keep and n not in mimics]
+    order += [n for n in names if n not in keep and n in mimics]  # masters first
+    for n in order:
+        jid = model.getJointId(n)
+        joint = model.joints[jid]
+        iq = joint.idx_q
+        lo, up = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
+        given = n in locked
+        if given:
+            try:
+                value = float(locked[n])
+            except (TypeError, ValueError):
+                raise ModelError(f"{source}: locked value of joint '{n}' must be a number, "
+                                 f"got {locked[n]!r:.40}") from None
+        elif n in mimics and mimics[n].master in values:
+            m = mimics[n]
+            value = m.multiplier * values[m.master] + m.offset
+        else:
+            value = float(np.clip(0.0, lo, up)) if joint.nq == 1 else 0.0
+        if not np.isfinite(value):
+            raise ModelError(f"{source}: locked value of joint '{n}' must be finite")
+        if joint.nq == 1 and joint.nv == 1:
+            if not lo - 1e-12 <= value <= up + 1e-12:
+                raise ModelError(f"{source}: joint '{n}' locked at {value:g}, outside its "
+                                 f"range [{lo:g}, {up:g}]")
+            q_ref[iq] = value
+        elif joint.nq == 2 and joint.nv == 1:  # continuous: (cos, sin)
+            q_ref[iq:iq + 2] = (np.cos(value), np.sin(value))
+        elif given:
+            raise ModelError(f"{source}: joint '{n}' ({joint.shortname()}) can only be locked "
+                             "at its neutral configuration")
+        values[n] = value
+        lock_ids.append(jid)
+    return sorted(lock_ids), q_ref, {n: values[n] for n in names if n in values}
+
+
+def _arm_chain(model: pin.Model, base: str, ee: str) -> list[str]:
+    """Joints that move ``ee`` but not ``base``, root first."""
+    fb, fe = frame_id(model, base), frame_id(model, ee)
+    below = set(model.supports[model.frames[fb].parentJoint])
+    return [str(model.names[j]) for j in model.supports[model.frames[fe].parentJoint]
+            if j != 0 and j not in below]
+
+
+def _check_arms(model: pin.Model, frames: Mapping[int, str], a_names: Sequence[str],
+                b_names: Sequence[str], mimics: Mapping[str, _Mimic] | None = None,
+                source: str = "") -> None:
+    """Refuse shared joints, joints off the base-to-end-effector chain, and mimic joints."""
+    for arm, n in [*(("A", n) for n in a_names), *(("B", n) for n in b_names)]:
+        joint = model.joints[model.getJointId(n)]
+        if joint.nq != 1 or joint.nv != 1:
+            kind = "a continuous joint" if joint.nq == 2 and joint.nv == 1 else \
+                f"a {joint.shortname()} joint"
+            raise ModelError(f"joint '{n}' of arm {arm} is {kind}; arm joints must be 1-DoF "
+                             f"revolute or prismatic joints (leave it out of {arm.lower()}_joints "
+                             "to lock it)")
+        if mimics and n in mimics:
+            raise ModelError(f"{source}: joint '{n}' is a mimic joint; mimic joints are not "
+                             f"supported in an arm (it mimics '{mimics[n].master}'; leave it "
+                             f"out of {arm.lower()}_joints to lock it)")
+    shared = sorted(set(a_names) & set(b_names))
+    if shared:
+        raise ModelError(f"joints {', '.join(shared)} are in both arms")
+    for arm, joints, base, ee in (("A", a_names, frames[1], frames[2]),
+                                  ("B", b_names, frames[4], frames[3])):
+        chain = _arm_chain(model, base, ee)
+        below = set(model.supports[model.frames[frame_id(model, base)].parentJoint])
+        for n in joints:
+            if model.getJointId(n) in below:
+                raise ModelError(f"joint '{n}' of arm {arm} moves the arm's base frame "
+                                 f"'{base}'")
+            if n not in chain:
+                raise ModelError(f"joint '{n}' of arm {arm} does not move its end "
+                                 f"effector '{ee}'; joints between '{base}' and '{ee}' "
+                                 f"are: {', '.join(chain) or 'none'}")
+
+
+def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
+    """A copy of ``model`` with ``prefix`` before every joint and frame name."""
+    out = pin.Model(model)
+    for j in range(1, out.njoints):
+        out.names[j] = prefix + out.names[j]
+    for i in range(1, len(out.frames)):  # frame 0 is the universe
+        out.frames[i].name = prefix + out.frames[i].name
+    return out
+
+
+def _placement(value: pin.SE3, name: str) -> pin.SE3:
+    if not isinstance(value, pin.SE3):
+        raise ModelError(f"{name} must be a pinocchio.SE3 placement, got {type(value).__name__}")
+    if not np.all(np.isfinite(value.homogeneous)):
+        raise ModelError(f"{name} must be finite")
+    return pin.SE3(value)
+
+
+def _dirs(package_dirs: Sequence[str | Path] | None) -> tuple[Path, ...]:
+    return tuple(Path(p) for p in package_dirs) if package_dirs is not None else ()
+
 
 class DualArm:
     """Two arms in one Pinocchio model, with frames {1}..{4}.
 
     Holds the immutable Pinocchio ``model``; every method takes the
-    configuration ``q`` (shape (nq,), [rad]) and computes from it.
+    configuration ``q`` (shape (nq,), [rad]; [m] for prismatic joints) and
+    computes from it.
+
+    Args:
+        model: A model whose joints are all 1-DoF (revolute or prismatic).
+        q0: Start configuration [rad]; default: 0 clamped into each joint's range.
+        urdf: The URDF text the model was built from (for visual geometry), or None.
+        frames: Paper frame number (1..4) -> frame name; default :data:`FRAMES`.
+        a_joints: Arm A's joints (:data:`JointSpec`); default the prefix ``"a_"``.
+        b_joints: Arm B's joints; default the prefix ``"b_"``.
+        locked: The joints locked out of the model and their values, for the record.
+        urdf_path: The file ``urdf`` was read from (its folder holds relative meshes).
+        package_dirs: Extra folders for ``package://`` meshes, for the record.
 
     Attributes:
-        model: The Pinocchio model.
+        model: The Pinocchio model (only the arms' joints).
         data: A Pinocchio data of the model for the user (to hand to other
             libraries); pinodual never reads it.
         frames: Paper frame number -> model frame name ({1}..{4}).
-        q0: Start configuration of the experiments, shape (nq,) [rad].
-        urdf: The URDF text the model was built from (for visual geometry), or None.
-        a_idx: Velocity indices of arm A's joints (``a_*``), in order.
-        b_idx: Velocity indices of arm B's joints (``b_*``), in order.
+        q0: Start configuration, shape (nq,) [rad] (read-only).
+        urdf: The URDF text the model was built from (for a file with mimic
+            joints: without its comments and ``<mimic>`` tags), or None
+            (models merged by :meth:`from_arms`).
+        urdf_path: The file the URDF was read from, or None.
+        package_dirs: Extra folders given for ``package://`` meshes.
+        a_joints: Names of arm A's joints, in the order of ``a_idx``.
+        b_joints: Names of arm B's joints, in the order of ``b_idx``.
+        a_idx: Velocity indices of arm A's joints (columns of :meth:`jacobian_a`).
+        b_idx: Velocity indices of arm B's joints (columns of :meth:`jacobian_b`).
+        locked: Joints of the source model locked out of ``model``: name ->
+            value [rad or m] (empty for a model used as is).
+
+    Raises:
+        ModelError: A frame or joint is missing (the message lists
+            candidates), a joint is not 1-DoF, an arm has no joints, the arms
+            share a joint, or an arm joint does not move its end effector or
+            moves its own base.
+        DimensionError: ``q0`` has the wrong shape or is not finite.
 
     """
 
     def __init__(
-        self, model: pin.Model, q0: Sequence[float] | None = None, urdf: bytes | None = None
+        self,
+        model: pin.Model,
+        q0: Sequence[float] | NDArray[np.float64] | None = None,
+        urdf: bytes | str | None = None,
+        *,
+        frames: Mapping[int, str] | None = None,
+        a_joints: JointSpec = "a_",
+        b_joints: JointSpec = "b_",
+        locked: Mapping[str, float] | None = None,
+        urdf_path: str | Path | None = None,
+        package_dirs: Sequence[str | Path] | None = None,
     ) -> None:
-        """Wrap a Pinocchio model that has frames {1}..{4} and ``a_``/``b_`` joints.
-
-        Raises:
-            ModelError: A frame is missing, a joint is not one-dimensional, or
-                arm A or arm B has no joints.
-            DimensionError: ``q0`` has the wrong shape or is not finite.
-
-        """
-        missing = [n for n in FRAMES.values() if not model.existFrame(n)]
-        if missing:
-            have = ", ".join(f.name for f in model.frames)
-            raise ModelError(
-                f"the model lacks frame(s) {', '.join(missing)} "
-                f"(needed as frames {{1}}..{{4}}); frames are: {have}"
-            )
-        a_idx, b_idx = [], []
+        try:
+            names = dict(FRAMES) if frames is None else \
+                {int(k): str(v) for k, v in frames.items()}
+        except (AttributeError, TypeError, ValueError):
+            raise ModelError(f"frames must map 1, 2, 3 and 4 to frame names, got {frames!r:.80}"
+                             ) from None
+        if sorted(names) != [1, 2, 3, 4]:
+            raise ModelError(f"frames must map 1, 2, 3 and 4 to frame names, got {names}")
+        _missing_frames(model, [(names[k], f"{_ROLES[k]}, frame {{{k}}}") for k in sorted(names)])
         for j in range(1, model.njoints):
             joint = model.joints[j]
-            name = model.names[j]
             if joint.nq != 1 or joint.nv != 1:
+                kind = "a continuous joint" if joint.nq == 2 and joint.nv == 1 else \
+                    f"nq={joint.nq}, nv={joint.nv}"
                 raise ModelError(
-                    f"joint '{name}' has nq={joint.nq}; only 1-DoF joints are supported"
-                )
-            if name.startswith("a_"):
-                a_idx.append(joint.idx_v)
-            elif name.startswith("b_"):
-                b_idx.append(joint.idx_v)
-        if not a_idx or not b_idx:
-            raise ModelError("the model needs joints named a_* (arm A) and b_* (arm B)")
+                    f"joint '{model.names[j]}' is {kind}; only 1-DoF revolute or prismatic "
+                    "joints are supported (lock it with DualArm.from_urdf(..., locked=...))")
+        a_names = _select(model, a_joints, "A", "a_joints")
+        b_names = _select(model, b_joints, "B", "b_joints")
+        _check_arms(model, names, a_names, b_names)
         self.model = model
-        self.urdf = urdf
+        self.urdf = urdf.encode("utf-8") if isinstance(urdf, str) else urdf
+        self.urdf_path = Path(urdf_path) if urdf_path is not None else None
+        self.package_dirs = _dirs(package_dirs)
         self.data = model.createData()
-        self.frames = dict(FRAMES)
-        self.a_idx = np.array(a_idx, dtype=int)
-        self.b_idx = np.array(b_idx, dtype=int)
+        self.frames = names
+        self.a_joints = tuple(a_names)
+        self.b_joints = tuple(b_names)
+        self.a_idx = np.array([model.joints[model.getJointId(n)].idx_v for n in a_names],
+                              dtype=int)
+        self.b_idx = np.array([model.joints[model.getJointId(n)].idx_v for n in b_names],
+                              dtype=int)
+        self.locked = dict(locked) if locked is not None else {}
         self._data = model.createData()
         if q0 is None:
-            self.q0 = pin.neutral(model)
+            self.q0 = np.clip(np.zeros(model.nq), model.lowerPositionLimit,
+                              model.upperPositionLimit)
         else:
             self.q0 = self.check_q(np.asarray(q0, dtype=float))
         self.q0.setflags(write=False)
@@ -146,15 +467,142 @@ class DualArm:
         return cls(model, q0=q0, urdf=text)
 
     @classmethod
-    def from_urdf(cls, path: str | Path, q0: Sequence[float] | None = None) -> DualArm:
-        """Load any URDF with frames {1}..{4} and ``a_``/``b_`` joints.
+    def from_urdf(
+        cls,
+        path: str | Path,
+        *,
+        a_joints: JointSpec | None = None,
+        b_joints: JointSpec | None = None,
+        a_ee: str | None = None,
+        b_ee: str | None = None,
+        a_base: str | None = None,
+        b_base: str | None = None,
+        locked: Mapping[str, float] | None = None,
+        package_dirs: Sequence[str | Path] | None = None,
+        q0: Sequence[float] | NDArray[np.float64] | None = None,
+    ) -> DualArm:
+        """Load a URDF holding both arms; every joint outside the arms is locked.
+
+        Each arm is given by its joints and its frames; unset keywords keep the
+        names of the generated models (joints ``a_*``/``b_*``, frames
+        ``a_base``, ``a_ee``, ``b_ee``, ``b_base``). The joints of neither arm
+        (head, torso, grippers ...) are locked with ``pin.buildReducedModel``
+        and listed in ``arm.locked``.
+
+        Args:
+            path: The URDF file.
+            a_joints: Arm A's joints: a name prefix or a list of names (default ``"a_"``).
+            b_joints: Arm B's joints (default ``"b_"``).
+            a_ee: Frame {2}, arm A's end effector (default ``"a_ee"``).
+            b_ee: Frame {3}, arm B's end effector (default ``"b_ee"``).
+            a_base: Frame {1}, arm A's base (default ``"a_base"``).
+            b_base: Frame {4}, arm B's base (default ``"b_base"``).
+            locked: Values of locked joints, name -> [rad] (or [m] for prismatic
+                joints); a locked joint not listed is held at 0 clamped into its
+                range (a mimic joint at ``multiplier * master + offset``).
+            package_dirs: Extra folders for ``package://`` meshes, kept in
+                ``arm.package_dirs`` for the visual geometry (the model itself
+                never opens a mesh).
+            q0: Start configuration of the arms' joints, in model order
+                (arm joints as they come in the URDF) [rad].
 
         Raises:
-            ModelError: The file cannot be loaded or lacks what is needed.
+            ModelError: The file cannot be loaded, or a joint or frame is
+                missing (listing candidates), or a locked value is out of range.
+            FrameNotFound: A frame is missing (a :class:`ModelError`).
 
         """
-        model, text = load_urdf_file(path)
-        return cls(model, q0=q0, urdf=text)
+        full, text, mimics = _load(path)
+        frames = {1: a_base or FRAMES[1], 2: a_ee or FRAMES[2], 3: b_ee or FRAMES[3],
+                  4: b_base or FRAMES[4]}
+        _missing_frames(full, [(frames[k], f"{_ROLES[k]}, frame {{{k}}}") for k in sorted(frames)])
+        a_names = _select(full, "a_" if a_joints is None else a_joints, "A", "a_joints")
+        b_names = _select(full, "b_" if b_joints is None else b_joints, "B", "b_joints")
+        _check_arms(full, frames, a_names, b_names, mimics, str(path))
+        lock_ids, q_ref, values = _lock_configuration(
+            full, [*a_names, *b_names], dict(locked or {}), mimics, str(path))
+        model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+        return cls(model, q0=q0, urdf=text, frames=frames, a_joints=a_names,
+                   b_joints=b_names, locked=values, urdf_path=path, package_dirs=package_dirs)
+
+    @classmethod
+    def from_arms(
+        cls,
+        urdf_a: str | Path,
+        urdf_b: str | Path | None = None,
+        *,
+        base_a: pin.SE3,
+        base_b: pin.SE3,
+        ee: str | tuple[str, str],
+        base: str | tuple[str, str],
+        package_dirs: Sequence[str | Path] | None = None,
+        q0: Sequence[float] | NDArray[np.float64] | None = None,
+    ) -> DualArm:
+        """Two single-arm URDFs (or one, twice) placed in one world.
+
+        Each arm's joints are those between its ``base`` and ``ee`` frames;
+        every other joint (fingers ...) is locked at 0 clamped into its range
+        (listed in ``arm.locked``). Joint and frame names get the prefixes
+        ``a_`` and ``b_``, so frames {1}..{4} are ``a_<base>``, ``a_<ee>``,
+        ``b_<ee>``, ``b_<base>``. The models are merged with ``pin.appendModel``;
+        the model has no URDF text (``arm.urdf`` is None).
+
+        Args:
+            urdf_a: Arm A's URDF file.
+            urdf_b: Arm B's URDF file (default: ``urdf_a`` again).
+            base_a: T_w1, the placement of arm A's ``base`` frame in the world [m, rad].
+            base_b: T_w4, the placement of arm B's ``base`` frame in the world.
+            ee: The end-effector frame's name in the single-arm URDF(s), or
+                a pair (arm A's, arm B's) for two different URDFs.
+            base: The base frame's name in the single-arm URDF(s), or a pair.
+            package_dirs: Extra folders for ``package://`` meshes (kept in
+                ``arm.package_dirs``).
+            q0: Start configuration: arm A's joints then arm B's [rad].
+
+        Raises:
+            ModelError: A file cannot be loaded, a frame is missing (listing
+                candidates), an arm has no joints between ``base`` and ``ee``,
+                or a placement is not a finite ``pin.SE3``.
+
+        """
+        placements = (_placement(base_a, "base_a"), _placement(base_b, "base_b"))
+        world = pin.Model()
+        world.name = "dual_arm"
+        locked: dict[str, float] = {}
+        joints: list[list[str]] = []
+        ees = (ee, ee) if isinstance(ee, str) else (str(ee[0]), str(ee[1]))
+        bases = (base, base) if isinstance(base, str) else (str(base[0]), str(base[1]))
+        for prefix, path, T_w_base, ee_i, base_i in zip(
+                ("a_", "b_"), (urdf_a, urdf_b or urdf_a), placements, ees, bases, strict=True):
+            single, _, mimics = _load(path)
+            _missing_frames(single, [(base_i, f"base, in {path}"), (ee_i, f"ee, in {path}")])
+            chain = _arm_chain(single, base_i, ee_i)
+            if not chain:
+                raise ModelError(f"{path}: no joint between frames '{base_i}' and '{ee_i}'")
+            lock_ids, q_ref, values = _lock_configuration(single, chain, {}, mimics, str(path))
+            reduced = pin.buildReducedModel(single, lock_ids, q_ref) if lock_ids else single
+            data = reduced.createData()
+            pin.framesForwardKinematics(reduced, data, pin.neutral(reduced))
+            T_root_base = data.oMf[reduced.getFrameId(base_i)]
+            world = pin.appendModel(world, _prefixed(reduced, prefix), 0,
+                                    T_w_base * T_root_base.inverse())
+            locked.update({prefix + n: v for n, v in values.items()})
+            joints.append([prefix + n for n in chain])
+        frames = {1: "a_" + bases[0], 2: "a_" + ees[0], 3: "b_" + ees[1], 4: "b_" + bases[1]}
+        return cls(world, q0=q0, frames=frames, a_joints=joints[0], b_joints=joints[1],
+                   locked=locked, package_dirs=package_dirs)
+
+    @classmethod
+    def preset(cls, name: str) -> DualArm:
+        """A robot of :mod:`pinodual.models.presets` by name (``"baxter"``, ``"panda-pair"`` ...).
+
+        Raises:
+            OptionError: Unknown name (the message lists the presets).
+
+        """
+        from pinodual.models.presets import preset
+
+        return preset(name)
 
     # -- basic queries ----------------------------------------------------
     @property
@@ -205,11 +653,11 @@ class DualArm:
         return self._data.oMf[fid].copy()
 
     def relative_placement(self, q: NDArray[np.float64]) -> pin.SE3:
-        """T_23: frame {3} (``b_ee``) in frame {2} (``a_ee``)."""
+        """T_23: frame {3} (default ``b_ee``) in frame {2} (default ``a_ee``)."""
         return frame_pose(self.state(q), self.frames[3], self.frames[2])
 
     def absolute_placement(self, q: NDArray[np.float64]) -> pin.SE3:
-        """T_12: frame {2} (``a_ee``) in frame {1} (``a_base``)."""
+        """T_12: frame {2} (default ``a_ee``) in frame {1} (default ``a_base``)."""
         return frame_pose(self.state(q), self.frames[2], self.frames[1])
 
     # -- Jacobians ----------------------------------------------------------
