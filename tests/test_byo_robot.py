@@ -312,6 +312,33 @@ def test_mimic_scan_is_linear_on_hostile_text(tmp_path):
         DualArm.from_urdf(path)
 
 
+def test_a_mimic_of_an_arm_joint_is_not_locked_silently(tmp_path):
+    text = _small_dual("revolute").replace(
+        '<joint name="b_j2" type="revolute">', '<joint name="b_j2" type="revolute">'
+        '<mimic joint="b_j1" multiplier="0.5"/>')
+    path = tmp_path / "mimic.urdf"
+    path.write_text(text)
+    with pytest.raises(ModelError, match=r"joint 'b_j2' is a mimic joint; mimic joints are not "
+                                         r"supported in an arm \(it mimics 'b_j1'"):
+        DualArm.from_urdf(path)
+    with pytest.raises(ModelError, match=r"joint 'b_j2' mimics arm joint 'b_j1', which a "
+                                         r"locked joint cannot follow"):
+        DualArm.from_urdf(path, b_joints=["b_j1"])
+    arm = DualArm.from_urdf(path, b_joints=["b_j1"], locked={"b_j2": 0.2})
+    assert arm.nq == 3 and arm.locked == {"b_j2": 0.2}
+    assert "mimic" not in arm.urdf.decode()
+
+
+def test_repr_and_package_dirs(tmp_path, panda_urdf):
+    arm = DualArm.from_arms(panda_urdf, base_a=BASE_A, base_b=BASE_B, ee="panda_hand_tcp",
+                            base="panda_link0", package_dirs=[tmp_path])
+    assert arm.package_dirs == (tmp_path,)
+    assert repr(arm).startswith("DualArm(nq=14, frames={1: 'a_panda_link0', ")
+    with pytest.raises(ModelError, match=r"package_dirs: .* is not a folder"):
+        DualArm.from_arms(panda_urdf, base_a=BASE_A, base_b=BASE_B, ee="panda_hand_tcp",
+                          base="panda_link0", package_dirs=[tmp_path / "none"])
+
+
 def test_prismatic_arm_joints_are_accepted(tmp_path):
     path = tmp_path / "small.urdf"
     path.write_text(_small_dual("prismatic"))

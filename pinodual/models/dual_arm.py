@@ -249,6 +249,10 @@ def _lock_configuration(
             except (TypeError, ValueError):
                 raise ModelError(f"{source}: locked value of joint '{n}' must be a number, "
                                  f"got {locked[n]!r:.40}") from None
+        elif n in mimics and mimics[n].master in keep:
+            raise ModelError(f"{source}: joint '{n}' mimics arm joint '{mimics[n].master}', "
+                             "which a locked joint cannot follow; give its value in locked= "
+                             "to lock it anyway")
         elif n in mimics and mimics[n].master in values:
             m = mimics[n]
             value = m.multiplier * values[m.master] + m.offset
@@ -331,7 +335,15 @@ def _placement(value: pin.SE3, name: str) -> pin.SE3:
 
 
 def _dirs(package_dirs: Sequence[str | Path] | None) -> tuple[Path, ...]:
-    return tuple(Path(p) for p in package_dirs) if package_dirs is not None else ()
+    if package_dirs is None:
+        return ()
+    if isinstance(package_dirs, (str, Path)):
+        package_dirs = [package_dirs]
+    out = tuple(Path(p) for p in package_dirs)
+    for folder in out:
+        if not folder.is_dir():
+            raise ModelError(f"package_dirs: {folder} is not a folder")
+    return out
 
 
 class DualArm:
@@ -603,6 +615,11 @@ class DualArm:
         from pinodual.models.presets import preset
 
         return preset(name)
+
+    def __repr__(self) -> str:
+        frames = ", ".join(f"{k}: {v!r}" for k, v in self.frames.items())
+        return (f"DualArm(nq={self.nq}, frames={{{frames}}}, a_joints={len(self.a_joints)}, "
+                f"b_joints={len(self.b_joints)}, locked={sorted(self.locked)})")
 
     # -- basic queries ----------------------------------------------------
     @property
