@@ -26,6 +26,7 @@ _EXPORTS: dict[str, str] = {
     "single_arm_urdf": "pinodual.models.urdf",
     "FRAMES": "pinodual.models.dual_arm",
     "DualArm": "pinodual.models.dual_arm",
+    "presets": "pinodual.models.presets",
     # control
     "orientation_error": "pinodual.control.pose_error",
     "KinematicState": "pinodual.control.state",
@@ -105,6 +106,7 @@ __all__ = [
     "multi_arm_urdf",
     "orientation_error",
     "panda_table",
+    "presets",
     "pseudo_inverse",
     "simulate",
     "single_arm_urdf",
@@ -171,4 +173,5 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         panda_table,
     )
     from pinodual.models.dual_arm import FRAMES, DualArm
+    from pinodual.models.presets import presets
     from pinodual.models.urdf import dual_arm_urdf, multi_arm_urdf, single_arm_urdf

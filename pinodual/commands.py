@@ -123,6 +123,9 @@ def register(sub: Any) -> None:
     p.add_argument("--fps", type=_positive_float, default=30.0, help="frames per second")
     p.set_defaults(handler=_cmd_animate)
 
+    p = sub.add_parser("presets", help="list the ready-made robots (DualArm.preset(NAME))")
+    p.set_defaults(handler=_cmd_presets)
+
 
 def _quiet() -> Any:
     """Silence numpy's floating-point warnings where divergence is an expected outcome."""
@@ -250,6 +253,16 @@ def _cmd_view(args: argparse.Namespace) -> int:
     prim, sec = targets_from_errors(arm, result.q, result.errors["R"], result.errors["k"])
     show(arm, np.asarray(result.t), result.q, prim, sec, port=args.port, loop=args.loop,
          host=args.host)
+    return EXIT_OK
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    from pinodual.models.presets import presets
+
+    rows = presets()
+    width = max(len(name) for name, _ in rows) + 2
+    for name, description in rows:
+        print(f"{name:{width}s}{description}")
     return EXIT_OK
 
 

@@ -494,3 +494,15 @@ def test_robots_doc_states_the_measured_singular_values(root, built):
         sA = _sigma_min(arm.jacobian_a(arm.q0))
         assert f"{sR:.3f}" in row and f"{sA:.3f}" in row, (name, sR, sA)
         assert f"> {SIGMA_BOUNDS[name][0]:.2f}" in row
+
+
+def test_pinodual_presets_lists_one_line_each():
+    from cli_util import cli
+
+    from pinodual.models.presets import presets
+
+    code, out, err = cli("presets")
+    assert (code, err) == (0, "")
+    lines = out.splitlines()
+    assert [line.split()[0] for line in lines] == [name for name, _ in presets()]
+    assert all(desc in line for line, (_, desc) in zip(lines, presets(), strict=True))

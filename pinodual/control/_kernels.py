@@ -120,7 +120,8 @@ def frame_terms(
     rows_ok = (r0 == 0 and (r1 == 3 or r1 == 6)) or (r0 == 3 and r1 == 6)
     if (not rows_ok or J_f.shape[0] != 6 or J_r.shape[0] != 6 or J_r.shape[1] != nv
             or J.shape[0] != m or J.shape[1] != nv or e.shape[0] != m or xd.shape[0] != m
-            or vel.shape[0] != 6 or H_wr.shape != (4, 4) or H_wf.shape != (4, 4) or Hd.shape != (4, 4) or T.shape != (4, 4)):
+            or vel.shape[0] != 6 or H_wr.shape != (4, 4) or H_wf.shape != (4, 4)
+            or Hd.shape != (4, 4) or T.shape != (4, 4)):
         return False
     t = np.zeros(3)
     R = np.zeros((3, 3))
