@@ -281,30 +281,25 @@ def test_pr2_continuous_arm_joints_are_refused_and_can_be_left_out():
     assert "torso_lift_joint" in arm.locked
 
 
-def test_mimic_tags_are_found_in_joints_only():
-    from pinodual.models.dual_arm import _strip_mimic
+def test_mimic_joints_are_read_from_the_parsed_urdf():
+    from pinodual.models.loading import mimic_joints, parse_urdf
 
-    text = ('<robot><transmission><joint name="t"/></transmission>'
+    text = ('<robot name="r"><transmission><joint name="t"/></transmission>'
             '<!-- <joint name="c"><mimic joint="z"/></joint> -->'
-            '<joint name="m" type="revolute"><mimic joint=\'j\' multiplier="2" offset="0.1">'
-            '</mimic></joint></robot>')
-    stripped, mimics = _strip_mimic(text, "s")
+            '<joint name="m" type="revolute"><parent link="a"/><child link="b"/>'
+            '<mimic joint=\'j\' multiplier="2" offset="0.1"></mimic></joint></robot>')
+    with pytest.raises(ModelError, match="joint 'm' is a mimic joint; mimic joints are not"):
+        parse_urdf(text, "s")
+    mimics = mimic_joints(parse_urdf(text, "s", allow_mimic=True), "s")
     assert list(mimics) == ["m"]
     assert (mimics["m"].master, mimics["m"].multiplier, mimics["m"].offset) == ("j", 2.0, 0.1)
-    assert "mimic" not in stripped and '<joint name="t"/>' in stripped
-    with pytest.raises(ModelError, match="joint 'm': mimic multiplier or offset is not a"):
-        _strip_mimic(text.replace('"2"', '"two"'), "s")
+    with pytest.raises(ModelError, match="joint 'm': mimic multiplier is not a number"):
+        mimic_joints(parse_urdf(text.replace('"2"', '"two"'), "s", allow_mimic=True), "s")
+    with pytest.raises(ModelError, match="names no joint"):
+        mimic_joints(parse_urdf(text.replace("joint='j' ", ""), "s", allow_mimic=True), "s")
 
 
-def test_mimic_scan_is_linear_on_hostile_text(tmp_path):
-    import time
-
-    from pinodual.models.dual_arm import _strip_mimic
-
-    for junk in ("<!--" * 200_000, '<joint name="x">' * 200_000, "<joint " * 200_000):
-        start = time.perf_counter()
-        _strip_mimic(f"<robot>{junk}<mimic joint='a'/></robot>", "s")
-        assert time.perf_counter() - start < 2.0
+def test_mimic_joints_still_pass_every_other_check(tmp_path):
     path = tmp_path / "hostile.urdf"
     path.write_text('<robot name="r"><joint name="j"><mimic joint="a"/></joint>'
                     + '<joint name="k" type="fixed"/>' * 300 + "</robot>")
@@ -326,7 +321,7 @@ def test_a_mimic_of_an_arm_joint_is_not_locked_silently(tmp_path):
         DualArm.from_urdf(path, b_joints=["b_j1"])
     arm = DualArm.from_urdf(path, b_joints=["b_j1"], locked={"b_j2": 0.2})
     assert arm.nq == 3 and arm.locked == {"b_j2": 0.2}
-    assert "mimic" not in arm.urdf.decode()
+    assert arm.urdf == path.read_bytes()  # the file as read; the model locks the mimic joint
 
 
 def test_repr_and_package_dirs(tmp_path, panda_urdf):

@@ -33,9 +33,7 @@ its own: nothing is cached between calls, and what a user does to
 from __future__ import annotations
 
 import difflib
-import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,13 +43,14 @@ from numpy.typing import NDArray
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.frame import frame_pose, frame_relative_jacobian
 from pinodual.exceptions import DimensionError, FrameNotFound, ModelError
-from pinodual.io import read_input_file
 from pinodual.models.dh import DHTable
 from pinodual.models.loading import (
-    MAX_URDF_BYTES,
-    decode_urdf,
+    MimicJoint,
     frame_id,
     load_model_from_string,
+    load_urdf_file,
+    mimic_joints,
+    parse_urdf,
 )
 
 __all__ = ["BAXTER_Q0_ARM", "FRAMES", "DualArm", "JointSpec"]
@@ -120,73 +119,15 @@ def _joint_names(model: pin.Model) -> list[str]:
     return [str(model.names[j]) for j in range(1, model.njoints)]
 
 
-@dataclass(frozen=True)
-class _Mimic:
-    """A ``<mimic>`` element removed from a joint: q = multiplier * q_master + offset."""
-
-    master: str
-    multiplier: float
-    offset: float
-
-
-# Linear-time patterns (the text is not screened yet): an unclosed comment runs to the
-# end, and a joint's body stops at the next <joint, so no match rescans the text.
-_COMMENT = re.compile(r"<!--.*?(?:-->|\Z)", re.DOTALL)
-_JOINT = re.compile(r"<joint\b([^<>]*)(?<!/)>((?:(?!<joint\b|</joint\s*>).)*)</joint\s*>",
-                    re.DOTALL)
-_MIMIC = re.compile(r"<mimic\b([^<>]*?)(?:/>|>\s*</mimic\s*>)", re.DOTALL)
-_ATTR = re.compile(r"""([A-Za-z_][\w.-]*)\s*=\s*(?:"([^"]*)"|'([^']*)')""")
-
-
-def _attrs(text: str) -> dict[str, str]:
-    return {m.group(1): m.group(2) if m.group(2) is not None else m.group(3)
-            for m in _ATTR.finditer(text)}
-
-
-def _strip_mimic(xml: str, source: str) -> tuple[str, dict[str, _Mimic]]:
-    """URDF text without comments and ``<mimic>`` elements, and the mimic joints found.
-
-    The loader refuses mimic joints; a mimic joint can still be locked (it then
-    follows its master's locked value). The returned text is screened in full
-    by :func:`~pinodual.models.loading.load_model_from_string` afterwards.
-    """
-    mimics: dict[str, _Mimic] = {}
-    if "<mimic" not in xml:
-        return xml, mimics
-    xml = _COMMENT.sub("", xml)
-
-    def joint(match: re.Match[str]) -> str:
-        body = match.group(2)
-        found = _MIMIC.search(body)
-        if found is None:
-            return match.group(0)
-        name = _attrs(match.group(1)).get("name", "")
-        a = _attrs(found.group(1))
-        try:
-            mimics[name] = _Mimic(a.get("joint", ""), float(a.get("multiplier", "1")),
-                                  float(a.get("offset", "0")))
-        except ValueError:
-            raise ModelError(f"{source}: joint '{name}': mimic multiplier or offset is not a "
-                             "number") from None
-        return f"<joint{match.group(1)}>{_MIMIC.sub('', body)}</joint>"
-
-    return _JOINT.sub(joint, xml), mimics
-
-
-def _load(path: str | Path) -> tuple[pin.Model, str | bytes, dict[str, _Mimic]]:
+def _load(path: str | Path, package_dirs: Sequence[Path] = ()
+          ) -> tuple[pin.Model, bytes, dict[str, MimicJoint]]:
     """Read and screen a URDF file: (full model, its text, its mimic joints).
 
-    The text is the file as read, or, when it has mimic joints, the decoded
-    text without comments and ``<mimic>`` tags (what the model was built from).
+    Mimic joints are accepted here and built as independent joints; the caller
+    refuses them in an arm and locks them otherwise (at their master's value).
     """
-    try:
-        raw = read_input_file(path, MAX_URDF_BYTES)
-    except OSError as exc:
-        raise ModelError(f"{path}: {exc.strerror}") from None
-    text, mimics = _strip_mimic(decode_urdf(raw, str(path)), str(path))
-    out: str | bytes = text if mimics else raw
-    model = load_model_from_string(out, source=str(path), urdf_dir=Path(path).parent)
-    return model, out, mimics
+    model, raw = load_urdf_file(path, allow_mimic=True, extra_packages=package_dirs)
+    return model, raw, mimic_joints(parse_urdf(raw, str(path), allow_mimic=True), str(path))
 
 
 def _select(model: pin.Model, spec: JointSpec, arm: str, keyword: str) -> list[str]:
@@ -215,7 +156,7 @@ def _select(model: pin.Model, spec: JointSpec, arm: str, keyword: str) -> list[s
 
 def _lock_configuration(
     model: pin.Model, keep: Sequence[str], locked: Mapping[str, float],
-    mimics: Mapping[str, _Mimic], source: str,
+    mimics: Mapping[str, MimicJoint], source: str,
 ) -> tuple[list[int], NDArray[np.float64], dict[str, float]]:
     """Joints to lock, the reference configuration to lock them at, and their values.
 
@@ -284,7 +225,7 @@ def _arm_chain(model: pin.Model, base: str, ee: str) -> list[str]:
 
 
 def _check_arms(model: pin.Model, frames: Mapping[int, str], a_names: Sequence[str],
-                b_names: Sequence[str], mimics: Mapping[str, _Mimic] | None = None,
+                b_names: Sequence[str], mimics: Mapping[str, MimicJoint] | None = None,
                 source: str = "") -> None:
     """Refuse shared joints, joints off the base-to-end-effector chain, and mimic joints."""
     for arm, n in [*(("A", n) for n in a_names), *(("B", n) for n in b_names)]:
@@ -524,7 +465,7 @@ class DualArm:
             FrameNotFound: A frame is missing (a :class:`ModelError`).
 
         """
-        full, text, mimics = _load(path)
+        full, text, mimics = _load(path, _dirs(package_dirs))
         frames = {1: a_base or FRAMES[1], 2: a_ee or FRAMES[2], 3: b_ee or FRAMES[3],
                   4: b_base or FRAMES[4]}
         _missing_frames(full, [(frames[k], f"{_ROLES[k]}, frame {{{k}}}") for k in sorted(frames)])
@@ -586,7 +527,7 @@ class DualArm:
         bases = (base, base) if isinstance(base, str) else (str(base[0]), str(base[1]))
         for prefix, path, T_w_base, ee_i, base_i in zip(
                 ("a_", "b_"), (urdf_a, urdf_b or urdf_a), placements, ees, bases, strict=True):
-            single, _, mimics = _load(path)
+            single, _, mimics = _load(path, _dirs(package_dirs))
             _missing_frames(single, [(base_i, f"base, in {path}"), (ee_i, f"ee, in {path}")])
             chain = _arm_chain(single, base_i, ee_i)
             if not chain:

@@ -29,6 +29,7 @@ import re
 from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
+from typing import NamedTuple
 
 import pinocchio as pin
 from lxml import etree
@@ -39,10 +40,12 @@ from pinodual.io import read_input_file
 __all__ = [
     "MAX_URDF_BYTES",
     "MAX_URDF_JOINTS",
+    "MimicJoint",
     "decode_urdf",
     "frame_id",
     "load_model_from_string",
     "load_urdf_file",
+    "mimic_joints",
     "package_dirs",
     "parse_urdf",
     "resolve_meshes",
@@ -125,17 +128,22 @@ def decode_urdf(text: str | bytes, source: str = "<string>") -> str:
     return _DECLARATION.sub("", decoded.lstrip("\ufeff"), count=1)
 
 
-def parse_urdf(text: str | bytes, source: str = "<string>") -> etree._Element:
+def parse_urdf(
+    text: str | bytes, source: str = "<string>", allow_mimic: bool = False
+) -> etree._Element:
     """Decode, screen and parse URDF text; returns the ``<robot>`` element.
 
     Raises:
-        ModelError: See the module docstring, steps 1 to 4.
+        ModelError: See the module docstring, steps 1 to 4 (mimic joints are
+            accepted with ``allow_mimic``).
 
     """
-    return _screen(text, source)[1]
+    return _screen(text, source, allow_mimic)[1]
 
 
-def _screen(text: str | bytes, source: str) -> tuple[str, etree._Element]:
+def _screen(
+    text: str | bytes, source: str, allow_mimic: bool = False
+) -> tuple[str, etree._Element]:
     xml = decode_urdf(text, source)
     if _DOCTYPE.search(_COMMENT.sub("", xml)):
         raise ModelError(f"{source}: URDF declares a DOCTYPE or entities, which is refused")
@@ -150,7 +158,7 @@ def _screen(text: str | bytes, source: str) -> tuple[str, etree._Element]:
     if root is None or root.tag != "robot":
         tag = None if root is None else root.tag
         raise ModelError(f"{source}: root element is {tag!r}, expected 'robot'")
-    _check_joints(root, source)
+    _check_joints(root, source, allow_mimic)
     return xml, root
 
 
@@ -163,7 +171,41 @@ def _number(text: str | None, default: float, where: str, what: str) -> float:
         raise ModelError(f"{where}: {what} is not a number ({text!r})") from None
 
 
-def _check_joints(root: etree._Element, source: str) -> None:
+class MimicJoint(NamedTuple):
+    """A URDF ``<mimic>``: the joint follows ``q = multiplier * q_master + offset`` [rad or m]."""
+
+    master: str
+    multiplier: float
+    offset: float
+
+
+def mimic_joints(root: etree._Element, source: str = "<string>") -> dict[str, MimicJoint]:
+    """The mimic joints of a parsed URDF (see :func:`parse_urdf`), by joint name.
+
+    Raises:
+        ModelError: A mimic element has no master joint, or a multiplier or
+            offset that is not a finite number.
+
+    """
+    out: dict[str, MimicJoint] = {}
+    for index, joint in enumerate(root.findall("joint")):
+        mimic = joint.find("mimic")
+        if mimic is None:
+            continue
+        name = joint.get("name") or f"#{index}"
+        where = f"{source}: joint '{name}'"
+        master = mimic.get("joint")
+        if not master:
+            raise ModelError(f"{where}: its mimic element names no joint")
+        mult = _number(mimic.get("multiplier"), 1.0, where, "mimic multiplier")
+        off = _number(mimic.get("offset"), 0.0, where, "mimic offset")
+        if not (math.isfinite(mult) and math.isfinite(off)):
+            raise ModelError(f"{where}: mimic multiplier and offset must be finite")
+        out[name] = MimicJoint(master, mult, off)
+    return out
+
+
+def _check_joints(root: etree._Element, source: str, allow_mimic: bool = False) -> None:
     joints = root.findall("joint")
     if len(joints) > MAX_URDF_JOINTS:
         raise ModelError(f"{source}: the URDF has {len(joints)} joints; "
@@ -172,7 +214,7 @@ def _check_joints(root: etree._Element, source: str) -> None:
         name = joint.get("name") or f"#{index}"
         kind = joint.get("type", "")
         where = f"{source}: joint '{name}'"
-        if joint.find("mimic") is not None:
+        if joint.find("mimic") is not None and not allow_mimic:
             raise ModelError(f"{where} is a mimic joint; mimic joints are not supported")
         axis = joint.find("axis")
         if kind in _MOVING and axis is not None:
@@ -231,6 +273,7 @@ def resolve_meshes(
     source: str,
     urdf_dir: str | Path | None,
     strict: bool = True,
+    extra_packages: Sequence[str | Path] = (),
 ) -> dict[str, Path]:
     """Resolve every ``<mesh filename>`` of a parsed URDF and check where it points.
 
@@ -247,6 +290,7 @@ def resolve_meshes(
             ``urdf_dir`` is ``None`` and URI schemes other than ``package``
             and ``file`` (what opening the meshes needs). With ``False`` only
             files that resolve outside the allowed folders are refused.
+        extra_packages: More package folders, searched before :func:`package_dirs`.
 
     Returns:
         Each filename as written mapped to the resolved file (only those
@@ -257,7 +301,7 @@ def resolve_meshes(
             ``strict``, missing or not resolvable).
 
     """
-    packages = package_dirs()
+    packages = [Path(p).resolve() for p in extra_packages] + package_dirs()
     base = Path(urdf_dir).resolve() if urdf_dir is not None else None
     roots = ([base] if base is not None else []) + packages
     shown = ", ".join(str(r) for r in roots) or "none"
@@ -309,7 +353,12 @@ def resolve_meshes(
 
 
 def load_model_from_string(
-    text: str | bytes, source: str = "<string>", urdf_dir: str | Path | None = None
+    text: str | bytes,
+    source: str = "<string>",
+    urdf_dir: str | Path | None = None,
+    *,
+    allow_mimic: bool = False,
+    extra_packages: Sequence[str | Path] = (),
 ) -> pin.Model:
     """Build a fixed-base Pinocchio model from URDF text.
 
@@ -319,6 +368,10 @@ def load_model_from_string(
         urdf_dir: The folder it was read from; mesh paths are checked against
             it (see :func:`resolve_meshes`, not strict: missing meshes are
             only refused when the visual geometry is built).
+        allow_mimic: Accept ``<mimic>`` joints; Pinocchio then builds them as
+            independent joints (``DualArm`` locks them, see
+            :func:`mimic_joints`). Refused by default.
+        extra_packages: More folders for ``package://`` meshes.
 
     Raises:
         ModelError: The text is too large, undecodable, declares a DOCTYPE or
@@ -327,8 +380,8 @@ def load_model_from_string(
             Pinocchio rejects it.
 
     """
-    xml, root = _screen(text, source)
-    resolve_meshes(root, source, urdf_dir, strict=False)
+    xml, root = _screen(text, source, allow_mimic)
+    resolve_meshes(root, source, urdf_dir, strict=False, extra_packages=extra_packages)
     try:
         return pin.buildModelFromXML(xml)
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
@@ -336,7 +389,9 @@ def load_model_from_string(
         raise ModelError(f"{source}: Pinocchio cannot build the model ({first})") from None
 
 
-def load_urdf_file(path: str | Path) -> tuple[pin.Model, bytes]:
+def load_urdf_file(
+    path: str | Path, *, allow_mimic: bool = False, extra_packages: Sequence[str | Path] = ()
+) -> tuple[pin.Model, bytes]:
     """Read a URDF file and build its fixed-base Pinocchio model; returns (model, text).
 
     Meshes are checked against the file's folder (see :func:`load_model_from_string`).
@@ -349,7 +404,9 @@ def load_urdf_file(path: str | Path) -> tuple[pin.Model, bytes]:
         raw = read_input_file(path, MAX_URDF_BYTES)
     except OSError as exc:
         raise ModelError(f"{path}: {exc.strerror}") from None
-    return load_model_from_string(raw, source=str(path), urdf_dir=Path(path).parent), raw
+    model = load_model_from_string(raw, source=str(path), urdf_dir=Path(path).parent,
+                                   allow_mimic=allow_mimic, extra_packages=extra_packages)
+    return model, raw
 
 
 def frame_id(model: pin.Model, name: str) -> int:
