@@ -83,6 +83,17 @@ def test_recorded_animation_plays_in_chromium(run_dir, tmp_path, root):
             "(() => { let n = 0; viewer.scene.traverse(o => {"
             " if (o.isMesh && o.visible) n++; }); return n; })()")
         duration = page.evaluate("viewer.animator.duration")
+        grid = page.evaluate("""(() => {
+          const g = viewer.scene_tree.find(["Grid", "<object>"]).object;
+          g.updateMatrixWorld(true);
+          const a = g.geometry.attributes.position, v = new MeshCat.THREE.Vector3();
+          let lo = Infinity, hi = -Infinity;
+          for (let i = 0; i < a.count; i++) {
+            v.fromBufferAttribute(a, i).applyMatrix4(g.matrixWorld);
+            lo = Math.min(lo, v.y); hi = Math.max(hi, v.y);
+          }
+          return [lo, hi, window.pinodualFirstFrame];
+        })()""")
         shot = tmp_path / "screenshot.png"
         page.screenshot(path=str(shot))
         browser.close()
@@ -90,6 +101,9 @@ def test_recorded_animation_plays_in_chromium(run_dir, tmp_path, root):
     # 2 arms x (7 links with joint spheres and offset cylinders + base plate + tip) + 2 markers
     assert meshes >= 40
     assert duration == pytest.approx(3.0, rel=0.1)
+    # the floor grid is horizontal (three.js y up is the world's z) at z = 0 under the arms
+    assert grid[0] == pytest.approx(0.0, abs=1e-6) and grid[1] == pytest.approx(0.0, abs=1e-6)
+    assert grid[2] is not None and grid[2] < 10_000  # first frame drawn [ms after navigation]
     assert shot.stat().st_size > 10_000
     keep = root / "results"
     if keep.is_dir():
