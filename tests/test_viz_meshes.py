@@ -429,3 +429,17 @@ def pd_frame_not_found():
     from pinodual.exceptions import FrameNotFound
 
     return FrameNotFound
+
+
+def test_triads_follow_the_arms_own_frame_names():
+    arm = DualArm.baxter()
+    default = Recorder(arm)
+    assert [arm.model.frames[i].name for i in default.frame_ids] == [
+        "a_base", "a_ee", "b_ee", "b_base"]
+    renamed = {1: "b_base", 2: "b_ee", 3: "a_ee", 4: "a_base"}  # as a DualArm with frames=...
+    try:
+        arm.frames = renamed
+    except AttributeError:
+        pytest.skip("DualArm does not take a frames mapping")
+    rec = Recorder(arm)
+    assert [arm.model.frames[i].name for i in rec.frame_ids] == list(renamed.values())

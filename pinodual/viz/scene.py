@@ -22,7 +22,7 @@ import html
 import itertools
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -429,7 +429,8 @@ class Recorder:
             DualArm's text, else the file ``urdf_path``). Its mesh files must
             lie in the allowed folders too.
         frames: Frames drawn as triads; ``None`` for {1}..{4} of a
-            :class:`DualArm` and none for a plain model.
+            :class:`DualArm` (its ``frames`` mapping where it has one) and none
+            for a plain model.
 
     Raises:
         ModelError: A mesh is outside those folders, missing or unreadable
@@ -471,7 +472,7 @@ class Recorder:
                 if path is not None:
                     load_mesh(path)
         if frames is None:
-            frames = list(FRAMES.values()) if isinstance(arm, DualArm) else []
+            frames = _paper_frames(arm) if isinstance(arm, DualArm) else []
         self.frame_ids = [frame_id(model, name) for name in frames]
         self.window = _SceneWindow() if viewer is None else None
         self.vis = viewer if viewer is not None else meshcat.Visualizer(window=self.window)
@@ -575,6 +576,14 @@ class Recorder:
         if self.window is None:
             raise VisualizationError("a live viewer has no recorded scene")
         return self.window.html(title)
+
+
+def _paper_frames(arm: DualArm) -> list[str]:
+    """Names of frames {1}..{4}: the arm's own mapping ``arm.frames`` if it has one."""
+    mapping = getattr(arm, "frames", None)
+    if not isinstance(mapping, Mapping):
+        mapping = FRAMES
+    return [str(mapping[k]) for k in sorted(mapping)]
 
 
 def _read_urdf(urdf_path: str | Path) -> bytes:
