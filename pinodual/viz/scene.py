@@ -22,7 +22,7 @@ import html
 import itertools
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,7 @@ from pinocchio.visualize import MeshcatVisualizer
 
 from pinodual.exceptions import ResultsError, VisualizationError
 from pinodual.io import atomic_write_text
-from pinodual.models.dual_arm import FRAMES, DualArm
+from pinodual.models.dual_arm import DualArm
 from pinodual.viz.meshes import MeshData, load_mesh
 
 __all__ = ["MAX_FRAMES", "Recorder", "record", "record_run", "show", "targets_from_errors"]
@@ -193,15 +193,16 @@ var pinodualCommands = [
 """
 
 
-def _allowed_roots(urdf_path: str | Path | None) -> list[Path]:
+def _allowed_roots(urdf_path: str | Path | None, extra: Sequence[Path] = ()) -> list[Path]:
     from pinodual.models.loading import package_dirs
 
     roots = [Path(urdf_path).resolve().parent] if urdf_path is not None else []
-    return roots + package_dirs()
+    return roots + [Path(p).resolve() for p in extra] + package_dirs()
 
 
 def _visual_model(model: pin.Model, urdf: str | bytes | None,
-                  urdf_path: str | Path | None = None) -> pin.GeometryModel:
+                  urdf_path: str | Path | None = None,
+                  extra_packages: Sequence[Path] = ()) -> pin.GeometryModel:
     """The visual geometry of URDF text ``urdf``, every mesh checked by :func:`resolve_meshes`.
 
     Mesh filenames are replaced by the files they were checked as, so Pinocchio
@@ -214,9 +215,9 @@ def _visual_model(model: pin.Model, urdf: str | bytes | None,
     if urdf is None:
         raise VisualizationError("this model has no URDF text to take visual geometry from")
     source = str(urdf_path) if urdf_path is not None else "the model's URDF"
-    root = parse_urdf(urdf, source)
+    root = parse_urdf(urdf, source, allow_mimic=True)  # the model has locked them already
     folder = Path(urdf_path).parent if urdf_path is not None else None
-    meshes = resolve_meshes(root, source, folder, strict=True)
+    meshes = resolve_meshes(root, source, folder, strict=True, extra_packages=extra_packages)
     if meshes:
         for resolved in dict.fromkeys(meshes.values()):
             load_mesh(resolved)  # a mesh that cannot be read is named before Pinocchio sees it
@@ -249,11 +250,12 @@ def _mesh_file(obj: pin.GeometryObject) -> Path | None:
     return Path(path)
 
 
-def _check_visual(visual: pin.GeometryModel, urdf_path: str | Path | None) -> None:
+def _check_visual(visual: pin.GeometryModel, urdf_path: str | Path | None,
+                  extra_packages: Sequence[Path] = ()) -> None:
     """Refuse a given visual model whose meshes lie outside the allowed folders."""
     from pinodual.exceptions import ModelError
 
-    roots = _allowed_roots(urdf_path)
+    roots = _allowed_roots(urdf_path, extra_packages)
     shown = ", ".join(str(r) for r in roots) or "none"
     for obj in visual.geometryObjects:
         path = _mesh_file(obj)
@@ -455,6 +457,9 @@ class Recorder:
             raise VisualizationError(f"need a DualArm or a pinocchio.Model, got "
                                      f"{type(arm).__name__}")
         self.model = model
+        extra = arm.package_dirs if isinstance(arm, DualArm) else ()
+        if isinstance(arm, DualArm) and urdf_path is None:
+            urdf_path = arm.urdf_path
         if visual is None:
             urdf: str | bytes | None
             if isinstance(arm, DualArm):
@@ -464,9 +469,9 @@ class Recorder:
             else:
                 raise VisualizationError("a plain model needs its visual geometry or the "
                                          "URDF file it was read from")
-            visual = _visual_model(model, urdf, urdf_path)
+            visual = _visual_model(model, urdf, urdf_path, extra)
         else:
-            _check_visual(visual, urdf_path)
+            _check_visual(visual, urdf_path, extra)
             for obj in visual.geometryObjects:
                 path = _mesh_file(obj)
                 if path is not None:
@@ -579,11 +584,8 @@ class Recorder:
 
 
 def _paper_frames(arm: DualArm) -> list[str]:
-    """Names of frames {1}..{4}: the arm's own mapping ``arm.frames`` if it has one."""
-    mapping = getattr(arm, "frames", None)
-    if not isinstance(mapping, Mapping):
-        mapping = FRAMES
-    return [str(mapping[k]) for k in sorted(mapping)]
+    """Names of frames {1}..{4}, from the arm's own mapping ``arm.frames``."""
+    return [str(arm.frames[k]) for k in sorted(arm.frames)]
 
 
 def _read_urdf(urdf_path: str | Path) -> bytes:
