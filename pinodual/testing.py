@@ -14,18 +14,28 @@ configurations before handing the task to a stack::
     report = pinodual.testing.check_task_jacobian(task, q)
     assert report.ok, report
 
-The built-in tasks pass it in pinodual's own tests in every mode and error type.
+The check reads the Jacobian the stack uses (:meth:`Task.terms_into`) and
+also verifies that :meth:`Task.error` and :meth:`Task.jacobian` agree with it,
+so a subclass that overrides one path but not the other is caught; any
+non-finite number fails it. The built-in tasks pass it in pinodual's own tests
+in every mode and error type.
+
+Limits: finite differences need a smooth error. The log map is not smooth
+across its branch at pi, so a log-error task within about 0.03 rad of a half
+turn from its target can fail with a correct Jacobian; move q away from there.
+The feed-forward is not checked.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual._validate import finite_float
+from pinodual._validate import finite_float, integer, require_type
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import Task
 
@@ -38,10 +48,13 @@ class JacobianCheck:
 
     Attributes:
         task: The task's name.
-        max_error: Largest ``|J v - fd|`` over the directions tried [task units].
+        max_error: Largest ``|J v - fd|`` over the directions tried [task units]
+            (infinite when a number was not finite).
         scale: Largest ``|J v|`` over those directions (for a relative reading).
         tolerance: The absolute bound the check used.
         directions: How many directions were tried.
+        consistent: Whether ``error()``/``jacobian()`` equal what ``terms_into``
+            writes (the stack's path), to 1e-12 relative.
 
     """
 
@@ -50,17 +63,21 @@ class JacobianCheck:
     scale: float
     tolerance: float
     directions: int
+    consistent: bool = True
 
     @property
     def ok(self) -> bool:
-        """True when ``max_error <= tolerance``."""
-        return self.max_error <= self.tolerance
+        """True when the paths agree and ``max_error <= tolerance`` (all finite)."""
+        return self.consistent and math.isfinite(self.max_error) and (
+            self.max_error <= self.tolerance)
 
     def __str__(self) -> str:
         verdict = "ok" if self.ok else "MISMATCH"
+        paths = "" if self.consistent else (
+            "; error()/jacobian() differ from terms_into(), the stack's path")
         return (f"task '{self.task}': Jacobian vs finite differences {verdict}: max error "
                 f"{self.max_error:.3g} (|J v| up to {self.scale:.3g}, tolerance "
-                f"{self.tolerance:.3g}, {self.directions} directions)")
+                f"{self.tolerance:.3g}, {self.directions} directions){paths}")
 
 
 def check_task_jacobian(
@@ -87,28 +104,51 @@ def check_task_jacobian(
             axes; default nv.
         seed: Seed of the random directions.
 
+    Raises:
+        OptionError: A bad option. Errors of the task itself (wrong shapes)
+            propagate as the task raises them.
+
     Returns:
         A :class:`JacobianCheck`; its ``ok`` is the verdict.
 
     """
+    require_type(task, "task", Task, "a pinodual Task")
     eps = finite_float(eps, "eps", lo=0.0, lo_open=True)
+    rtol = finite_float(rtol, "rtol", lo=0.0)
+    atol = finite_float(atol, "atol", lo=0.0)
+    t = finite_float(t, "t", unit="s")
+    seed = integer(seed, "seed", lo=0)
     model = task.arm.model
+    nv = model.nv
+    n_extra = nv if directions is None else integer(directions, "directions", lo=0)
     frames = task.frames
     state = KinematicState(model, frames, q)
-    J = np.asarray(task.jacobian(state, t), dtype=float)
+    e = np.empty(task.dim)
+    J = np.empty((task.dim, nv))
+    xd = np.empty(task.dim)
+    task.terms_into(state, t, e, J, xd)
+    consistent = _close(np.asarray(task.jacobian(state, t), dtype=float), J) and _close(
+        np.asarray(task.error(state, t), dtype=float), e)
     rng = np.random.default_rng(seed)
-    nv = model.nv
-    extra = rng.normal(size=(nv if directions is None else directions, nv))
+    extra = rng.normal(size=(n_extra, nv))
     dirs = np.vstack([np.eye(nv), extra / np.linalg.norm(extra, axis=1, keepdims=True)])
     minus = KinematicState(model, frames)
     plus = KinematicState(model, frames)
     worst, scale = 0.0, 0.0
     q0 = state.q.copy()
+    if not np.isfinite(J).all():  # one non-finite entry: nothing to compare
+        return JacobianCheck(task.name, math.inf, math.inf, math.inf, 0, consistent)
     for v in dirs:
         minus.update(pin.integrate(model, q0, -eps * v))
         plus.update(pin.integrate(model, q0, eps * v))
         fd = np.asarray(task.displacement(minus, plus, t), dtype=float) / (2.0 * eps)
         Jv = J @ v
-        worst = max(worst, float(np.max(np.abs(Jv - fd))))
-        scale = max(scale, float(np.max(np.abs(Jv))))
-    return JacobianCheck(task.name, worst, scale, atol + rtol * scale, len(dirs))
+        gap = np.abs(Jv - fd)
+        worst = max(worst, float(np.max(gap)) if np.isfinite(gap).all() else math.inf)
+        scale = max(scale, float(np.max(np.abs(Jv))) if np.isfinite(Jv).all() else math.inf)
+    return JacobianCheck(task.name, worst, scale, atol + rtol * scale, len(dirs), consistent)
+
+
+def _close(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
+    return a.shape == b.shape and bool(np.isfinite(a).all()) and bool(
+        np.allclose(a, b, rtol=1e-12, atol=1e-12 * (1.0 + float(np.abs(b).max(initial=0.0)))))

@@ -194,3 +194,157 @@ def test_fast_paths_refuse_wrong_buffers_and_foreign_states():
         joint.terms_into(state, 0.0, np.zeros(5), np.zeros((2, 14)), np.zeros(2))
     with pytest.raises(pd.GainError, match="must have shape"):
         pd.FixedGain([1.0, 2.0]).command_into(np.zeros(2), 0.01, np.zeros(3), np.zeros(2))
+
+
+# --- found by an independent review: each case is a regression test -------------------
+class _OneRow(pd.Task):
+    def __init__(self, arm, bad=None, name="one"):
+        super().__init__(arm, name, 1, pd.FixedGain(1.0), frames=("a_ee",))
+        self.bad = bad
+
+    def error(self, state, t):
+        return np.array([0.4 - state.homogeneous("a_ee")[2, 3]])
+
+    def jacobian(self, state, t):
+        J = -state.jacobian("a_ee")[2:3].copy()  # wrong sign
+        if self.bad is not None:
+            J[0, 0] = self.bad
+        return J
+
+
+@pytest.mark.parametrize("bad", [NAN, float("inf")])
+def test_jacobian_check_fails_on_non_finite_jacobians(bad):
+    from pinodual.testing import check_task_jacobian
+
+    report = check_task_jacobian(_OneRow(ARM, bad), ARM.q0 + 0.1)
+    assert not report.ok and "MISMATCH" in str(report)
+
+
+def test_jacobian_check_reads_the_stacks_path_and_catches_a_subclass_that_diverges():
+    from pinodual.testing import check_task_jacobian
+
+    class Scaled(pd.JointTask):
+        def error(self, state, t):
+            return 10.0 * super().error(state, t)  # the compiled terms_into ignores this
+
+    task = Scaled(ARM, ["a_joint1"], [0.3], pd.FixedGain(1.0))
+    report = check_task_jacobian(task, ARM.q0)
+    assert not report.consistent and not report.ok
+    assert "differ from terms_into" in str(report)
+
+
+def test_rcond_is_honoured_by_the_fast_solver(rng):
+    class Ill(pd.Task):
+        def __init__(self, arm):
+            super().__init__(arm, "ill", 2, pd.FixedGain(1.0))
+            J = np.zeros((2, 14))
+            J[0, 0], J[1, 0], J[1, 1] = 1.0, 1.0, 5e-5  # condition number about 4e4
+            self.J = J
+
+        def error(self, state, t):
+            return np.array([0.0, 1.0])
+
+        def jacobian(self, state, t):
+            return self.J
+
+    for rcond in (1e-3, 1.0, 1e-8):
+        fast = pd.TaskStack([Ill(ARM)], rcond=rcond).velocity(ARM.q0, 0.0, 0.01)
+        svd = pd.TaskStack([Ill(ARM)], rcond=rcond, solver="svd").velocity(ARM.q0, 0.0, 0.01)
+        np.testing.assert_allclose(fast, svd, atol=1e-9 * (1 + np.abs(svd).max()))
+
+
+def test_a_provider_shared_by_two_tasks_logs_each_tasks_command():
+    gain = pd.FixedGain(2.0)
+    T12 = ARM.absolute_placement(ARM.q0)
+    target = pin.SE3(T12.rotation, T12.translation + np.array([0.0, 0.0, 0.05]))
+    stack = pd.TaskStack([pd.RelativePoseTask(ARM, T23, gain),
+                          pd.FramePoseTask(ARM, target, gain)])
+    res = pd.simulate(ARM, stack, q0=ARM.q0 + 0.02, duration=0.05, dt=0.01)
+    for name in ("R", "k"):
+        np.testing.assert_allclose(res.commands[name], 2.0 * res.errors[name], atol=1e-15)
+
+
+def test_a_provider_whose_logged_state_changes_is_one_error():
+    class Growing(pd.GainProvider):
+        def __init__(self):
+            self.n = 0
+
+        def __call__(self, error, dt):
+            self.n += 1
+            return error
+
+        def reset(self):
+            self.n = 0
+
+        def log_state(self):
+            return {"a": np.zeros(1)} if self.n < 2 else {"b": np.zeros(1)}
+
+    stack = pd.TaskStack([pd.RelativePoseTask(ARM, T23, Growing())])
+    with pytest.raises(pd.GainError, match="changed its keys"):
+        pd.simulate(ARM, stack, duration=0.05, dt=0.01)
+
+
+def test_non_finite_task_terms_name_the_task_and_the_term():
+    stack = pd.TaskStack([_OneRow(ARM, NAN, name="bad")])
+    with pytest.raises(pd.DimensionError, match="task 'bad': Jacobian is not finite at t = 0"):
+        pd.simulate(ARM, stack, duration=0.05, dt=0.01)
+
+
+MORE_CASES = [
+    ("t nan", lambda: _stack().velocity(ARM.q0, NAN, 0.01), pd.OptionError, "t must be"),
+    ("dt 0 in velocity", lambda: _stack().velocity(ARM.q0, 0.0, 0.0), pd.OptionError, "dt"),
+    ("frame None", lambda: pd.FrameTask(ARM, None, T23, pd.FixedGain(1.0)),
+     pd.ArgumentTypeError, "frame must be a frame name"),
+    ("frame number 7", lambda: pd.FrameTask(ARM, 7, T23, pd.FixedGain(1.0)),
+     pd.FrameNotFound, "frame '7' not found"),
+    ("q as text", lambda: ARM.state(["a"] * 14), pd.DimensionError, "numbers"),
+    ("state update with text", lambda: ARM.state(ARM.q0).update("q"), pd.DimensionError,
+     "numbers"),
+    ("pose as a matrix", lambda: pd.ConstantPose(np.eye(4)), pd.ArgumentTypeError, "SE3"),
+    ("rotation 2 I", lambda: pd.ConstantPose(pin.SE3(2 * np.eye(3), np.zeros(3))),
+     pd.DimensionError, "not a rotation"),
+    ("reflection", lambda: pd.SinusoidalPose(pin.SE3(-np.eye(3), np.zeros(3)), (0, 0, 0), 1.0),
+     pd.DimensionError, "not a rotation"),
+    ("gain of the wrong shape", lambda: pd.TaskStack([pd.RelativePoseTask(
+        ARM, T23, _ShapeGain())]).velocity(ARM.q0, 0.0, 0.01), pd.GainError, "shape (3,)"),
+    ("check with bad eps", lambda: _check(eps=0.0), pd.OptionError, "eps"),
+    ("check with bad directions", lambda: _check(directions=-1), pd.OptionError,
+     "directions"),
+    ("check with bad seed", lambda: _check(seed="s"), pd.OptionError, "seed"),
+    ("check with nan t", lambda: _check(t=NAN), pd.OptionError, "t must"),
+    ("check of a non-task", lambda: __import__("pinodual.testing").testing.check_task_jacobian(
+        3, ARM.q0), pd.ArgumentTypeError, "Task"),
+    ("pinv negative damping", lambda: pd.pseudo_inverse(np.eye(3), damping=-1.0),
+     pd.OptionError, "damping"),
+    ("pinv nan", lambda: pd.pseudo_inverse(np.full((2, 3), NAN)), pd.DimensionError,
+     "finite"),
+    ("pinv vector", lambda: pd.pseudo_inverse(np.ones(3)), pd.DimensionError, "matrix"),
+    ("joint task on another model's state", lambda: pd.JointTask(
+        ARM, [0], [0.0], pd.FixedGain(1.0)).terms(OTHER.state(OTHER.q0), 0.0), pd.ModelError,
+     "another model"),
+]
+
+
+class _ShapeGain(pd.GainProvider):
+    def __call__(self, error, dt):
+        return np.zeros(3)
+
+
+def _check(**kw):
+    from pinodual.testing import check_task_jacobian
+
+    return check_task_jacobian(_rel(), ARM.q0, **kw)
+
+
+@pytest.mark.parametrize("call, exc, fragment", [c[1:] for c in MORE_CASES],
+                         ids=[c[0] for c in MORE_CASES])
+def test_more_bad_arguments_raise_one_clear_line(call, exc, fragment):
+    with pytest.raises(exc) as info:
+        call()
+    assert fragment in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_frames_may_be_given_by_paper_number():
+    a = pd.FrameTask(ARM, 3, T23, pd.FixedGain(1.0), reference=2)
+    assert (a.frame, a.reference) == ("b_ee", "a_ee")

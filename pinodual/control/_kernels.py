@@ -249,13 +249,14 @@ def nipid_step(S: np.ndarray, P: np.ndarray, e: np.ndarray, xd: np.ndarray,
 
 @_jit
 def _orthonormalise(
-    rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray
+    rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
+    cond_limit: float,
 ) -> bool:
     """Gram-Schmidt (two passes) of ``rows`` against Qa[:ka], then among themselves.
 
     Writes B = rows projected off span(Qa[:ka]) (i.e. rows @ N), and B = C Q with
     C lower triangular (m x m) and Q (m x n) orthonormal rows. Returns False when
-    C's infinity-norm condition number exceeds COND_LIMIT (near rank loss).
+    C's infinity-norm condition number exceeds ``cond_limit`` (near rank loss).
     """
     m, n = rows.shape
     for i in range(m):
@@ -309,7 +310,7 @@ def _orthonormalise(
             b += abs(Ci[i, j])
         nC = max(nC, a)
         nCi = max(nCi, b)
-    return nC * nCi <= COND_LIMIT
+    return nC * nCi <= cond_limit
 
 
 @_jit
@@ -378,7 +379,7 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray) -> bool:
 @_jit
 def stack_solve(
     J_all: np.ndarray, r_all: np.ndarray, offsets: np.ndarray, siciliano: bool,
-    damping: float, qdot: np.ndarray, Qa: np.ndarray,
+    damping: float, qdot: np.ndarray, Qa: np.ndarray, cond_limit: float,
 ) -> int:
     """Strict-priority joint velocity (stack.TaskStack; its SVD path is the robust fallback).
 
@@ -411,7 +412,7 @@ def stack_solve(
                 for c in range(n):
                     s -= J[i, c] * qdot[c]
                 rhs[i] = s
-            ok = _orthonormalise(J, Qa, ka, Q, C, B)
+            ok = _orthonormalise(J, Qa, ka, Q, C, B, cond_limit)
             if damping > 0.0:
                 if not _dls(B, rhs, damping, x):
                     return k
@@ -429,7 +430,7 @@ def stack_solve(
                 Qj = np.zeros((m, n))
                 Cj = np.zeros((m, m))
                 Bj = np.zeros((m, n))
-                if not _orthonormalise(J, Qa, 0, Qj, Cj, Bj):
+                if not _orthonormalise(J, Qa, 0, Qj, Cj, Bj, cond_limit):
                     return k
                 _min_norm_solution(Qj, Cj, r, x)
             # project onto the null space of the levels above: x -= Qa^T Qa x
@@ -440,7 +441,7 @@ def stack_solve(
                 for c in range(n):
                     x[c] -= s * Qa[j, c]
             if not last:
-                if not _orthonormalise(J, Qa, ka, Q, C, B):
+                if not _orthonormalise(J, Qa, ka, Q, C, B, cond_limit):
                     return k
         for c in range(n):
             qdot[c] += x[c]

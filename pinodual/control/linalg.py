@@ -15,7 +15,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DEFAULT_RCOND", "PseudoInverse", "pseudo_inverse"]
+from pinodual._validate import finite_array, finite_float
+from pinodual.exceptions import DimensionError
+
+__all__ = ["DEFAULT_RCOND", "PseudoInverse", "pseudo_inverse", "svd_pseudo_inverse"]
 
 DEFAULT_RCOND = 1e-8
 """Relative singular-value threshold of the rank decision."""
@@ -48,9 +51,22 @@ def pseudo_inverse(
         J: The matrix.
         damping: Damping lam >= 0 of damped least squares; 0 for the exact
             Moore-Penrose pseudo-inverse.
-        rcond: Relative threshold below which singular values count as zero.
+        rcond: Relative threshold below which singular values count as zero, in [0, 1].
+
+    Raises:
+        DimensionError: J is not a finite matrix.
+        OptionError: A bad damping or rcond.
 
     """
+    J = finite_array(J, "J")
+    if J.ndim != 2:
+        raise DimensionError(f"J must be a matrix, got shape {J.shape}")
+    return svd_pseudo_inverse(J, finite_float(damping, "damping", lo=0.0),
+                              finite_float(rcond, "rcond", lo=0.0, hi=1.0))
+
+
+def svd_pseudo_inverse(J: NDArray[np.float64], damping: float, rcond: float) -> PseudoInverse:
+    """:func:`pseudo_inverse` without its argument checks, for callers that made them."""
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     if s.size == 0:
         return PseudoInverse(np.zeros(J.shape[::-1]), np.zeros((0, J.shape[1])), 0)

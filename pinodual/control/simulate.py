@@ -26,8 +26,9 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float
+from pinodual.control.gains.provider import GainProvider
 from pinodual.control.stack import TaskStack
-from pinodual.exceptions import DimensionError, ModelError, OptionError
+from pinodual.exceptions import GainError, ModelError, OptionError
 from pinodual.io import atomic_write_bytes, atomic_write_text
 from pinodual.models.dual_arm import DualArm
 
@@ -155,6 +156,21 @@ def _progress(total: int, enabled: bool | None, desc: str) -> Any:
     return tqdm(total=total, desc=desc, unit="step", leave=False)
 
 
+def _log(gain: GainProvider, arrays: dict[str, NDArray[np.float64]], k: int) -> None:
+    """Record sample k of a provider's ``log_state()`` (same keys and shapes as at the start)."""
+    state = gain.log_state()
+    if set(state) != set(arrays):
+        raise GainError(f"{type(gain).__name__}.log_state() changed its keys from "
+                        f"{sorted(arrays)} to {sorted(state)}; it must report the same "
+                        "arrays at every step")
+    for key, value in state.items():
+        try:
+            arrays[key][k] = value
+        except (TypeError, ValueError):
+            raise GainError(f"{type(gain).__name__}.log_state()['{key}'] changed shape: "
+                            f"expected {arrays[key].shape[1:]}, got {np.shape(value)}") from None
+
+
 def simulate(
     arm: DualArm,
     stack: TaskStack,
@@ -190,8 +206,12 @@ def simulate(
     Raises:
         OptionError: Bad ``duration``, ``dt`` or option, or more than
             :data:`MAX_STEPS` steps or :data:`MAX_RESULT_BYTES` of results.
-        DimensionError: Bad ``q0``, or a task error that is not finite at a
-            finite configuration (a target that is not a real pose).
+        DimensionError: Bad ``q0``, or a task error, Jacobian or feed-forward
+            that is not finite at a finite configuration (a target that is not
+            a real pose, a task bug); non-finite commands of the gains are
+            divergence, reported in the result.
+        GainError: A provider's ``log_state()`` changes its keys or shapes
+            (they are fixed by what it reports after ``reset()``).
         ModelError: The stack's tasks act on another arm.
 
     """
@@ -240,12 +260,7 @@ def simulate(
             tk = float(t_arr[k])
             qdot = stack.velocity(q, tk, dt)
             if not np.all(np.isfinite(qdot)):
-                for task, e in zip(stack.tasks, stack.errors, strict=True):
-                    if not np.all(np.isfinite(e)):
-                        raise DimensionError(
-                            f"task '{task.name}': error is not finite at t = {tk:g} s "
-                            "(is its target a finite pose?)"
-                        )
+                stack.check_terms_finite(tk)  # a task term, not the gains, is at fault
                 diverged_at = tk
                 last = k
                 break
@@ -260,8 +275,7 @@ def simulate(
                 E[task.name][k] = e
                 U[task.name][k] = u
             for gain, arrays in providers:
-                for key, value in gain.log_state().items():
-                    arrays[key][k] = value
+                _log(gain, arrays, k)
             if k < n - 1:
                 q = pin.integrate(model, q, qdot * dt)
                 if not np.all(np.isfinite(q)):

@@ -29,6 +29,7 @@ At each step the stack computes one :class:`~pinodual.control.state.KinematicSta
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from typing import Literal
 
@@ -36,11 +37,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
-from pinodual.control._kernels import stack_solve
-from pinodual.control.linalg import DEFAULT_RCOND, pseudo_inverse
+from pinodual.control._kernels import COND_LIMIT, stack_solve
+from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import Task
-from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError
+from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
 
@@ -86,7 +87,10 @@ class TaskStack:
             equations, falling back to the SVD whenever a (projected) Jacobian has
             an infinity-norm condition number above 1e6; ``"svd"``: always the
             rank-revealing SVD of :mod:`pinodual.control.linalg`. Both give the
-            same qdot to rounding error (tested to 1e-12).
+            same qdot to rounding error (1e-12 relative on the tests'
+            configurations; a few 1e-10 close to the condition limit). A larger
+            ``rcond`` lowers the fast solver's condition limit, so both drop the
+            same directions.
 
     Attributes:
         arm: The arm every task acts on.
@@ -130,6 +134,9 @@ class TaskStack:
         self.solver = choice(solver, "solver", SOLVERS)
         self.damping = finite_float(damping, "damping", lo=0.0)
         self.rcond = finite_float(rcond, "rcond", lo=0.0, hi=1.0)
+        # The fast solver keeps a level only while its infinity-norm condition number
+        # cond_inf <= limit; cond_2 <= m cond_inf for m rows, so with limit <= 1 / (m rcond)
+        # no singular value it keeps lies below rcond * s_max (what the SVD path drops).
         self.arm = arm
         self.frames = tuple(dict.fromkeys(f for task in self.tasks for f in task.frames))
         self.state = KinematicState(arm.model, self.frames)
@@ -138,6 +145,8 @@ class TaskStack:
         self._siciliano = self.projection == "siciliano"
         sizes = [sum(t.dim for t in level) for level in self.levels]
         self._offsets = np.cumsum([0, *sizes]).astype(np.int64)
+        self._cond_limit = COND_LIMIT if self.rcond == 0.0 else min(
+            COND_LIMIT, 1.0 / (self.rcond * max(sizes)))
         m = int(self._offsets[-1])
         self._J = np.zeros((m, nv))
         self._r = np.zeros(m)
@@ -147,19 +156,22 @@ class TaskStack:
         self._Qa = np.zeros((nv, nv))
         self._level_slices = [slice(int(a), int(b)) for a, b in
                               zip(self._offsets[:-1], self._offsets[1:], strict=True)]
-        # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted level).
+        # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted
+        # level, u): the stack owns every buffer, so providers shared between tasks or
+        # returning their own buffers never mix up the logged commands.
         self._items: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
-                                NDArray[np.float64], NDArray[np.float64], float]] = []
+                                NDArray[np.float64], NDArray[np.float64], float,
+                                NDArray[np.float64]]] = []
         row = 0
         for level in self.levels:
             for task in level:
                 sl = slice(row, row + task.dim)
                 sw = float(np.sqrt(task.weight)) if len(level) > 1 else 0.0
                 self._items.append((task, self._e[sl], self._J[sl], self._xd[sl],
-                                    self._r[sl], sw))
+                                    self._r[sl], sw, np.zeros(task.dim)))
                 row += task.dim
         self.errors: list[NDArray[np.float64]] = [item[1] for item in self._items]
-        self.commands: list[NDArray[np.float64]] = [np.zeros(t.dim) for t in self.tasks]
+        self.commands: list[NDArray[np.float64]] = [item[6] for item in self._items]
 
     def reset(self) -> None:
         """Reset every task (and its gain provider)."""
@@ -189,22 +201,38 @@ class TaskStack:
         """
         if state.model is not self.arm.model:
             raise ModelError("the state is of another model than the stack's arm")
-        commands = self.commands
-        k = 0
-        for task, e, J, xd, r, sw in self._items:
+        if not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0):
+            raise OptionError(f"t must be finite and dt finite and > 0 [s], got t={t!r}, "
+                              f"dt={dt!r}")
+        for task, e, J, xd, r, sw, u in self._items:
             task.terms_into(state, t, e, J, xd)
-            commands[k] = task.gain.command_into(e, dt, xd, r)
+            out = task.gain.command_into(e, dt, xd, r)
+            if out is not u:
+                u[:] = out
             if sw:
                 J *= sw
                 r *= sw
-            k += 1
         if self.solver == "fast":
             solved = stack_solve(self._J, self._r, self._offsets, self._siciliano,
-                                 self.damping, self._qdot, self._Qa)
+                                 self.damping, self._qdot, self._Qa, self._cond_limit)
             if solved == len(self.levels):
                 return self._qdot.copy()
             self.fallbacks += 1
         return self._solve_svd(self._J, self._r)
+
+    def check_terms_finite(self, t: float) -> None:
+        """Check the error, Jacobian and feed-forward of every task at the last step.
+
+        Raises:
+            DimensionError: Naming the first task and term that is not finite (at a
+                finite q that is the task's or its target's fault, not divergence).
+
+        """
+        for task, e, J, xd, *_ in self._items:
+            for what, arr in (("error", e), ("Jacobian", J), ("feed-forward", xd)):
+                if not np.all(np.isfinite(arr)):
+                    raise DimensionError(f"task '{task.name}': {what} is not finite at "
+                                         f"t = {t:g} s (is its target a finite pose?)")
 
     def _solve_svd(
         self, J_all: NDArray[np.float64], r_all: NDArray[np.float64]
@@ -218,18 +246,18 @@ class TaskStack:
             J = J_all[sl]
             r = r_all[sl]
             if self.projection == "paper":
-                pi = pseudo_inverse(J, self.damping, self.rcond)
+                pi = svd_pseudo_inverse(J, self.damping, self.rcond)
                 step = pi.pinv @ r
                 qdot += step if N is None else N @ step
                 if k < last:
                     if N is None:
                         N = np.eye(n) - pi.row_basis.T @ pi.row_basis
                     else:
-                        basis = pseudo_inverse(J @ N, 0.0, self.rcond).row_basis
+                        basis = svd_pseudo_inverse(J @ N, 0.0, self.rcond).row_basis
                         N = N - basis.T @ basis
             else:
                 JN = J if N is None else J @ N
-                pi = pseudo_inverse(JN, self.damping, self.rcond)
+                pi = svd_pseudo_inverse(JN, self.damping, self.rcond)
                 qdot += pi.pinv @ (r - J @ qdot)
                 if k < last:
                     base = np.eye(n) if N is None else N

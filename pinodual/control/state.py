@@ -62,6 +62,8 @@ class KinematicState:
     def __init__(
         self, model: pin.Model, frames: Iterable[str], q: NDArray[np.float64] | None = None
     ) -> None:
+        if isinstance(frames, str):
+            frames = [frames]
         names = list(dict.fromkeys(str(f) for f in frames))
         existing = [f.name for f in model.frames]
         ids = []
@@ -98,7 +100,14 @@ class KinematicState:
             DimensionError: q has the wrong shape or is not finite.
 
         """
-        qa = q if type(q) is np.ndarray and q.dtype == np.float64 else np.asarray(q, float)
+        if type(q) is np.ndarray and q.dtype == np.float64:
+            qa = q
+        else:
+            try:
+                qa = np.asarray(q, dtype=float)
+            except (TypeError, ValueError):
+                raise DimensionError(f"q must be {self._q.shape[0]} numbers, got "
+                                     f"{type(q).__name__}") from None
         if qa.shape != self._q.shape:
             raise DimensionError(f"q must have shape {self._q.shape}, got {qa.shape}")
         if not copy_finite(qa, self._q):

@@ -8,6 +8,8 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual.exceptions import GainError
+
 __all__ = ["GainProvider"]
 
 
@@ -51,8 +53,19 @@ class GainProvider(ABC):
         """One step like :meth:`__call__`, also writing ``out = feedforward + u``; returns u.
 
         The returned array may be a buffer that the next step overwrites.
+
+        Raises:
+            GainError: ``u`` does not have the shape of ``error``.
+
         """
-        u = self(error, dt)
+        try:
+            u = np.asarray(self(error, dt), dtype=float)
+        except (TypeError, ValueError):
+            raise GainError(f"{type(self).__name__} returned a command that is not "
+                            "numbers") from None
+        if u.shape != error.shape:
+            raise GainError(f"{type(self).__name__} returned a command of shape {u.shape} for "
+                            f"an error of shape {error.shape}")
         np.add(feedforward, u, out=out)
         return u
 

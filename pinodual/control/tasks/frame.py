@@ -47,7 +47,7 @@ from pinodual.control.gains.provider import GainProvider
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.targets import TargetLike, as_trajectory
 from pinodual.control.tasks.task import Mode, Task, TaskTerms, mode_rows
-from pinodual.exceptions import DimensionError, FrameNotFound, ModelError
+from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound, ModelError
 
 if TYPE_CHECKING:
     from pinodual.models.dual_arm import DualArm
@@ -72,16 +72,30 @@ def _to_spatial(t: NDArray[np.float64]) -> NDArray[np.float64]:
     return P
 
 
+def _frame_name(arm: DualArm, frame: object, what: str) -> str:
+    """A frame name of the arm's model: a name, or a paper frame number 1..4 (``arm.frames``)."""
+    if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
+        if int(frame) not in arm.frames:
+            raise FrameNotFound(str(frame), [f"{k} ({n})" for k, n in arm.frames.items()])
+        return arm.frames[int(frame)]
+    if not isinstance(frame, str):
+        raise ArgumentTypeError(f"{what} must be a frame name or a paper frame number 1..4, "
+                                f"got {type(frame).__name__}")
+    if not arm.model.existFrame(frame):
+        raise FrameNotFound(frame, [f.name for f in arm.model.frames])
+    return frame
+
+
 class FrameTask(Task):
     """Pose (or position, or orientation) of ``frame`` in ``reference``.
 
     Args:
         arm: The dual-arm model.
-        frame: Name of the moving frame f.
+        frame: Name of the moving frame f (or a paper frame number 1..4).
         target: T*_rf as ``pin.SE3`` (constant), a trajectory or a callable
             (see :mod:`pinodual.control.tasks.targets`), in r's axes.
         gain: Gain provider.
-        reference: Name of the reference frame r; ``None`` for the world.
+        reference: Name (or paper number) of the reference frame r; ``None`` for the world.
         mode: ``"pose"`` (6 rows [t; r]), ``"position"`` (3) or ``"orientation"`` (3).
         error: ``"paper"`` (eq. 10) or ``"log"`` (log map, exact Jacobian).
         name: Name in results (default ``frame``, or ``frame@reference``).
@@ -89,6 +103,7 @@ class FrameTask(Task):
 
     Raises:
         FrameNotFound: A frame is not in the model.
+        ArgumentTypeError: A frame is neither a name nor a paper number.
         OptionError: Unknown mode or error type.
 
     """
@@ -107,10 +122,9 @@ class FrameTask(Task):
     ) -> None:
         rows = mode_rows(mode)
         choice(error, "error", ERRORS)
-        names = [f.name for f in arm.model.frames]
-        for fr in (frame, reference):
-            if fr is not None and not arm.model.existFrame(fr):
-                raise FrameNotFound(fr, names)
+        frame = _frame_name(arm, frame, "frame")
+        if reference is not None:
+            reference = _frame_name(arm, reference, "reference")
         frames = (frame,) if reference is None else (reference, frame)
         if name is None:
             name = frame if reference is None else f"{frame}@{reference}"

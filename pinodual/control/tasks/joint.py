@@ -99,11 +99,11 @@ class JointTask(Task):
         jacobian: NDArray[np.float64], feedforward: NDArray[np.float64],
     ) -> None:
         """Compiled error; the constant Jacobian copied; zero feed-forward."""
-        if state.model is not self.arm.model or not joint_terms(
-                state.q, self.indices, self.target, error):
-            raise DimensionError(
-                f"task '{self.name}': the state is of another model, or the error buffer has "
-                f"shape {error.shape}, expected ({self.dim},)")
+        if state.model is not self.arm.model:
+            raise ModelError(f"task '{self.name}': the state is of another model than its arm's")
+        if not joint_terms(state.q, self.indices, self.target, error):
+            raise DimensionError(f"task '{self.name}': error buffer has shape {error.shape}, "
+                                 f"expected ({self.dim},)")
         jacobian[:] = self._J
         feedforward[:] = 0.0
 

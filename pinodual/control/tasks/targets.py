@@ -44,6 +44,19 @@ class TargetSample(NamedTuple):
     velocity: NDArray[np.float64]
 
 
+def _check_pose(pose: object, what: str) -> None:
+    """Raise unless ``pose`` is a finite ``pin.SE3`` with an orthonormal rotation (det +1)."""
+    if not isinstance(pose, pin.SE3):
+        raise ArgumentTypeError(f"{what} must be a pinocchio.SE3, got {type(pose).__name__}")
+    H = pose.homogeneous
+    if not np.isfinite(H).all():
+        raise DimensionError(f"{what} must be finite")
+    R = H[:3, :3]
+    if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+        raise DimensionError(f"{what}: its rotation is not a rotation matrix "
+                             "(R^T R = I and det R = +1 to 1e-6)")
+
+
 class Trajectory(ABC):
     """A target: ``trajectory(t)`` gives the :class:`TargetSample` at time ``t`` [s].
 
@@ -77,9 +90,14 @@ class ConstantPose(Trajectory):
     """A fixed target pose with zero velocity."""
 
     def __init__(self, pose: pin.SE3) -> None:
-        """Hold ``pose`` (copied) in the task frame; raises DimensionError if not finite."""
-        if not np.isfinite(pose.homogeneous).all():
-            raise DimensionError("target pose must be finite")
+        """Hold ``pose`` (copied) in the task frame.
+
+        Raises:
+            ArgumentTypeError: ``pose`` is not a ``pin.SE3``.
+            DimensionError: It is not finite or its rotation is not a rotation.
+
+        """
+        _check_pose(pose, "target pose")
         self.pose = pose.copy()
         self._sample = TargetSample(self.pose, np.zeros(6))
         self._arrays = (np.array(self.pose.homogeneous), np.zeros(6))
@@ -119,8 +137,7 @@ class SinusoidalPose(Trajectory):
         self.frequency = finite_float(frequency, "frequency", lo=0.0, unit="Hz",
                                       exc=DimensionError)
         self.phase = finite_float(phase, "phase", unit="rad", exc=DimensionError)
-        if not np.isfinite(centre.homogeneous).all():
-            raise DimensionError("centre pose must be finite")
+        _check_pose(centre, "centre pose")
         self.centre = centre.copy()
         self.amplitude = amp
         self._omega = 2.0 * math.pi * self.frequency
