@@ -136,9 +136,9 @@ def test_nipid_kernel_matches_numpy_reference(rng, u_max, history, inputs):
 def test_nipid_fast_path_equals_call(rng):
     a = NIPID(6, 0.3, 0.2, 0.5, 0.1, seed=4)
     b = NIPID(6, 0.3, 0.2, 0.5, 0.1, seed=4)
-    out = np.zeros(6)
+    out, u = np.zeros(6), np.zeros(6)
     for _ in range(50):
         e, xd = rng.normal(0, 0.2, 6), rng.normal(0, 0.1, 6)
-        u = a.command_into(e, 0.01, xd, out)
+        a.command_into(e, 0.01, xd, out, u)
         np.testing.assert_array_equal(u, b(e, 0.01))
         np.testing.assert_array_equal(out, xd + u)

@@ -192,8 +192,9 @@ def test_fast_paths_refuse_wrong_buffers_and_foreign_states():
     joint = pd.JointTask(ARM, ["a_joint1", "b_joint2"], [0.0, 0.0], pd.FixedGain(1.0))
     with pytest.raises(pd.DimensionError, match="error buffer"):
         joint.terms_into(state, 0.0, np.zeros(5), np.zeros((2, 14)), np.zeros(2))
-    with pytest.raises(pd.GainError, match="must have shape"):
-        pd.FixedGain([1.0, 2.0]).command_into(np.zeros(2), 0.01, np.zeros(3), np.zeros(2))
+    with pytest.raises(pd.GainError, match="must have"):
+        pd.FixedGain([1.0, 2.0]).command_into(np.zeros(2), 0.01, np.zeros(3), np.zeros(2),
+                                              np.zeros(2))
 
 
 # --- found by an independent review: each case is a regression test -------------------

@@ -207,16 +207,20 @@ def joint_terms(q: np.ndarray, idx: np.ndarray, target: np.ndarray, e: np.ndarra
 
 @_jit
 def nipid_step(S: np.ndarray, P: np.ndarray, e: np.ndarray, xd: np.ndarray,
-               r: np.ndarray) -> int:
+               r: np.ndarray, u: np.ndarray) -> int:
     """One step of eqs. (5)-(8) in place (gains.nipid.NIPID), and r = xd + u(t).
 
     ``S`` (dim x 7) holds per component [w1, w2, w3, e(t-1), e(t-2), u(t-1), K_PID];
     ``P`` = [eta_i, eta_p, eta_d, u_max (0: none), s1, s3], where ``s1`` and ``s3``
     scale the inputs y1 and y3 (1 and 1 for the paper's equations). Pass ``xd``
-    of length 0 to skip ``r``. Returns the first component whose weights sum to
-    zero (nothing is changed then), or -1.
+    of length 0 to skip ``r``, and ``u`` of length 0 not to copy u(t) out.
+    Returns the first component whose weights sum to zero (nothing is changed
+    then), -2 when the lengths do not match (nothing is changed), or -1.
     """
     dim = e.shape[0]
+    if (S.shape[0] != dim or (xd.shape[0] != 0 and (xd.shape[0] != dim or r.shape[0] != dim))
+            or (u.shape[0] != 0 and u.shape[0] != dim)):
+        return -2
     for j in range(dim):
         if not (abs(S[j, 0]) + abs(S[j, 1]) + abs(S[j, 2]) > 0.0):
             return j
@@ -244,6 +248,8 @@ def nipid_step(S: np.ndarray, P: np.ndarray, e: np.ndarray, xd: np.ndarray,
         S[j, 5] = uj
         if xd.shape[0] == dim:
             r[j] = xd[j] + uj
+        if u.shape[0] == dim:
+            u[j] = uj
     return -1
 
 

@@ -206,9 +206,7 @@ class TaskStack:
                               f"dt={dt!r}")
         for task, e, J, xd, r, sw, u in self._items:
             task.terms_into(state, t, e, J, xd)
-            out = task.gain.command_into(e, dt, xd, r)
-            if out is not u:
-                u[:] = out
+            task.gain.command_into(e, dt, xd, r, u)
             if sw:
                 J *= sw
                 r *= sw

@@ -50,7 +50,6 @@ class FixedGain(GainProvider):
         self.K.setflags(write=False)
         self._matrix = arr.ndim == 2
         self.dim = None if arr.ndim == 0 else int(arr.shape[0])
-        self._u: NDArray[np.float64] | None = None
         self._Kvec: NDArray[np.float64] | None = None
 
     def __call__(self, error: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
@@ -61,22 +60,19 @@ class FixedGain(GainProvider):
 
     def command_into(
         self, error: NDArray[np.float64], dt: float, feedforward: NDArray[np.float64],
-        out: NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """``u = K e`` into a buffer of this provider, ``out = feedforward + u``; returns u.
-
-        The same arithmetic as :meth:`__call__`; u is overwritten by the next step.
-        """
+        out: NDArray[np.float64], u: NDArray[np.float64],
+    ) -> None:
+        """``u = K e`` and ``out = feedforward + u`` in one compiled call (same arithmetic)."""
         if self._matrix:
-            return super().command_into(error, dt, feedforward, out)
-        u, K = self._u, self._Kvec
-        if u is None or K is None or u.shape != error.shape:
-            u = self._u = np.empty(error.shape)
+            super().command_into(error, dt, feedforward, out, u)
+            return
+        K = self._Kvec
+        if K is None or K.shape != error.shape:
             K = self._Kvec = np.broadcast_to(self.K, error.shape).astype(float)
         if not gain_into(K, error, feedforward, u, out):
-            raise GainError(f"FixedGain: error, feed-forward and output must have shape "
-                            f"{u.shape}, got {error.shape}, {feedforward.shape}, {out.shape}")
-        return u
+            raise GainError(f"FixedGain: error, feed-forward, output and command must have "
+                            f"one shape, got {error.shape}, {feedforward.shape}, {out.shape}, "
+                            f"{u.shape}")
 
     def __repr__(self) -> str:
         return f"FixedGain({self.K.tolist()!r})"

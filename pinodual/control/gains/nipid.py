@@ -120,7 +120,6 @@ class NIPID(GainProvider):
         self._shape = (self.dim,)
         self._P = np.array([*self.eta, 0.0 if self.u_max is None else self.u_max, 1.0, 1.0])
         self._no_xd = np.zeros(0)
-        self._u_out = np.zeros(self.dim)
         self._started = False
 
     @property
@@ -161,19 +160,19 @@ class NIPID(GainProvider):
 
     def command_into(
         self, error: NDArray[np.float64], dt: float, feedforward: NDArray[np.float64],
-        out: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """One step like :meth:`__call__`, also writing ``out = feedforward + u``.
+        out: NDArray[np.float64], u: NDArray[np.float64],
+    ) -> None:
+        """One step like :meth:`__call__` in one compiled call, into the caller's buffers.
 
-        Returns u(t) as an internal buffer that the next step overwrites (the
-        stack uses this to save copies).
+        Writes u(t) into ``u`` and ``feedforward + u`` into ``out``.
         """
         e = self._prepare(error, dt)
-        bad = nipid_step(self._S, self._P, e, feedforward, out)
+        bad = nipid_step(self._S, self._P, e, feedforward, out, u)
+        if bad == -2:
+            raise GainError(f"NIPID: feed-forward, output and command must have shape "
+                            f"{self._shape}, got {feedforward.shape}, {out.shape}, {u.shape}")
         if bad >= 0:
             raise self._bad(bad)
-        self._u_out[:] = self._u
-        return self._u_out
 
     def reset(self) -> None:
         """Back to the initial weights, zero history and u(t-1) = 0."""
@@ -194,7 +193,7 @@ class NIPID(GainProvider):
 
         """
         e = self._prepare(error, dt)
-        bad = nipid_step(self._S, self._P, e, self._no_xd, self._no_xd)
+        bad = nipid_step(self._S, self._P, e, self._no_xd, self._no_xd, self._no_xd)
         if bad >= 0:
             raise self._bad(bad)
         return self._u.copy()

@@ -29,7 +29,8 @@ class GainProvider(ABC):
 
     - :attr:`dim`: the error dimension the provider is built for, or ``None``
       for any (a task checks it against its own dimension);
-    - :meth:`command_into`: the stack's fast path, ``out = feedforward + u``;
+    - :meth:`command_into`: the stack's fast path, writing u and
+      ``feedforward + u`` into the stack's buffers;
     - :meth:`log_state`: internal state to record at every step
       (:func:`pinodual.simulate` stores it in ``Result.gain_state``).
     """
@@ -49,25 +50,26 @@ class GainProvider(ABC):
         dt: float,
         feedforward: NDArray[np.float64],
         out: NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """One step like :meth:`__call__`, also writing ``out = feedforward + u``; returns u.
+        u: NDArray[np.float64],
+    ) -> None:
+        """One step like :meth:`__call__`, into buffers of the caller (shape of ``error``).
 
-        The returned array may be a buffer that the next step overwrites.
+        Writes the command into ``u`` and ``feedforward + u`` into ``out``.
 
         Raises:
-            GainError: ``u`` does not have the shape of ``error``.
+            GainError: The command is not numbers or does not have the shape of ``error``.
 
         """
         try:
-            u = np.asarray(self(error, dt), dtype=float)
+            command = np.asarray(self(error, dt), dtype=float)
         except (TypeError, ValueError):
             raise GainError(f"{type(self).__name__} returned a command that is not "
                             "numbers") from None
-        if u.shape != error.shape:
-            raise GainError(f"{type(self).__name__} returned a command of shape {u.shape} for "
-                            f"an error of shape {error.shape}")
-        np.add(feedforward, u, out=out)
-        return u
+        if command.shape != error.shape:
+            raise GainError(f"{type(self).__name__} returned a command of shape "
+                            f"{command.shape} for an error of shape {error.shape}")
+        u[:] = command
+        np.add(feedforward, command, out=out)
 
     def log_state(self) -> Mapping[str, NDArray[np.float64]]:
         """Internal state after the last step, by name (arrays are copied by the logger).
