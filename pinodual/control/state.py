@@ -15,9 +15,9 @@ linear velocity of f's origin and the angular velocity of f, both in world
 axes [m/s, rad/s].
 
 The state is explicit: it changes only when :meth:`KinematicState.update` is
-called with a new q, and its arrays are read-only. An update replaces the
-per-frame arrays instead of writing into them, so an array read before an
-update keeps its values.
+called with a new q, and its arrays are read-only views. An update replaces the
+per-frame placement and Jacobian arrays instead of writing into them, so one
+read before an update keeps its values; ``q`` is refreshed in place.
 """
 
 from __future__ import annotations
@@ -52,7 +52,8 @@ class KinematicState:
     Attributes:
         model: The Pinocchio model (not copied; do not modify it).
         frames: The frame names, in the order of :attr:`H` and :attr:`J`.
-        q: The configuration of the state, shape (nq,) [rad] (read-only).
+        q: The configuration of the state, shape (nq,) [rad] (a read-only view that
+            :meth:`update` refreshes in place; copy it to keep it).
 
     Raises:
         FrameNotFound: A frame is not in the model.
