@@ -443,3 +443,37 @@ def test_triads_follow_the_arms_own_frame_names():
         pytest.skip("DualArm does not take a frames mapping")
     rec = Recorder(arm)
     assert [arm.model.frames[i].name for i in rec.frame_ids] == list(renamed.values())
+
+
+@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium not installed")
+@pytest.mark.parametrize("name", ["panda-pair", "ur5-pair", "baxter"])
+def test_presets_record_with_their_real_meshes(tmp_path, name, root):
+    """Merged models (two single-arm URDFs) get their geometry rebuilt arm by arm."""
+    from playwright.sync_api import sync_playwright
+
+    arm = DualArm.preset(name)
+    t = np.linspace(0.0, 2.0, 61)
+    q = np.tile(arm.q0, (t.size, 1))
+    q[:, arm.a_idx[0]] += 0.3 * np.sin(t)
+    out = tmp_path / f"{name}.html"
+    record(arm, t, q, out)
+    assert out.stat().st_size < MAX_BYTES
+    errors = []
+    with sync_playwright() as p:
+        browser = _browser(p)
+        try:
+            page = browser.new_page(viewport={"width": 800, "height": 600})
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(out.as_uri(), wait_until="commit")
+            page.wait_for_function("window.pinodualFirstFrame !== undefined",
+                                   timeout=60_000, polling=50)
+            meshes = page.evaluate("""(() => { let n = 0;
+              viewer.scene_tree.find(["meshcat", "pinodual", "visuals"]).object.traverse(o => {
+                if (o.isMesh && o.visible) n++; }); return n; })()""")
+            if (root / "results").is_dir():
+                page.screenshot(path=str(root / "results" / f"browser-{name}.png"))
+        finally:
+            browser.close()
+    assert errors == []
+    # every visual of the model (each arm's links) is drawn
+    assert meshes >= 14, meshes

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +54,7 @@ from pinodual.models.loading import (
     parse_urdf,
 )
 
-__all__ = ["BAXTER_Q0_ARM", "FRAMES", "DualArm", "JointSpec"]
+__all__ = ["BAXTER_Q0_ARM", "FRAMES", "ArmPart", "DualArm", "JointSpec"]
 
 FRAMES = {1: "a_base", 2: "a_ee", 3: "b_ee", 4: "b_base"}
 """The paper's frame numbers and the default model frame names they map to."""
@@ -287,6 +288,26 @@ def _dirs(package_dirs: Sequence[str | Path] | None) -> tuple[Path, ...]:
     return out
 
 
+@dataclass(frozen=True)
+class ArmPart:
+    """How :meth:`DualArm.from_arms` built one arm (to rebuild its visual geometry).
+
+    Attributes:
+        urdf_path: The single-arm URDF file.
+        prefix: The prefix of its joint and frame names in the merged model.
+        locked_ids: Joint indices of the single-arm model locked out of it.
+        q_ref: The configuration of the single-arm model they were locked at [rad].
+        placement: Placement of the single-arm model's root in the world, T_w_root.
+
+    """
+
+    urdf_path: Path
+    prefix: str
+    locked_ids: tuple[int, ...]
+    q_ref: NDArray[np.float64]
+    placement: pin.SE3
+
+
 class DualArm:
     """Two arms in one Pinocchio model, with frames {1}..{4}.
 
@@ -304,6 +325,7 @@ class DualArm:
         locked: The joints locked out of the model and their values, for the record.
         urdf_path: The file ``urdf`` was read from (its folder holds relative meshes).
         package_dirs: Extra folders for ``package://`` meshes, for the record.
+        parts: How :meth:`from_arms` built the arms, for the visual geometry.
 
     Attributes:
         model: The Pinocchio model (only the arms' joints).
@@ -322,6 +344,8 @@ class DualArm:
         b_idx: Velocity indices of arm B's joints (columns of :meth:`jacobian_b`).
         locked: Joints of the source model locked out of ``model``: name ->
             value [rad or m] (empty for a model used as is).
+        parts: For a model merged by :meth:`from_arms`, how each arm was built
+            (:class:`ArmPart`); empty otherwise.
 
     Raises:
         ModelError: A frame or joint is missing (the message lists
@@ -344,6 +368,7 @@ class DualArm:
         locked: Mapping[str, float] | None = None,
         urdf_path: str | Path | None = None,
         package_dirs: Sequence[str | Path] | None = None,
+        parts: Sequence[ArmPart] = (),
     ) -> None:
         try:
             names = dict(FRAMES) if frames is None else \
@@ -369,6 +394,7 @@ class DualArm:
         self.urdf = urdf.encode("utf-8") if isinstance(urdf, str) else urdf
         self.urdf_path = Path(urdf_path) if urdf_path is not None else None
         self.package_dirs = _dirs(package_dirs)
+        self.parts = tuple(parts)
         self.data = model.createData()
         self.frames = names
         self.a_joints = tuple(a_names)
@@ -523,6 +549,7 @@ class DualArm:
         world.name = "dual_arm"
         locked: dict[str, float] = {}
         joints: list[list[str]] = []
+        parts: list[ArmPart] = []
         ees = (ee, ee) if isinstance(ee, str) else (str(ee[0]), str(ee[1]))
         bases = (base, base) if isinstance(base, str) else (str(base[0]), str(base[1]))
         for prefix, path, T_w_base, ee_i, base_i in zip(
@@ -537,13 +564,14 @@ class DualArm:
             data = reduced.createData()
             pin.framesForwardKinematics(reduced, data, pin.neutral(reduced))
             T_root_base = data.oMf[reduced.getFrameId(base_i)]
-            world = pin.appendModel(world, _prefixed(reduced, prefix), 0,
-                                    T_w_base * T_root_base.inverse())
+            T_w_root = T_w_base * T_root_base.inverse()
+            world = pin.appendModel(world, _prefixed(reduced, prefix), 0, T_w_root)
+            parts.append(ArmPart(Path(path), prefix, tuple(lock_ids), q_ref.copy(), T_w_root))
             locked.update({prefix + n: v for n, v in values.items()})
             joints.append([prefix + n for n in chain])
         frames = {1: "a_" + bases[0], 2: "a_" + ees[0], 3: "b_" + ees[1], 4: "b_" + bases[1]}
         return cls(world, q0=q0, frames=frames, a_joints=joints[0], b_joints=joints[1],
-                   locked=locked, package_dirs=package_dirs)
+                   locked=locked, package_dirs=package_dirs, parts=parts)
 
     @classmethod
     def preset(cls, name: str) -> DualArm:

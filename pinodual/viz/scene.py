@@ -235,6 +235,35 @@ def _visual_model(model: pin.Model, urdf: str | bytes | None,
         raise VisualizationError(f"cannot build the visual model ({first})") from None
 
 
+def _merged_visual_model(arm: DualArm) -> pin.GeometryModel:
+    """The visual geometry of a model merged by ``DualArm.from_arms``, built the same way.
+
+    Each arm's URDF is loaded again, its geometry built (meshes checked by
+    :func:`_visual_model`), reduced with the same locked joints, renamed with the
+    arm's prefix and appended at the same placement, so the geometry's parent
+    joints and frames are those of ``arm.model``.
+    """
+    from pinodual.models.dual_arm import _prefixed
+    from pinodual.models.loading import load_urdf_file
+
+    model = pin.Model()
+    geometry = pin.GeometryModel()
+    for part in arm.parts:
+        single, raw = load_urdf_file(part.urdf_path, allow_mimic=True,
+                                     extra_packages=arm.package_dirs)
+        geom = _visual_model(single, raw, part.urdf_path, arm.package_dirs)
+        if part.locked_ids:
+            single, geom = pin.buildReducedModel(single, geom, list(part.locked_ids),
+                                                 part.q_ref)
+        for obj in geom.geometryObjects:
+            obj.name = part.prefix + obj.name
+        model, geometry = pin.appendModel(model, _prefixed(single, part.prefix), geometry,
+                                          geom, 0, part.placement)
+    if list(model.names) != list(arm.model.names):
+        raise VisualizationError("the arms' visual geometry does not match the model's joints")
+    return geometry
+
+
 def _mesh_file(obj: pin.GeometryObject) -> Path | None:
     """The mesh file a geometry object was loaded from, ``None`` for primitives."""
     try:
@@ -460,6 +489,8 @@ class Recorder:
         extra = arm.package_dirs if isinstance(arm, DualArm) else ()
         if isinstance(arm, DualArm) and urdf_path is None:
             urdf_path = arm.urdf_path
+        if visual is None and isinstance(arm, DualArm) and arm.urdf is None and arm.parts:
+            visual = _merged_visual_model(arm)
         if visual is None:
             urdf: str | bytes | None
             if isinstance(arm, DualArm):
