@@ -49,7 +49,11 @@ def _score(experiments, gains, params):
     for seed in seeds:
         total, feasible = 0.0, True
         for exp in experiments:
-            exp.data[section].update(params)
+            if gains == "fixed":  # K1, K2: the gains K of the primary and secondary task
+                for level, key in enumerate(("K1", "K2")):
+                    exp.data["levels"][level]["tasks"][0]["K"] = params[key]
+            else:
+                exp.data[section].update(params)
             result, _ = run_experiment(exp, gains, seed=seed)
             m = result_metrics(result)
             total += m["secondary"]["iae_translation"]

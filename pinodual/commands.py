@@ -140,7 +140,12 @@ def _quiet() -> Any:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from pinodual.io import check_output_dir
-    from pinodual.study.experiments import load_experiment, make_arm, run_experiment
+    from pinodual.study.experiments import (
+        load_experiment,
+        make_arm,
+        run_experiment,
+        run_urdf,
+    )
     from pinodual.study.reproduce import check_duration
     from pinodual.study.results import diverged_at, write_run
 
@@ -153,17 +158,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     "(fixed gains draw no random weights)", kind="note")
     with _quiet():
         result, cfg = run_experiment(exp, args.gains, seed=args.seed, duration=args.duration)
-        metrics = write_run(out, result, cfg, urdf=make_arm(cfg).urdf)
+        metrics = write_run(out, result, cfg, urdf=run_urdf(make_arm(cfg), cfg), figures=True)
     t_div = diverged_at(result)
     if t_div is not None:
         print(f"wrote {out}: the run diverged at t = {t_div:.6g} s")
         print_error(f"the run diverged at t = {t_div:.6g} s (non-finite joint velocity); "
                     f"{out} holds the samples before it")
         return EXIT_DIVERGED
-    p, s = metrics["primary"], metrics["secondary"]
-    print(f"wrote {out}: primary final {p['final_translation']:.3g} m / "
-          f"{p['final_rotation']:.3g} rad, secondary final {s['final_translation']:.3g} m / "
-          f"{s['final_rotation']:.3g} rad")
+    if set(metrics["tasks"]) == {"R", "k"}:
+        p, s = metrics["primary"], metrics["secondary"]
+        print(f"wrote {out}: primary final {p['final_translation']:.3g} m / "
+              f"{p['final_rotation']:.3g} rad, secondary final {s['final_translation']:.3g} m / "
+              f"{s['final_rotation']:.3g} rad")
+        return EXIT_OK
+    finals = []
+    for name, m in metrics["tasks"].items():
+        parts = [f"{m[f'final_{part}']:.3g} {unit}" for part, unit in
+                 (("translation", "m"), ("rotation", "rad"), ("joint", "rad"))
+                 if m.get(f"final_{part}") is not None]
+        finals.append(f"{name} final {' / '.join(parts)}")
+    print(f"wrote {out}: {', '.join(finals)}")
     return EXIT_OK
 
 
@@ -250,10 +264,23 @@ def _cmd_view(args: argparse.Namespace) -> int:
     exp = load_experiment(args.config)
     result, cfg = run_experiment(exp, args.gains)
     arm = make_arm(cfg)
-    prim, sec = targets_from_errors(arm, result.q, result.errors["R"], result.errors["k"])
+    prim = sec = None
+    if _paper_tasks(cfg):  # the markers show the paper's two targets
+        prim, sec = targets_from_errors(arm, result.q, result.errors["R"], result.errors["k"])
     show(arm, np.asarray(result.t), result.q, prim, sec, port=args.port, loop=args.loop,
          host=args.host)
     return EXIT_OK
+
+
+def _paper_tasks(cfg: dict[str, Any]) -> bool:
+    """Whether the levels are the paper's: pose of {3} in {2} ("R") over {2} in {1} ("k")."""
+    levels = cfg["levels"]
+    if len(levels) != 2 or any(len(level["tasks"]) != 1 for level in levels):
+        return False
+    want = (("R", 3, 2), ("k", 2, 1))
+    return all(t["name"] == n and t["type"] == "frame" and t.get("mode") == "pose"
+               and t.get("frame") == f and t.get("reference") == r
+               for (n, f, r), t in zip(want, (lv["tasks"][0] for lv in levels), strict=True))
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:

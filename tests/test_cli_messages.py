@@ -227,7 +227,7 @@ def _diverging(tmp_path, section="fixed"):
     text = (DATA / "constant.toml").read_text().replace("velocity_limits = true",
                                                         "velocity_limits = false")
     if section == "fixed":
-        text = text.replace("K1 = ", "K1 = 1e308 #", 1)
+        text = text.replace("K = ", "K = 1e308 #", 1)
     else:
         text = text.replace("gain = 1.0", "gain = 1e308", 1)
     path = tmp_path / "diverge.toml"
@@ -252,8 +252,8 @@ def test_diverged_run_exits_3_and_says_when(tmp_path, gains, unbounded_gains):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["diverged"] is True and metrics["diverged_at"] == 0.01
     assert metrics["notes"][0].startswith("the run diverged at t = 0.01 s")
-    assert {p.name for p in out.iterdir()} == {MANIFEST, "metrics.json", "model.urdf",
-                                               "timeseries.csv"}
+    assert {p.name for p in out.iterdir()} == {MANIFEST, "errors.png", "metrics.json",
+                                               "model.urdf", "timeseries.csv"}
 
 
 def test_diverged_run_prints_no_runtime_warning_in_a_real_process(tmp_path):
@@ -273,7 +273,7 @@ def test_reproduce_with_diverging_runs_exits_3(tmp_path, unbounded_gains):
     for name in ("constant.toml", "sinusoidal.toml"):
         text = (DATA / name).read_text().replace("velocity_limits = true",
                                                  "velocity_limits = false")
-        (exp / name).write_text(text.replace("K1 = ", "K1 = 1e308 #", 1))
+        (exp / name).write_text(text.replace("K = ", "K = 1e308 #", 1))
     out = tmp_path / "res"
     code, stdout, err = cli("reproduce", "--experiments", str(exp), "--out", str(out),
                             "--duration", "0.05", "--seeds", "1", "--no-animation")

@@ -428,8 +428,8 @@ def _exp(old, new):
 
 
 EXP_REFUSED = [
-    ("K1-400-digits", _exp("K1 = 2.0", f"K1 = {BIG}"), "'fixed.K1': is too large"),
-    ("K2-400-digits", _exp("K2 = 3.0", f"K2 = -{BIG}"), "'fixed.K2': is too large"),
+    ("K1-400-digits", _exp("K = 2.0", f"K = {BIG}"), "'levels[0].tasks[0].K': is too large"),
+    ("K2-400-digits", _exp("K = 3.0", f"K = -{BIG}"), "'levels[1].tasks[0].K': is too large"),
     ("seed-400-digits", _exp("seed = 0", f"seed = {BIG}"), "'nipid.seed': must be an integer in"),
     ("seed-2-64", _exp("seed = 0", f"seed = {2**64}"), "'nipid.seed': must be an integer in"),
     ("seed-negative-big", _exp("seed = 0", f"seed = -{BIG}"), "'nipid.seed'"),
@@ -439,50 +439,53 @@ EXP_REFUSED = [
     ("dt-400-digits", _exp("dt = 0.01", f"dt = {BIG}"), "'simulation.dt': is too large"),
     ("duration-400-digits", _exp("duration = 30.0", f"duration = {BIG}"),
      "'simulation.duration': is too large"),
-    ("q0-400-digits", _exp("q0 = [0.0,", f"q0 = [{BIG},"), "'model.q0[0]': is too large"),
-    ("offset-400-digits", _exp("offset = [0.0, -0.5", f"offset = [{BIG}, -0.5"),
-     "'model.offset[0]': is too large"),
+    ("q0-400-digits", _exp("q0 = [0.0,", f"q0 = [{BIG},"), "'robot.q0[0]': is too large"),
+    ("offset-400-digits",
+     _exp('preset = "baxter-dh"', f'dh = "baxter"\noffset = [{BIG}, -0.5, 0]'),
+     "'robot.offset[0]': is too large"),
     ("10M-steps", _exp("duration = 30.0", "duration = 1e6"),
      "'simulation.dt': duration / dt = 1e+08 exceeds 10000000 steps"),
     ("10M-steps-tiny-dt", _exp("dt = 0.01", "dt = 1e-300"), "exceeds 10000000 steps"),
     ("primary-translation-1e308", _exp("translation = [0.0, -0.5, 0.2]",
                                        "translation = [1e308, -0.5, 0.2]"),
-     "'primary.translation[0]': must be within +-100"),
+     "'levels[0].tasks[0].target.translation[0]': must be within +-100"),
     ("secondary-translation-101", _exp("translation = [0.7, 0.0, 0.5]",
                                        "translation = [0.7, -101, 0.5]"),
-     "'secondary.translation[1]': must be within +-100"),
+     "'levels[1].tasks[0].target.translation[1]': must be within +-100"),
     ("amplitude-1e308", _exp("amplitude = [0.0, 0.1, 0.0]", "amplitude = [0.0, 1e308, 0.0]"),
-     "'primary.sinusoid.amplitude[1]': must be within +-100"),
+     "'levels[0].tasks[0].target.sinusoid.amplitude[1]': must be within +-100"),
     ("frequency-1e308", _exp("frequency = 0.3", "frequency = 1e308"),
-     "'primary.sinusoid.frequency': must be <= 1000"),
+     "'levels[0].tasks[0].target.sinusoid.frequency': must be <= 1000"),
     ("frequency-above-nyquist", _exp("frequency = 0.3", "frequency = 50.5"),
-     "'primary.sinusoid.frequency': must not exceed the Nyquist frequency 1/(2 dt) = 50 Hz"),
+     ("'levels[0].tasks[0].target.sinusoid.frequency': must not exceed the Nyquist frequency "
+      "1/(2 dt) = 50 Hz")),
     ("secondary-frequency-400-digits", _exp("frequency = 0.1", f"frequency = {BIG}"),
-     "'secondary.sinusoid.frequency': is too large"),
+     "'levels[1].tasks[0].target.sinusoid.frequency': is too large"),
     ("phase-1e308", _exp("phase = 0.0", "phase = 1e308"),
-     "'primary.sinusoid.phase': must be within +-6.28319"),
+     "'levels[0].tasks[0].target.sinusoid.phase': must be within +-6.28319"),
     ("rotation-1e308", _exp('rotation = "initial"', "rotation = [0.0, 0.0, 1e308]"),
-     "'primary.rotation[2]': must be within +-6.28319"),
-    ("model-rpy-100", _exp("rpy = [0.0, 0.0, 0.0]", "rpy = [100.0, 0.0, 0.0]"),
-     "'model.rpy[0]': must be within +-6.28319"),
-    ("model-offset-1e308", _exp("offset = [0.0, -0.5, 0.0]", "offset = [0.0, -1e308, 0.0]"),
-     "'model.offset[1]': must be within +-100"),
-    ("K1-1e308", _exp("K1 = 2.0", "K1 = 1e308"), "'fixed.K1': must be <= 1e+06"),
+     "'levels[0].tasks[0].target.rotation[2]': must be within +-6.28319"),
+    ("model-rpy-100", _exp('preset = "baxter-dh"', 'dh = "baxter"\nrpy = [100.0, 0.0, 0.0]'),
+     "'robot.rpy[0]': must be within +-6.28319"),
+    ("model-offset-1e308", _exp('preset = "baxter-dh"',
+                                'dh = "baxter"\noffset = [0.0, -1e308, 0.0]'),
+     "'robot.offset[1]': must be within +-100"),
+    ("K1-1e308", _exp("K = 2.0", "K = 1e308"), "'levels[0].tasks[0].K': must be <= 1e+06"),
     ("eta-1e9", _exp("eta_i = 10.0", "eta_i = 1e9"), "'nipid.eta_i': must be <= 1e+06"),
     ("u-max-1e300", _exp("u_max = 0.5", "u_max = 1e300"), "'nipid_scaled.u_max': must be <="),
     ("damping-1e300", _exp("damping = 0.0", "damping = 1e300"),
      "'simulation.damping': must be <= 1e+06"),
     ("initial-weights-1e300", _exp("u_max = 0.0", "u_max = 0.0\ninitial_weights = [1e300, 0, 1]"),
      "'nipid.initial_weights[0]': must be within"),
-    ("5000-digits", _exp("K1 = 2.0", "K1 = " + "9" * 5000), "invalid TOML (Exceeds"),
-    ("deep-array", _exp("K1 = 2.0", "K1 = " + _deep(50_000)), "nested too deeply"),
-    ("deep-inline-table", _exp("K1 = 2.0", "K1 = " + "{a=" * 5000 + "1" + "}" * 5000),
+    ("5000-digits", _exp("K = 2.0", "K = " + "9" * 5000), "invalid TOML (Exceeds"),
+    ("deep-array", _exp("K = 2.0", "K = " + _deep(50_000)), "nested too deeply"),
+    ("deep-inline-table", _exp("K = 2.0", "K = " + "{a=" * 5000 + "1" + "}" * 5000),
      "nested too deeply"),
     ("deep-name", _exp('name = "sinusoidal"', "name = " + _deep(50_000)), "nested too deeply"),
     ("deep-translation", _exp("translation = [0.0, -0.5, 0.2]", "translation = " + _deep(3000)),
      "nested too deeply"),
     ("nested-q0", _exp("q0 = [0.0,", f"q0 = [{_deep(40)},"),
-     "'model.q0[0]': must be a number, got [[[[[[[[[[[[[[[[[[[["),
+     "'robot.q0[0]': must be a number, got [[[[[[[[[[[[[[[[[[[["),
 ]
 
 
@@ -522,12 +525,13 @@ def _loaded():
 MUTATED = [
     ("duration-1e9", ("simulation", "duration"), 1e9, "'simulation.dt': duration / dt"),
     ("dt-tiny", ("simulation", "dt"), 1e-12, "exceeds 10000000 steps"),
-    ("translation-1e308", ("primary", "translation"), [1e308, 0.0, 0.0],
-     "'primary.translation[0]': must be within +-100"),
-    ("frequency-1e308", ("secondary", "sinusoid"), {"amplitude": [0, 0.1, 0], "frequency": 1e308,
-                                                    "phase": 0.0},
-     "'secondary.sinusoid.frequency': must be <= 1000"),
-    ("K1-huge-int", ("fixed", "K1"), 10**400, "'fixed.K1': is too large"),
+    ("translation-1e308", ("levels", 0, "tasks", 0, "target", "translation"), [1e308, 0.0, 0.0],
+     "'levels[0].tasks[0].target.translation[0]': must be within +-100"),
+    ("frequency-1e308", ("levels", 1, "tasks", 0, "target", "sinusoid"),
+     {"amplitude": [0, 0.1, 0], "frequency": 1e308, "phase": 0.0},
+     "'levels[1].tasks[0].target.sinusoid.frequency': must be <= 1000"),
+    ("K1-huge-int", ("levels", 0, "tasks", 0, "K"), 10**400,
+     "'levels[0].tasks[0].K': is too large"),
     ("seed-huge-int", ("nipid", "seed"), 10**400, "'nipid.seed': must be an integer in"),
 ]
 
@@ -536,7 +540,10 @@ MUTATED = [
                          ids=[c[0] for c in MUTATED])
 def test_resolved_validates_changed_data_before_any_allocation(where, value, fragment):
     exp = _loaded()
-    exp.data[where[0]][where[1]] = value
+    node = exp.data
+    for step in where[:-1]:
+        node = node[step]
+    node[where[-1]] = value
     for call in (lambda: exp.resolved("nipid"), lambda: run_experiment(exp, "nipid")):
         start = time.perf_counter()
         with pytest.raises(ConfigError) as info:

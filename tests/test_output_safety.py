@@ -23,7 +23,8 @@ from pinodual.io import INCOMPLETE_MARKER, MANIFEST, check_output_dir, read_inpu
 from pinodual.study.reproduce import default_experiment_dir
 
 DATA = default_experiment_dir()
-RUN_FILES = {MANIFEST, "metrics.json", "model.urdf", "timeseries.csv"}
+STUDY_RUN_FILES = {MANIFEST, "metrics.json", "model.urdf", "timeseries.csv"}
+RUN_FILES = STUDY_RUN_FILES | {"errors.png"}  # pinodual run also draws the errors
 
 
 def _run_args(cfg, out):
@@ -119,25 +120,27 @@ REFUSED_DIRS = {
         "(e.g. INCOMPLETE)"),
     "manifest_misses_a_file": (
         lambda t, p: _pinodual_plus(t, p, lambda d: _manifest(
-            d, {"pinodual": "0.1.0", "files": ["metrics.json", "model.urdf"]})),
+            d, {"pinodual": "0.1.0", "files": ["errors.png", "metrics.json", "model.urdf"]})),
         "(e.g. timeseries.csv)"),
+    # with no valid manifest every file is foreign; the first is the run's errors.png
     "manifest_not_json": (lambda t, p: _pinodual_plus(t, p, lambda d: _manifest(d, "{")),
-                          "(e.g. metrics.json)"),
+                          "(e.g. errors.png)"),
     "manifest_a_list": (lambda t, p: _pinodual_plus(t, p, lambda d: _manifest(d, [])),
-                        "(e.g. metrics.json)"),
+                        "(e.g. errors.png)"),
     "manifest_without_version": (
         lambda t, p: _pinodual_plus(t, p, lambda d: _manifest(
-            d, {"files": ["metrics.json", "model.urdf", "timeseries.csv"]})),
-        "(e.g. metrics.json)"),
+            d, {"files": ["errors.png", "metrics.json", "model.urdf", "timeseries.csv"]})),
+        "(e.g. errors.png)"),
     "manifest_files_not_a_list": (
         lambda t, p: _pinodual_plus(t, p, lambda d: _manifest(
             d, {"pinodual": "0.1.0", "files": "metrics.json"})),
-        "(e.g. metrics.json)"),
+        "(e.g. errors.png)"),
     "manifest_escapes_with_dotdot": (
         lambda t, p: _pinodual_plus(t, p, lambda d: (
             (d / "x.txt").write_text("mine"),
-            _manifest(d, {"pinodual": "0.1.0", "files": ["metrics.json", "model.urdf",
-                                                         "timeseries.csv", "a/../x.txt"]}))),
+            _manifest(d, {"pinodual": "0.1.0",
+                          "files": ["errors.png", "metrics.json", "model.urdf", "timeseries.csv",
+                                    "a/../x.txt"]}))),
         "(e.g. x.txt)"),
     "manifest_is_a_folder": (
         lambda t, p: (_user_dir(t, p, {}), (t / "out" / MANIFEST).mkdir())[0],
@@ -234,7 +237,7 @@ def test_reproduce_replaces_its_own_folder_and_keeps_user_files(tmp_path):
     on_disk = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()}
     assert on_disk - listed == {MANIFEST}
     for run in ("constant-fixed", "sinusoidal-fixed"):
-        assert {p.name for p in (out / run).iterdir()} == RUN_FILES
+        assert {p.name for p in (out / run).iterdir()} == STUDY_RUN_FILES
         cfg = json.loads((out / run / "metrics.json").read_text())["config"]
         assert (out / run / "model.urdf").read_bytes() == make_arm(cfg).urdf
     assert cfg == load_experiment(DATA / "sinusoidal.toml").resolved("fixed") | {

@@ -242,7 +242,8 @@ def test_position_clamp_reports_active_samples():
 # --- unreachable targets, long runs -------------------------------------------------------
 def test_unreachable_target_ends_bounded_with_a_note(tmp_path):
     exp = load_experiment(default_experiment_dir() / "constant.toml")
-    exp.data["secondary"]["translation"] = [2.7, 0.0, 0.5]  # 2 m beyond the target
+    # the secondary task's target (level 2), 2 m beyond the target
+    exp.data["levels"][1]["tasks"][0]["target"]["translation"] = [2.7, 0.0, 0.5]
     for gains in ("fixed", "nipid"):
         result, cfg = run_experiment(exp, gains, duration=10.0)
         assert not result.diverged

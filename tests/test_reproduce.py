@@ -96,18 +96,19 @@ def _bad(tmp_path, text, name="bad.toml"):
 
 
 BAD_EXPERIMENTS = {
-    "missing_key": (GOOD.replace("K2 = 3.0\n", ""), "'fixed.K2': missing key"),
-    "unknown_key": (GOOD.replace("[fixed]", "[fixed]\nK9 = 1.0"), "unknown key(s) fixed.K9"),
-    "unknown_top": ("colour = 1\n" + GOOD, "unknown key(s) colour"),
+    "missing_key": (GOOD.replace("K = 3.0", "", 1), "'levels[1].tasks[0].K': missing key"),
+    "unknown_key": (GOOD.replace("K = 2.0", "K = 2.0\nK9 = 1.0", 1),
+                    "unknown key 'levels[0].tasks[0].K9'; did you mean 'K'?"),
+    "unknown_top": ("colour = 1\n" + GOOD, "unknown key 'colour'; valid keys are"),
     "wrong_type": (GOOD.replace("dt = 0.01", 'dt = "fast"'), "'simulation.dt': must be a number"),
     "negative_dt": (GOOD.replace("dt = 0.01", "dt = -0.01"), "'simulation.dt': must be > 0"),
     "negative_duration": (GOOD.replace("duration = 20.0", "duration = -1.0"),
                           "'simulation.duration': must be > 0"),
-    "nan": (GOOD.replace("K1 = ", "K1 = nan #"), "must be finite"),
+    "nan": (GOOD.replace("K = ", "K = nan #", 1), "'levels[0].tasks[0].K': must be finite"),
     "bad_projection": (GOOD.replace('projection = "paper"', 'projection = "greedy"'),
                        "must be one of paper, siciliano"),
     "short_vector": (GOOD.replace("translation = [0.7, 0.0, 0.5]", "translation = [0.7, 0.0]"),
-                     "secondary.translation"),
+                     "'levels[1].tasks[0].target.translation': must be a list of 3 numbers"),
     "not_toml": ("[[[", "invalid TOML"),
 }
 

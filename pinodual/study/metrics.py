@@ -1,13 +1,23 @@
 """Error metrics of a run, computed from its per-sample errors.
 
-For each task (``primary`` = e_R, ``secondary`` = e_k) and each part
-(translation: the first three components [m]; rotation: the last three [rad]),
-with ``n_k`` the Euclidean norm of that part at sample k and ``dt`` the step:
+For each task and each part of its error, with ``n_k`` the Euclidean norm of
+that part at sample k and ``dt`` the step. Parts: a pose task has
+``translation`` (its first three components [m]) and ``rotation`` (the last
+three [rad]); a position task ``translation``; an orientation task
+``rotation``; a joint or posture task ``joint`` (every component [rad]).
 
 - ``final_*``: n at the last sample;
 - ``iae_*``: sum_k n_k * dt (integral of the absolute error) [m s, rad s];
 - ``max_*``: max_k n_k;
 - ``rms_*``: sqrt(mean_k n_k^2).
+
+Every task's metrics are under ``tasks[name]``; ``primary`` and ``secondary``
+repeat those of the first task of the first and of the second level (the
+paper's e_R and e_k). A task converged when, over the last 10 % of samples,
+the norm of its first part (translation, else rotation, else joint) stays below
+its threshold (default :data:`CONVERGED_PRIMARY_M` for tasks of the first
+level, :data:`CONVERGED_SECONDARY_M` below); a run converged when every task
+did and it did not diverge.
 
 A run that diverged may have no sample at all (it stopped at step 0) or
 non-finite errors: a metric that cannot be computed from finite samples is
@@ -25,8 +35,10 @@ from numpy.typing import NDArray
 __all__ = [
     "CONVERGED_PRIMARY_M",
     "CONVERGED_SECONDARY_M",
+    "PAPER_LAYOUT",
     "converged",
     "run_metrics",
+    "stack_metrics",
     "task_metrics",
 ]
 
@@ -47,15 +59,40 @@ def _as_errors(errors: NDArray[np.float64]) -> NDArray[np.float64]:
     return arr.reshape(0, 6) if arr.size == 0 else arr
 
 
-def task_metrics(errors: NDArray[np.float64], dt: float) -> dict[str, float | None]:
-    """Metrics of one task's (N, 6) error array (see the module docstring).
+PAPER_LAYOUT: dict[str, dict[str, Any]] = {
+    "R": {"level": 0, "type": "frame", "mode": "pose", "threshold": CONVERGED_PRIMARY_M},
+    "k": {"level": 1, "type": "frame", "mode": "pose", "threshold": CONVERGED_SECONDARY_M},
+}
+"""The paper's two tasks: e_R (pose, first level) and e_k (pose, second level)."""
 
+_UNITS = {"translation": "m", "rotation": "rad", "joint": "rad"}
+
+
+def _parts(task: dict[str, Any] | None) -> tuple[tuple[str, slice], ...]:
+    """(part, columns) of a task's error (see the module docstring)."""
+    if task is None or task.get("type", "frame") == "frame":
+        mode = "pose" if task is None else task.get("mode", "pose")
+        return {"pose": (("translation", slice(0, 3)), ("rotation", slice(3, 6))),
+                "position": (("translation", slice(0, 3)),),
+                "orientation": (("rotation", slice(0, 3)),)}[mode]
+    return (("joint", slice(0, None)),)
+
+
+def task_metrics(errors: NDArray[np.float64], dt: float,
+                 task: dict[str, Any] | None = None) -> dict[str, float | None]:
+    """Metrics of one task's (N, m) error array (see the module docstring).
+
+    ``task`` gives the task's ``type`` and ``mode`` (default: a 6-row pose task).
     Every value is ``None`` when there is no sample, or when the norms are
     not all finite (``final_*`` only needs the last sample to be finite).
     """
-    e = _as_errors(errors)
+    parts = _parts(task)
+    e = np.asarray(errors, dtype=float)
+    if e.size == 0:
+        width = 6 if parts[-1][1].stop == 6 else 3
+        e = e.reshape(0, e.shape[1] if e.ndim == 2 else width)
     out: dict[str, float | None] = {}
-    for part, cols in (("translation", slice(0, 3)), ("rotation", slice(3, 6))):
+    for part, cols in parts:
         with np.errstate(over="ignore", invalid="ignore"):
             n = np.linalg.norm(e[:, cols], axis=1)
         if n.size == 0:
@@ -69,14 +106,14 @@ def task_metrics(errors: NDArray[np.float64], dt: float) -> dict[str, float | No
     return out
 
 
-def _tail(errors: NDArray[np.float64]) -> float | None:
-    """Largest translation error over the last 10 % of samples [m]; None if unknown."""
-    e = _as_errors(errors)
-    if e.shape[0] == 0:
+def _tail(errors: NDArray[np.float64], cols: slice = slice(0, 3)) -> float | None:
+    """Largest norm of ``cols`` over the last 10 % of samples; None if unknown."""
+    e = np.asarray(errors, dtype=float)
+    if e.size == 0 or e.ndim != 2 or e.shape[0] == 0:
         return None
     k = max(1, e.shape[0] // 10)
     with np.errstate(over="ignore", invalid="ignore"):
-        return _finite(float(np.linalg.norm(e[-k:, :3], axis=1).max()))
+        return _finite(float(np.linalg.norm(e[-k:, cols], axis=1).max()))
 
 
 def converged(eR: NDArray[np.float64], ek: NDArray[np.float64], diverged: bool) -> bool:
@@ -101,32 +138,78 @@ def run_metrics(
     velocity_scaled: NDArray[np.bool_] | None = None,
     qdot: NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
-    """``primary``/``secondary`` metrics plus ``converged``, limit counts and notes.
+    """Metrics of the paper's two tasks (e_R, e_k): :func:`stack_metrics` on :data:`PAPER_LAYOUT`.
 
     Never raises on a short run: with no sample (a run that diverged at step
     0) the task metrics are ``None``, ``samples`` is 0 and ``diverged`` true.
     """
-    samples = int(_as_errors(eR).shape[0])
+    return stack_metrics({"R": _as_errors(eR), "k": _as_errors(ek)}, PAPER_LAYOUT, dt, diverged,
+                         position_limited, velocity_scaled, qdot)
+
+
+def stack_metrics(
+    errors: dict[str, NDArray[np.float64]],
+    layout: dict[str, dict[str, Any]],
+    dt: float,
+    diverged: bool = False,
+    position_limited: NDArray[np.bool_] | None = None,
+    velocity_scaled: NDArray[np.bool_] | None = None,
+    qdot: NDArray[np.float64] | None = None,
+) -> dict[str, Any]:
+    """Per-task metrics, ``converged``, limit counts and notes of a run.
+
+    Args:
+        errors: Per task name, its (N, m) errors, in priority order.
+        layout: Per task name: ``level`` (0 = highest), ``type``, ``mode`` and
+            ``threshold`` [m or rad] (see :func:`pinodual.study.experiments.task_layout`).
+        dt: Step [s].
+        diverged: Whether the run diverged.
+        position_limited: Per sample, whether a position limit was active.
+        velocity_scaled: Per sample, whether the joint velocity was scaled.
+        qdot: Joint velocities [rad/s], shape (N, nv).
+
+    Never raises on a short run: with no sample (a run that diverged at step
+    0) the task metrics are ``None``, ``samples`` is 0 and ``diverged`` true.
+    """
+    names = list(errors)
+    first = {lv: next(n for n in names if layout[n]["level"] == lv)
+             for lv in sorted({layout[n]["level"] for n in names})}
+    levels = sorted(first)
+    alias = {first[levels[0]]: "primary"}
+    if len(levels) > 1:
+        alias[first[levels[1]]] = "secondary"
+    samples = int(np.asarray(errors[names[0]]).shape[0]) if names else 0
     diverged = bool(diverged) or samples == 0
-    out: dict[str, Any] = {
-        "primary": task_metrics(eR, dt),
-        "secondary": task_metrics(ek, dt),
-        "samples": samples,
-        "diverged": diverged,
-        "converged": converged(eR, ek, diverged),
-    }
+    tasks: dict[str, Any] = {}
+    tails: dict[str, float | None] = {}
+    all_ok = not diverged
+    for name in names:
+        e = errors[name]
+        spec = layout[name]
+        cols = _parts(spec)[0][1]
+        tails[name] = _tail(e, cols)
+        ok = (tails[name] is not None and bool(np.all(np.isfinite(e)))
+              and tails[name] < spec["threshold"])
+        all_ok = all_ok and ok
+        tasks[name] = {**task_metrics(e, dt, spec), "threshold": spec["threshold"],
+                       "converged": bool(ok and not diverged)}
+    out: dict[str, Any] = {}
+    for name, label in alias.items():
+        out[label] = {k: v for k, v in tasks[name].items() if k not in ("threshold", "converged")}
+    out["tasks"] = tasks
+    out.update({"samples": samples, "diverged": diverged, "converged": bool(all_ok)})
     notes: list[str] = []
     if samples == 0:
         notes.append("the run has no samples: the joint velocity was non-finite at step 0")
     elif diverged:
         notes.append("the run stopped early: the joint velocity became non-finite")
-    tail_R, tail_k = _tail(eR), _tail(ek)
-    if tail_R is not None and tail_R >= CONVERGED_PRIMARY_M:
-        notes.append(f"primary target not reached: error over the last 10% of the run up to "
-                     f"{tail_R:.3g} m (criterion {CONVERGED_PRIMARY_M} m)")
-    if tail_k is not None and tail_k >= CONVERGED_SECONDARY_M:
-        notes.append(f"secondary target not reached: error over the last 10% of the run up to "
-                     f"{tail_k:.3g} m (criterion {CONVERGED_SECONDARY_M} m)")
+    for name in names:
+        tail, spec = tails[name], layout[name]
+        if tail is not None and tail >= spec["threshold"]:
+            label = alias.get(name, f"task '{name}'")
+            unit = _UNITS[_parts(spec)[0][0]]
+            notes.append(f"{label} target not reached: error over the last 10% of the run up to "
+                         f"{tail:.3g} {unit} (criterion {spec['threshold']} {unit})")
     if position_limited is not None:
         count = int(position_limited.sum())
         out["position_limited_samples"] = count

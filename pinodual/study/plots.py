@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -22,6 +23,7 @@ __all__ = ["plot_comparison", "plot_run", "plot_weights"]
 
 _AXES = ("x", "y", "z")
 _TASKS = (("R", "primary e_R (frame {2})"), ("k", "secondary e_k (frame {1})"))
+_LABELS = dict(_TASKS)
 
 
 def _save(fig: plt.Figure, path: str | Path) -> None:
@@ -33,21 +35,49 @@ def _save(fig: plt.Figure, path: str | Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def plot_run(result: Result, title: str, path: str | Path) -> None:
-    """Each component of the primary and secondary errors against time (Figs. 4-7)."""
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
-    for row, (name, label) in enumerate(_TASKS):
+def _panels(name: str, dim: int, layout: Mapping[str, Mapping[str, Any]] | None
+            ) -> list[tuple[slice, str, str]]:
+    """(columns, unit, part) of the panels of one task's errors."""
+    spec = (layout or {}).get(name, {})
+    if dim == 6 and spec.get("type", "frame") == "frame":
+        return [(slice(0, 3), "m", "translation"), (slice(3, 6), "rad", "rotation")]
+    if spec.get("type") == "frame":
+        return [(slice(0, 3), "m", "translation") if spec.get("mode") == "position"
+                else (slice(0, 3), "rad", "rotation")]
+    if spec:
+        return [(slice(0, dim), "rad", "joint")]
+    return [(slice(0, dim), "m or rad", "task")]
+
+
+def plot_run(result: Result, title: str, path: str | Path,
+             layout: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+    """Each component of every task's error against time (the paper's Figs. 4-7).
+
+    One row per task (in priority order); a pose task has a translation [m]
+    and a rotation [rad] panel, other tasks one panel. ``layout`` gives each
+    task's ``type`` and ``mode`` (see :func:`pinodual.study.experiments.task_layout`).
+    """
+    names = list(result.errors)
+    fig, axes = plt.subplots(len(names), 2, figsize=(11, 3.25 * max(2, len(names))),
+                             sharex=True, squeeze=False)
+    for row, name in enumerate(names):
+        label = _LABELS.get(name, f"task {name}")
         e = result.errors[name]
-        for col, (cols, unit, part) in enumerate(((slice(0, 3), "m", "translation"),
-                                                  (slice(3, 6), "rad", "rotation"))):
+        panels = _panels(name, e.shape[1], layout)
+        for col, (cols, unit, part) in enumerate(panels):
             ax = axes[row, col]
-            for i, axis in enumerate(_AXES):
-                ax.plot(result.t, e[:, cols][:, i], label=f"{part} {axis}", lw=1.2)
+            block = e[:, cols]
+            comps = _AXES if block.shape[1] == 3 and part != "joint" else \
+                [str(i) for i in range(block.shape[1])]
+            for i, axis in enumerate(comps):
+                ax.plot(result.t, block[:, i], label=f"{part} {axis}", lw=1.2)
             ax.axhline(0.0, color="0.6", lw=0.6)
             ax.set_ylabel(f"{label}\n{part} error [{unit}]")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, loc="upper right")
-    for ax in axes[1]:
+            ax.legend(fontsize=8, loc="upper right", ncol=1 if len(comps) <= 3 else 2)
+        if len(panels) == 1:
+            axes[row, 1].set_visible(False)
+    for ax in axes[-1]:
         ax.set_xlabel("time t [s]")
     fig.suptitle(title)
     fig.tight_layout()
@@ -59,6 +89,8 @@ def plot_comparison(results: Mapping[str, Result], title: str, path: str | Path)
     fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
     for label, res in results.items():
         for row, (name, task) in enumerate(_TASKS):
+            if name not in res.errors:
+                continue
             e = res.errors[name]
             for col, (cols, unit, part) in enumerate(((slice(0, 3), "m", "translation"),
                                                       (slice(3, 6), "rad", "rotation"))):
@@ -77,7 +109,7 @@ def plot_comparison(results: Mapping[str, Result], title: str, path: str | Path)
 
 def plot_weights(result: Result, title: str, path: str | Path) -> None:
     """NI-PID normalised weights omega_m = w_m / sum|w| over time, per task and input."""
-    names = [n for n, _ in _TASKS if n in result.weights]
+    names = list(result.weights)
     fig, axes = plt.subplots(len(names), 3, figsize=(12, 3.2 * len(names)), sharex=True,
                              squeeze=False)
     comp = ("x", "y", "z", "rx", "ry", "rz")
@@ -90,7 +122,8 @@ def plot_weights(result: Result, title: str, path: str | Path) -> None:
         for m in range(3):
             ax = axes[row, m]
             for j in range(w.shape[1]):
-                ax.plot(result.t, omega[:, j, m], lw=1.0, label=comp[j])
+                ax.plot(result.t, omega[:, j, m], lw=1.0,
+                        label=comp[j] if w.shape[1] == 6 else str(j))
             ax.set_title(f"task {name}: {inputs[m]}", fontsize=9)
             ax.set_ylabel("normalised weight [-]")
             ax.grid(alpha=0.3)

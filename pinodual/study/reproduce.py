@@ -37,6 +37,7 @@ from pinodual.study.experiments import (
     load_experiment,
     make_arm,
     run_experiment,
+    run_urdf,
 )
 from pinodual.study.metrics import run_metrics
 from pinodual.study.plots import plot_comparison, plot_run, plot_weights
@@ -92,9 +93,11 @@ def check_duration(duration: float | None, dt: float, flag: str = "duration",
 def _seed_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {"runs": len(rows), "converged": sum(r["converged"] for r in rows)}
     for task in ("primary", "secondary"):
+        if not all(task in r for r in rows):
+            continue
         out[task] = {}
         for key in _METRIC_KEYS:
-            vals = np.array([r[task][key] for r in rows if r[task][key] is not None],
+            vals = np.array([r[task].get(key) for r in rows if r[task].get(key) is not None],
                             dtype=float)
             vals = vals[np.isfinite(vals)]
             out[task][key] = ({"median": float(np.median(vals)), "worst": float(vals.max())}
@@ -121,19 +124,22 @@ def _summary_md(runs: dict[str, dict[str, Any]], seeds: dict[str, Any],
              "max joint speed [rad/s] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in runs.items():
-        p, s = m["primary"], m["secondary"]
+        p, s = m["primary"], m.get("secondary", {})
         lines.append(
-            f"| {name} | {'yes' if m['converged'] else 'no'} | {_fmt(p['final_translation'])} | "
-            f"{_fmt(p['final_rotation'])} | {_fmt(p['iae_translation'])} | "
-            f"{_fmt(s['final_translation'])} | {_fmt(s['final_rotation'])} | "
-            f"{_fmt(s['iae_translation'])} | {_fmt(s['rms_translation'])} | "
+            f"| {name} | {'yes' if m['converged'] else 'no'} | {_fmt(p.get('final_translation'))}"
+            f" | {_fmt(p.get('final_rotation'))} | {_fmt(p.get('iae_translation'))} | "
+            f"{_fmt(s.get('final_translation'))} | {_fmt(s.get('final_rotation'))} | "
+            f"{_fmt(s.get('iae_translation'))} | {_fmt(s.get('rms_translation'))} | "
             f"{_fmt(m.get('max_joint_speed', float('nan')))} |")
     lines += ["", f"## Seed study ({meta['seeds']} random weight initialisations per case)", "",
               "| case | converged | primary final t (median / worst) | "
               "secondary final t (median / worst) | secondary IAE t (median / worst) |",
               "|---|---|---|---|---|"]
     for case, s in seeds.items():
-        p, k = s["primary"], s["secondary"]
+        none = {"median": None, "worst": None}
+        p, k = s["primary"], s.get("secondary", {})
+        p = {key: p.get(key, none) for key in _METRIC_KEYS}
+        k = {key: k.get(key, none) for key in _METRIC_KEYS}
         lines.append(
             f"| {case} | {s['converged']}/{s['runs']} | "
             f"{_fmt(p['final_translation']['median'])} / {_fmt(p['final_translation']['worst'])}"
@@ -210,7 +216,7 @@ def reproduce(
                 metrics = run_record(result, cfg)
                 text = json_text(metrics, tmp / run / "metrics.json")
                 with atomic_dir(tmp / run) as run_dir:
-                    fill_run_folder(run_dir, result, text, make_arm(cfg).urdf)
+                    fill_run_folder(run_dir, result, text, run_urdf(make_arm(cfg), cfg))
                     if animate:
                         from pinodual.viz import record_run
 
@@ -235,8 +241,8 @@ def reproduce(
                 rows = []
                 for seed in range(seeds):
                     say(f"seed study {case}, seed {seed}")
-                    result, _ = run_experiment(exp, g, seed=seed, duration=duration)
-                    m = result_metrics(result)
+                    result, cfg = run_experiment(exp, g, seed=seed, duration=duration)
+                    m = result_metrics(result, cfg)
                     for key in ("position_limited_samples", "velocity_scaled_samples",
                                 "max_joint_speed"):
                         m.pop(key, None)

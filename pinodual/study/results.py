@@ -1,11 +1,13 @@
 """Results folders: timeseries, metrics, resolved configuration and versions.
 
 A run folder holds ``timeseries.csv`` (one row per sample, see
-:meth:`pinodual.Result.columns`; the columns ``eR0..eR5`` and ``ek0..ek5`` are
-the primary and secondary errors), ``metrics.json`` (metrics, the full resolved
-configuration under ``"config"`` and the package versions under
-``"versions"``; a diverged run has ``"diverged": true`` and ``"diverged_at"``
-[s]), ``model.urdf`` (the model the run used), the manifest
+:meth:`pinodual.Result.columns`; the columns ``e<task><i>`` are each task's
+errors, ``eR0..eR5`` and ``ek0..ek5`` for the paper's primary and secondary
+tasks), ``metrics.json`` (metrics per task, the full resolved configuration
+under ``"config"``, whose ``"robot"`` rebuilds the model, and the package
+versions under ``"versions"``; a diverged run has ``"diverged": true`` and
+``"diverged_at"`` [s]), ``model.urdf`` (the model the run used, for robots
+built from a DH table; see :func:`pinodual.study.experiments.run_urdf`), the manifest
 ``.pinodual-manifest.json`` and, when written by ``pinodual reproduce``,
 ``animation.html``. Folders are built under a temporary name and renamed into
 place (see :func:`pinodual.io.atomic_dir`); an interrupted write leaves a
@@ -29,7 +31,12 @@ from numpy.typing import NDArray
 from pinodual.control.simulate import Result
 from pinodual.exceptions import ResultsError
 from pinodual.io import atomic_dir, atomic_write_bytes, atomic_write_text
-from pinodual.study.metrics import run_metrics
+from pinodual.study.metrics import (
+    CONVERGED_PRIMARY_M,
+    CONVERGED_SECONDARY_M,
+    PAPER_LAYOUT,
+    stack_metrics,
+)
 
 __all__ = [
     "diverged_at",
@@ -125,25 +132,41 @@ def _finite_or_none(data: Any) -> Any:
     return data
 
 
-def result_metrics(result: Result) -> dict[str, Any]:
-    """Metrics of a two-task (``R``, ``k``) result.
+def _layout(result: Result, config: dict[str, Any] | None) -> dict[str, dict[str, Any]]:
+    """The tasks' levels, types and thresholds: from ``config``, else the paper's two tasks."""
+    if config is not None and "levels" in config:
+        from pinodual.study.experiments import task_layout
 
-    A diverged run also gets ``"diverged_at"`` [s] and a note naming it; metric
-    values that are not finite (or cannot be computed because the run diverged
-    at its first sample) are ``None``.
+        return task_layout(config)
+    if set(result.errors) == set(PAPER_LAYOUT):
+        return PAPER_LAYOUT
+    return {name: {"level": i, "type": "frame" if e.shape[1] == 6 else "joint", "mode": "pose",
+                   "threshold": CONVERGED_PRIMARY_M if i == 0 else CONVERGED_SECONDARY_M}
+            for i, (name, e) in enumerate(result.errors.items())}
+
+
+def result_metrics(result: Result, config: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Metrics of a result (see :mod:`pinodual.study.metrics`).
+
+    ``config`` is the run's resolved configuration, which gives each task's
+    level, type and convergence threshold (without it: the paper's tasks
+    ``R`` and ``k``, or one level per task). A diverged run also gets
+    ``"diverged_at"`` [s] and a note naming it; metric values that are not
+    finite (or cannot be computed because the run diverged at its first
+    sample) are ``None``.
     """
-    eR, ek = result.errors["R"], result.errors["k"]
-    if eR.shape[0] == 0:
-        empty = {f"{k}_{p}": None for k in ("final", "iae", "max", "rms")
-                 for p in ("translation", "rotation")}
-        out: dict[str, Any] = {"primary": dict(empty), "secondary": dict(empty), "samples": 0,
-                               "diverged": bool(result.diverged), "converged": False,
-                               "notes": []}
+    layout = _layout(result, config)
+    errors = {name: result.errors[name] for name in layout}
+    if next(iter(errors.values())).shape[0] == 0:
+        out = stack_metrics(errors, layout, result.dt, True)
+        out = {k: v for k, v in out.items() if k not in ("position_limited_samples",
+                                                          "velocity_scaled_samples")}
+        out.update({"diverged": bool(result.diverged), "converged": False, "notes": []})
     else:
         with np.errstate(all="ignore"):
-            out = _finite_or_none(run_metrics(eR, ek, result.dt, result.diverged,
-                                              result.position_limited,
-                                              result.velocity_scaled, result.qdot))
+            out = _finite_or_none(stack_metrics(errors, layout, result.dt, result.diverged,
+                                                result.position_limited,
+                                                result.velocity_scaled, result.qdot))
     t_div = diverged_at(result)
     if t_div is not None:
         out["diverged_at"] = t_div
@@ -156,7 +179,7 @@ def result_metrics(result: Result) -> dict[str, Any]:
 def run_record(result: Result, config: dict[str, Any],
                extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """What ``metrics.json`` holds: the metrics, ``"config"``, ``"versions"`` and ``extra``."""
-    metrics = result_metrics(result)
+    metrics = result_metrics(result, config)
     metrics["config"] = config
     metrics["versions"] = versions()
     if extra:
@@ -180,11 +203,13 @@ def fill_run_folder(folder: Path, result: Result, metrics_json: str,
 
 def write_run(folder: str | Path, result: Result, config: dict[str, Any],
               extra: dict[str, Any] | None = None, *,
-              urdf: bytes | str | None = None) -> dict[str, Any]:
+              urdf: bytes | str | None = None, figures: bool = False) -> dict[str, Any]:
     """Write one run's folder atomically; returns the metrics written.
 
     The folder holds ``timeseries.csv``, ``metrics.json``, ``model.urdf`` (the
-    ``urdf`` text the run's model was built from, when given) and the manifest
+    ``urdf`` text the run's model was built from, when given), with
+    ``figures`` ``errors.png`` (every task's errors against time, see
+    :func:`pinodual.study.plots.plot_run`), and the manifest
     :data:`pinodual.io.MANIFEST`. Everything is checked before anything is
     written.
 
@@ -198,6 +223,17 @@ def write_run(folder: str | Path, result: Result, config: dict[str, Any],
     text = json_text(metrics, Path(folder) / "metrics.json")
     with atomic_dir(folder) as tmp:
         fill_run_folder(tmp, result, text, urdf)
+        if figures:
+            from pinodual.study.plots import plot_run
+
+            layout = None
+            if "levels" in config:
+                from pinodual.study.experiments import task_layout
+
+                layout = task_layout(config)
+            name = config.get("experiment", "run")
+            gains = f" ({config['gains']})" if "gains" in config else ""
+            plot_run(result, f"{name}{gains}: task errors", tmp / "errors.png", layout)
     return metrics
 
 
