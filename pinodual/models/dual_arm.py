@@ -146,13 +146,17 @@ def _select(model: pin.Model, spec: JointSpec, arm: str, keyword: str) -> list[s
                          f"{_listing('joints', names)}")
     for n in chosen:
         if n not in names:
-            close = _closest(n, names)
-            hint = f"closest: {', '.join(close)}; " if close else ""
-            raise ModelError(f"arm {arm} ({keyword}): joint '{n}' not found; {hint}"
-                             f"{_listing('joints', names)}")
+            raise _unknown_joint(f"arm {arm} ({keyword}): joint", n, names)
     if len(set(chosen)) != len(chosen):
         raise ModelError(f"arm {arm} ({keyword}): a joint is listed twice: {chosen}")
     return chosen
+
+
+def _unknown_joint(what: str, name: str, names: Sequence[str]) -> ModelError:
+    """``{what} '{name}' not found``, the closest names, then every joint, on one line."""
+    close = _closest(name, names)
+    hint = f"closest: {', '.join(close)}; " if close else ""
+    return ModelError(f"{what} '{name}' not found; {hint}{_listing('joints', names)}")
 
 
 def _lock_configuration(
@@ -168,10 +172,7 @@ def _lock_configuration(
     names = _joint_names(model)
     for n in locked:
         if n not in names:
-            close = _closest(n, names)
-            hint = f"closest: {', '.join(close)}; " if close else ""
-            raise ModelError(f"{source}: locked joint '{n}' not found; {hint}"
-                             f"{_listing('joints', names)}")
+            raise _unknown_joint(f"{source}: locked joint", n, names)
         if n in keep:
             raise ModelError(f"{source}: joint '{n}' is both an arm joint and locked")
     q_ref = np.array(pin.neutral(model), dtype=float)

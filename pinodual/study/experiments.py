@@ -274,23 +274,7 @@ def _validate_v1(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     if not isinstance(desc, str):
         raise ConfigError("must be a string", src, "description")
     model = _model_section(top["model"], src)
-    s = _table(top["simulation"], "simulation", src,
-               ("dt", "duration", "projection", "damping"), ("position_limits", "velocity_limits"))
-    sim: dict[str, Any] = {
-        "dt": float(_num(s["dt"], "simulation.dt", src, lo=0.0, lo_open=True)),
-        "duration": float(_num(s["duration"], "simulation.duration", src, lo=0.0, lo_open=True)),
-        "projection": _enum(s["projection"], "simulation.projection", src,
-                            ("paper", "siciliano")),
-        "damping": float(_num(s["damping"], "simulation.damping", src, lo=0.0, hi=MAX_GAIN)),
-        "position_limits": _enum(s.get("position_limits", "clamp"), "simulation.position_limits",
-                                 src, ("clamp", "none")),
-        "velocity_limits": _bool(s.get("velocity_limits", False), "simulation.velocity_limits",
-                                 src),
-    }
-    if sim["dt"] > sim["duration"]:
-        raise ConfigError(f"must not exceed simulation.duration ({sim['duration']})", src,
-                          "simulation.dt")
-    _check_steps(sim["duration"], sim["dt"], src, "simulation.dt")
+    sim = _simulation(top["simulation"], src)
     f = _table(top["fixed"], "fixed", src, ("K1", "K2"))
     out: dict[str, Any] = {
         "name": top["name"],
