@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 
 def test_custom_task_stack_runs(root):
@@ -23,3 +24,19 @@ def test_custom_task_stack_script(root):
     )
     assert proc.returncode == 0, proc.stderr
     assert "final |error|" in proc.stdout
+
+
+@pytest.mark.parametrize("preset", ["baxter-dh", "baxter", "panda-pair", "ur5-pair"])
+def test_preset_stack_runs_on_every_preset_and_writes_an_animation(root, tmp_path, preset):
+    module = runpy.run_path(str(root / "examples" / "preset_stack.py"))
+    out = tmp_path / f"{preset}.html"
+    result = module["main"](preset, duration=1.0, out=str(out))
+    assert set(result.errors) == {"R", "k", "posture"}
+    assert np.all(np.isfinite(result.qdot))
+    # the relative pose starts at its target and the hierarchy keeps it there, up to the
+    # integrator's second-order drift (|qdot|^2 dt^2 per step) that K1 corrects: 0.1 mm
+    # while arm A's hand moves by 5 cm
+    assert np.abs(result.errors["R"]).max() < 1e-4
+    # arm A's hand moves towards the lifted target
+    assert np.linalg.norm(result.errors["k"][-1]) < 0.5 * np.linalg.norm(result.errors["k"][0])
+    assert out.stat().st_size > 10_000

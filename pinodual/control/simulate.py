@@ -118,6 +118,14 @@ class Result:
         blocks.append(self.velocity_scaled[:, None].astype(float))
         return names, np.hstack(blocks)
 
+    def table(self) -> dict[str, NDArray[np.float64]]:
+        """Column name -> values, shape (N+1,), the columns of :meth:`columns`.
+
+        ``pandas.DataFrame(result.table())`` is the run as a data frame.
+        """
+        names, table = self.columns()
+        return {name: table[:, i] for i, name in enumerate(names)}
+
     def to_csv(self, path: str | Path) -> None:
         """Write every sample as CSV (full float precision, ``repr`` round-trip)."""
         names, table = self.columns()
