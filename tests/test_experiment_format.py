@@ -329,6 +329,24 @@ def test_preset_robots_run(tmp_path, name):
     assert np.allclose(result.errors["R"][-1], 0.0, atol=1e-6)
 
 
+@pytest.mark.parametrize("name", ["panda-pair", "baxter"])
+def test_run_and_animate_a_preset_robot(tmp_path, name):
+    """`pinodual run` records the robot; `pinodual animate` draws it with its real meshes."""
+    text = _file('[[levels]]\n[[levels.tasks]]\nname = "R"\ntype = "frame"\nframe = 3\n'
+                 'reference = 2\nK = 2.0\n[levels.tasks.target]\ntranslation = "initial"\n',
+                 robot=f'preset = "{name}"')
+    path = _write(tmp_path, text)
+    run_dir, html = tmp_path / "run", tmp_path / "run.html"
+    code, _, err = cli("run", str(path), "--gains", "fixed", "--duration", "0.2",
+                       "--out", str(run_dir))
+    assert (code, err) == (0, "")
+    config = json.loads((run_dir / "metrics.json").read_text())["config"]
+    assert config["robot"]["preset"] == name
+    code, out, err = cli("animate", str(run_dir), "--out", str(html))
+    assert (code, err) == (0, ""), err
+    assert html.stat().st_size > 500_000  # the meshes, embedded once each
+
+
 DualArmFrames = {
     "panda-pair": {1: "a_panda_link0", 2: "a_panda_hand_tcp", 3: "b_panda_hand_tcp",
                    4: "b_panda_link0"},
