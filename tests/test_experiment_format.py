@@ -342,7 +342,7 @@ def test_run_and_animate_a_preset_robot(tmp_path, name):
     assert (code, err) == (0, "")
     config = json.loads((run_dir / "metrics.json").read_text())["config"]
     assert config["robot"]["preset"] == name
-    code, out, err = cli("animate", str(run_dir), "--out", str(html))
+    code, _, err = cli("animate", str(run_dir), "--out", str(html))
     assert (code, err) == (0, ""), err
     assert html.stat().st_size > 500_000  # the meshes, embedded once each
 
