@@ -334,9 +334,8 @@ class DualArm:
             libraries); pinodual never reads it.
         frames: Paper frame number -> model frame name ({1}..{4}).
         q0: Start configuration, shape (nq,) [rad] (read-only).
-        urdf: The URDF text the model was built from (for a file with mimic
-            joints: without its comments and ``<mimic>`` tags), or None
-            (models merged by :meth:`from_arms`).
+        urdf: The URDF text the model was built from (the file as read), or None
+            (models merged by :meth:`from_arms`: see :attr:`parts`).
         urdf_path: The file the URDF was read from, or None.
         package_dirs: Extra folders given for ``package://`` meshes.
         a_joints: Names of arm A's joints, in the order of ``a_idx``.
