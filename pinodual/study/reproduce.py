@@ -4,7 +4,10 @@ Output folder layout (default ``results/``)::
 
     <run>/timeseries.csv, <run>/metrics.json, <run>/animation.html
         for run in constant-fixed, constant-nipid, sinusoidal-fixed, sinusoidal-nipid,
-        and the documented variant constant-nipid-scaled, sinusoidal-nipid-scaled
+        and the documented variant constant-nipid-scaled, sinusoidal-nipid-scaled;
+        the same six on the real Baxter (``baxter`` preset, frames left_arm_mount,
+        left_gripper, right_gripper, right_arm_mount) as constant_baxter-<gains>,
+        sinusoidal_baxter-<gains>
     <run>.png                       errors of each run (the paper's Figs. 4-7)
     compare-<experiment>.png        the controllers side by side
     weights-<run>.png               NI-PID normalised weights over time
@@ -51,12 +54,14 @@ from pinodual.study.results import (
     write_json,
 )
 
-__all__ = ["EXPERIMENTS", "RUN_GAINS", "check_duration", "default_experiment_dir",
-           "reproduce"]
-
-"""Most steps (duration / dt) a run may have, as for experiment files."""
+__all__ = ["EXPERIMENTS", "REAL_EXPERIMENTS", "RUN_GAINS", "check_duration",
+           "default_experiment_dir", "reproduce"]
 
 EXPERIMENTS = ("constant", "sinusoidal")
+"""The paper's experiments on Table 1's arms (``baxter-dh``): always run, seed study included."""
+REAL_EXPERIMENTS = ("constant_baxter", "sinusoidal_baxter")
+"""The same experiments on the real Baxter (``baxter`` preset): run when their files are in
+the experiment folder (always for the shipped one), every gain variant and the seed study."""
 RUN_GAINS = ("fixed", "nipid", "nipid-scaled")
 SEED_STUDY_GAINS = ("nipid", "nipid-scaled")
 _METRIC_KEYS = tuple(f"{k}_{p}" for k in ("final", "iae", "max", "rms")
@@ -164,8 +169,9 @@ def reproduce(
 
     Args:
         out: Output folder, replaced as a whole at the end.
-        experiment_dir: Folder with ``constant.toml`` and ``sinusoidal.toml``
-            (default: the files shipped with pinodual).
+        experiment_dir: Folder with ``constant.toml`` and ``sinusoidal.toml``, and
+            optionally ``constant_baxter.toml`` and ``sinusoidal_baxter.toml`` (the
+            real Baxter; run when present) (default: the files shipped with pinodual).
         duration: Override the simulated time of every run [s] (short test runs).
         seeds: Number of NI-PID weight initialisations in the seed study (seeds 0..n-1).
         animate: Write ``animation.html`` for each run.
@@ -178,17 +184,23 @@ def reproduce(
         each main run that diverged to the time of divergence [s].
 
     Raises:
-        ConfigError: An experiment file is invalid, or ``duration`` or
-            ``seeds`` are out of range; checked before anything is written.
+        ConfigError: An experiment file is invalid, a real-Baxter file's robot
+            cannot be built, or ``duration`` or ``seeds`` are out of range; checked
+            before anything is written.
         ResultsError: ``out`` is refused (see :func:`pinodual.io.check_output_dir`)
             or cannot be written.
     """
     folder = Path(experiment_dir) if experiment_dir is not None else default_experiment_dir()
     exps: dict[str, Experiment] = {n: load_experiment(folder / f"{n}.toml") for n in EXPERIMENTS}
+    exps.update({n: load_experiment(folder / f"{n}.toml") for n in REAL_EXPERIMENTS
+                 if (folder / f"{n}.toml").is_file()})
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ConfigError(f"seeds must be an integer >= 1, got {seeds!r}")
     for exp in exps.values():
         check_duration(duration, exp.data["simulation"]["dt"], source=exp.source)
+    for name in REAL_EXPERIMENTS:
+        if name in exps:  # the real robot's URDF and meshes' packages: refused before any run
+            make_arm(exps[name].resolved("fixed"))
     check_output_dir(out, flag="results folder")
     n_main = sum(1 for e in exps.values() for g in gains
                  if g != "nipid-scaled" or "nipid_scaled" in e.data)
