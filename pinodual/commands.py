@@ -223,12 +223,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                             seeds=args.seeds, animate=not args.no_animation, progress=say)
     finally:
         bar.close()
+    width = max((len(name) for name in summary["runs"]), default=0)
     for name, m in summary["runs"].items():
-        print(f"{name:26s} converged={'yes' if m['converged'] else 'no ':3s} "
+        print(f"{name:{width}s} converged={'yes' if m['converged'] else 'no ':3s} "
               f"primary {_fmt(m['primary']['final_translation'])} m  "
               f"secondary {_fmt(m['secondary']['final_translation'])} m")
+    width = max((len(case) for case in summary["seed_study"]), default=0)
     for case, s in summary["seed_study"].items():
-        print(f"seed study {case:22s} converged {s['converged']}/{s['runs']}")
+        print(f"seed study {case:{width}s} converged {s['converged']}/{s['runs']}")
     print(f"wrote {out}/summary.md ({time.perf_counter() - start:.1f} s)")
     if summary["diverged"]:
         runs = ", ".join(f"{r} at t = {t:.6g} s" for r, t in summary["diverged"].items())
