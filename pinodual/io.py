@@ -18,11 +18,18 @@ import secrets
 import shutil
 import socket
 import stat
+import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
+from typing import Any
 
 from pinodual.exceptions import ResultsError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
 
 __all__ = [
     "INCOMPLETE_MARKER",
@@ -35,6 +42,7 @@ __all__ = [
     "interrupted",
     "mark_interrupted",
     "os_reason",
+    "parse_toml",
     "read_input_file",
 ]
 
@@ -559,3 +567,26 @@ def _discard(tmp: Path | None, created: list[Path]) -> None:
             folder.rmdir()
         except OSError:
             break
+
+
+def parse_toml(text: str | bytes) -> dict[str, Any]:
+    """Parse TOML text (UTF-8 bytes or a string) into a dict.
+
+    Raises:
+        ValueError: With a one-phrase reason ("file is not UTF-8 text", "invalid
+            TOML (...)", nesting too deep, an integer beyond Python's digit
+            limit), for the caller to wrap into its own PinodualError.
+
+    """
+    try:
+        s = text.decode("utf-8") if isinstance(text, bytes) else text
+    except UnicodeDecodeError:
+        raise ValueError("file is not UTF-8 text") from None
+    try:
+        return tomllib.loads(s)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"invalid TOML ({exc})") from None
+    except RecursionError:
+        raise ValueError("invalid TOML (arrays or tables nested too deeply)") from None
+    except ValueError as exc:  # e.g. an integer beyond Python's digit limit
+        raise ValueError(f"invalid TOML ({str(exc).split(':')[0]})") from None

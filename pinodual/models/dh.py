@@ -31,7 +31,6 @@ becomes a bounded revolute joint (one coordinate in q), never a URDF
 from __future__ import annotations
 
 import math
-import sys
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,12 +43,7 @@ from numpy.typing import NDArray
 
 from pinodual._validate import shown
 from pinodual.exceptions import DHTableError
-from pinodual.io import read_input_file
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from pinodual.io import parse_toml, read_input_file
 
 __all__ = [
     "CONVENTIONS",
@@ -389,16 +383,9 @@ class DHTable:
         """
         src = source if source is not None else "<string>"
         try:
-            s = text.decode("utf-8") if isinstance(text, bytes) else text
-            data = tomllib.loads(s)
-        except UnicodeDecodeError:
-            raise DHTableError("file is not UTF-8 text", src) from None
-        except tomllib.TOMLDecodeError as exc:
-            raise DHTableError(f"invalid TOML ({exc})", src) from None
-        except ValueError as exc:  # e.g. an integer beyond Python's digit limit
-            raise DHTableError(f"invalid TOML ({str(exc).split(':')[0]})", src) from None
-        except RecursionError:
-            raise DHTableError("invalid TOML (arrays or tables nested too deeply)", src) from None
+            data = parse_toml(text)
+        except ValueError as exc:
+            raise DHTableError(str(exc), src) from None
         return cls.from_dict(data, source=src)
 
     @classmethod

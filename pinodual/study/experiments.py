@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,15 +56,10 @@ from pinodual.control.tasks import FrameTask, JointTask, PostureTask, Sinusoidal
 from pinodual.control.tasks.frame import frame_pose
 from pinodual.control.tasks.targets import TargetLike
 from pinodual.exceptions import ConfigError, PinodualError
-from pinodual.io import read_input_file
+from pinodual.io import parse_toml, read_input_file
 from pinodual.models.dual_arm import DualArm
 from pinodual.models.urdf import rpy_matrix
 from pinodual.study.csv_target import CsvPose, read_pose_csv
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = [
     "GAINS",
@@ -664,15 +658,9 @@ def load_experiment(path: str | Path) -> Experiment:
     except OSError as exc:
         raise ConfigError(str(exc.strerror), src) from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError("file is not UTF-8 text", src) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"invalid TOML ({exc})", src) from None
-    except ValueError as exc:  # e.g. an integer beyond Python's digit limit
-        raise ConfigError(f"invalid TOML ({str(exc).split(':')[0]})", src) from None
-    except RecursionError:
-        raise ConfigError("invalid TOML (arrays or tables nested too deeply)", src) from None
+        data = parse_toml(raw)
+    except ValueError as exc:
+        raise ConfigError(str(exc), src) from None
     return Experiment(_validate(data, src), src)
 
 
