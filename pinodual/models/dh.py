@@ -399,13 +399,7 @@ class DHTable:
         src = source if source is not None else "<dict>"
         if not isinstance(data, Mapping):
             raise DHTableError("the table must be a mapping", src)
-        unknown = sorted(set(data) - set(_TOP_KEYS))
-        if unknown:
-            raise DHTableError(
-                f"unknown key(s) {', '.join(map(repr, unknown))}; "
-                f"valid keys are {', '.join(_TOP_KEYS)}",
-                src,
-            )
+        _refuse_unknown(data, _TOP_KEYS, src)
         name = data.get("name", "arm")
         if not isinstance(name, str) or not name.isidentifier():
             raise DHTableError(f"'name' must be an identifier string, got {name!r}", src)
@@ -457,16 +451,21 @@ class DHTable:
         return "\n".join(lines)
 
 
+def _refuse_unknown(
+    data: Mapping[str, Any], valid: Sequence[str], src: str, prefix: str = "",
+    joint: int | None = None,
+) -> None:
+    """Raise DHTableError naming the keys of ``data`` not in ``valid``, and the valid ones."""
+    unknown = sorted(set(data) - set(valid))
+    if unknown:
+        raise DHTableError(f"{prefix}unknown key(s) {', '.join(map(repr, unknown))}; "
+                           f"valid keys are {', '.join(valid)}", src, joint)
+
+
 def _parse_flange(raw: object, src: str) -> Flange:
     if not isinstance(raw, Mapping):
         raise DHTableError("'flange' must be a table ([flange])", src)
-    unknown = sorted(set(raw) - set(_FLANGE_KEYS))
-    if unknown:
-        raise DHTableError(
-            f"flange: unknown key(s) {', '.join(map(repr, unknown))}; "
-            f"valid keys are {', '.join(_FLANGE_KEYS)}",
-            src,
-        )
+    _refuse_unknown(raw, _FLANGE_KEYS, src, prefix="flange: ")
     try:
         return Flange(**{key: raw[key] for key in _FLANGE_KEYS if key in raw})
     except DHTableError as exc:
@@ -476,14 +475,7 @@ def _parse_flange(raw: object, src: str) -> Flange:
 def _parse_joint(
     row: Mapping[str, Any], index: int, src: str, joint_class: type[DHParameters]
 ) -> DHParameters:
-    unknown = sorted(set(row) - set(_JOINT_KEYS))
-    if unknown:
-        raise DHTableError(
-            f"unknown key(s) {', '.join(map(repr, unknown))}; "
-            f"valid keys are {', '.join(_JOINT_KEYS)}",
-            src,
-            index,
-        )
+    _refuse_unknown(row, _JOINT_KEYS, src, joint=index)
     for key in _REQUIRED_KEYS:
         if key not in row:
             raise DHTableError(f"missing key '{key}'", src, index)
