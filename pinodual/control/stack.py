@@ -38,6 +38,8 @@ from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
 from pinodual.control._kernels import COND_LIMIT, stack_solve
+from pinodual.control.constraints.constraint import Constraint
+from pinodual.control.hierarchy import HIERARCHY_METHODS, HierarchyMethod, solve_hierarchy
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import Task
@@ -73,6 +75,21 @@ def _levels(levels: Iterable[Task | Sequence[Task]]) -> list[tuple[Task, ...]]:
     return out
 
 
+def _constraints(constraints: Iterable[Constraint], arm: object) -> tuple[Constraint, ...]:
+    if isinstance(constraints, (Constraint, str, bytes)) or not isinstance(constraints, Iterable):
+        raise ArgumentTypeError(f"constraints must be a sequence of Constraint objects, got "
+                                f"{type(constraints).__name__}")
+    out = tuple(constraints)
+    for k, c in enumerate(out):
+        require_type(c, f"constraints[{k}]", Constraint, "a pinodual Constraint")
+        if c.arm is not arm:
+            raise ModelError(f"constraint '{c.name}' is built on another DualArm than the tasks")
+    names = [c.name for c in out]
+    if len(set(names)) != len(names):
+        raise DimensionError(f"constraint names must be unique, got {names}")
+    return out
+
+
 class TaskStack:
     """Tasks in strict priority order (first level = highest).
 
@@ -91,6 +108,15 @@ class TaskStack:
             configurations; a few 1e-10 close to the condition limit). A larger
             ``rcond`` lowers the fast solver's condition limit, so both drop the
             same directions.
+        constraints: Hard constraints on qdot held above every level
+            (:mod:`pinodual.control.constraints`). When the equality-only
+            solution above satisfies all their rows it is returned unchanged;
+            otherwise qdot is the lexicographic optimum of the levels under the
+            constraints (:mod:`pinodual.control.hierarchy`; with either
+            projection this is the constrained Siciliano-Slotine solution,
+            undamped).
+        constrained_solver: ``"cascade"`` (default) or ``"daqp-hierarchical"``
+            (see :mod:`pinodual.control.hierarchy`).
 
     Attributes:
         arm: The arm every task acts on.
@@ -101,11 +127,15 @@ class TaskStack:
         errors: Per task, the error of the last step (buffers reused by the next step).
         commands: Per task, the command u of the last step.
         fallbacks: How many steps the fast solver handed to the SVD.
+        constraints: The constraints, as a tuple.
+        constrained_steps: How many steps needed the constrained solver.
+        relaxed_steps: How many of those had to relax infeasible rows to contain 0.
 
     Raises:
         ArgumentTypeError: A level is not a task or a list of tasks.
-        DimensionError: No tasks, an empty level or repeated names.
-        ModelError: Tasks built on different arms.
+        DimensionError: No tasks, an empty level or repeated names (of tasks or
+            of constraints).
+        ModelError: Tasks or constraints built on different arms.
         OptionError: Unknown projection or solver, bad damping or rcond.
 
     """
@@ -117,6 +147,8 @@ class TaskStack:
         damping: float = 0.0,
         rcond: float = DEFAULT_RCOND,
         solver: Solver = "fast",
+        constraints: Iterable[Constraint] = (),
+        constrained_solver: HierarchyMethod = "cascade",
     ) -> None:
         self.levels = _levels(levels)
         self.tasks = [task for level in self.levels for task in level]
@@ -138,7 +170,13 @@ class TaskStack:
         # cond_inf <= limit; cond_2 <= m cond_inf for m rows, so with limit <= 1 / (m rcond)
         # no singular value it keeps lies below rcond * s_max (what the SVD path drops).
         self.arm = arm
-        self.frames = tuple(dict.fromkeys(f for task in self.tasks for f in task.frames))
+        self.constraints = _constraints(constraints, arm)
+        self.constrained_solver = choice(constrained_solver, "constrained_solver",
+                                         HIERARCHY_METHODS)
+        self.constrained_steps = 0
+        self.relaxed_steps = 0
+        self.frames = tuple(dict.fromkeys([*(f for task in self.tasks for f in task.frames),
+                                           *(f for c in self.constraints for f in c.frames)]))
         self.state = KinematicState(arm.model, self.frames)
         nv = int(arm.nv)
         self.fallbacks = 0
@@ -214,9 +252,28 @@ class TaskStack:
             solved = stack_solve(self._J, self._r, self._offsets, self._siciliano,
                                  self.damping, self._qdot, self._Qa, self._cond_limit)
             if solved == len(self.levels):
-                return self._qdot.copy()
+                return self._constrain(state, self._qdot.copy(), dt)
             self.fallbacks += 1
-        return self._solve_svd(self._J, self._r)
+        return self._constrain(state, self._solve_svd(self._J, self._r), dt)
+
+    def _constrain(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
+                   ) -> NDArray[np.float64]:
+        """qdot itself when it satisfies every constraint row, else the constrained optimum."""
+        if not self.constraints:
+            return qdot
+        rows = [c.rows(state, dt) for c in self.constraints]
+        C = np.vstack([r.A for r in rows])
+        lower = np.concatenate([r.lower for r in rows])
+        upper = np.concatenate([r.upper for r in rows])
+        Cq = C @ qdot
+        tol = 1e-12 * (1.0 + np.abs(Cq))
+        if np.all(Cq >= lower - tol) and np.all(Cq <= upper + tol):
+            return qdot
+        self.constrained_steps += 1
+        levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
+        result = solve_hierarchy(levels, C, lower, upper, self.rcond, self.constrained_solver)
+        self.relaxed_steps += int(result.relaxed)
+        return result.qdot
 
     def check_terms_finite(self, t: float) -> None:
         """Check the error, Jacobian and feed-forward of every task at the last step.
@@ -266,5 +323,7 @@ class TaskStack:
         return (
             f"TaskStack({[[t.name for t in level] for level in self.levels]}, "
             f"projection={self.projection!r}, "
-            f"damping={self.damping})"
+            f"damping={self.damping}"
+            + (f", constraints={[c.name for c in self.constraints]})" if self.constraints
+               else ")")
         )

@@ -1,0 +1,73 @@
+"""The constraint interface: linear rows ``lower <= A qdot <= upper`` on the joint velocity.
+
+A :class:`Constraint` turns the kinematic state of one control step into rows
+on qdot [rad/s] that the hierarchical solver (:mod:`pinodual.control.hierarchy`)
+keeps above every task level. Every concrete constraint declares the frames it
+reads from the :class:`~pinodual.control.state.KinematicState` (``frames``; the
+stack adds them to its state) and reports how far a configuration is from
+violating it (:meth:`Constraint.margin`, for the run metrics).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pinodual.control.state import KinematicState
+from pinodual.models.dual_arm import DualArm
+
+__all__ = ["Constraint", "ConstraintRows"]
+
+
+class ConstraintRows(NamedTuple):
+    """Rows of one constraint at one step: ``lower <= A @ qdot <= upper``.
+
+    Attributes:
+        A: Shape (m, nv); m may be 0 (nothing to constrain at this step).
+        lower: Shape (m,), ``-inf`` where unbounded below.
+        upper: Shape (m,), ``inf`` where unbounded above.
+
+    """
+
+    A: NDArray[np.float64]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+
+
+class Constraint(ABC):
+    """A hard constraint on the joint velocity qdot [rad/s].
+
+    Attributes:
+        name: Unique name in a stack (used in logs and metrics).
+        arm: The :class:`DualArm` it constrains.
+        frames: Frames it reads from the kinematic state (may be empty).
+        unit: Unit of :meth:`margin` (``"rad"``, ``"rad/s"``, ``"m"``).
+
+    """
+
+    name: str
+    arm: DualArm
+    frames: tuple[str, ...] = ()
+    unit: str = ""
+
+    @abstractmethod
+    def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
+        """The rows at the state's configuration ``state.q`` for a step of ``dt`` [s]."""
+
+    @abstractmethod
+    def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
+        """How far (q, qdot) is from the constraint's limit, in :attr:`unit` (< 0: violated)."""
+
+    def active(self, state: KinematicState, qdot: NDArray[np.float64], dt: float,
+               tol: float = 1e-9) -> NDArray[np.bool_]:
+        """Per row of :meth:`rows`, whether ``qdot`` [rad/s] is on a bound (within ``tol``)."""
+        A, lower, upper = self.rows(state, dt)
+        Ax = A @ qdot
+        return np.asarray((np.abs(Ax - lower) <= tol * (1.0 + np.abs(lower)))
+                          | (np.abs(Ax - upper) <= tol * (1.0 + np.abs(upper))))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r})"

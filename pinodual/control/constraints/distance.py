@@ -1,0 +1,239 @@
+"""A minimum distance between the two arms, from Pinocchio's collision support (coal).
+
+The geometry is the model's URDF collision geometry (``<collision>``); a model
+without any (the generated DH models, whose links are spheres and cylinders
+given as ``<visual>``) uses its visual geometry, which is made of these simple
+shapes. Models merged by :meth:`DualArm.from_arms` rebuild each arm's geometry
+from its URDF file with the same locked joints and placement.
+
+Pairs: every geometry object moved by one of arm A's joints against every
+object moved by one of arm B's joints (objects fixed to the world, such as
+bases, pedestals and torsos, are in no pair); or the pairs given by name.
+
+For pair (a, b) at distance d [m] with witness points p_a, p_b (world
+coordinates [m]) and unit normal n = (p_b - p_a) / d, the distance changes at
+``d_dot = n^T (J_pb - J_pa) qdot`` where ``J_p = J_v - [p - o]_x J_w`` is the
+linear Jacobian of the point p attached to its object's parent joint (origin o;
+``J_v``, ``J_w`` the joint's ``LOCAL_WORLD_ALIGNED`` Jacobian rows). While
+d < d_i (influence distance) the pair gets the velocity damper row of
+Faverjon and Tournassoud (ICRA 1987; Kanoun, Lamiraux, Wieber, T-RO 2011)::
+
+    n^T (J_pb - J_pa) qdot >= -xi (d - d_s) / (d_i - d_s)        [m/s]
+
+with d_s the minimum distance [m] and xi [m/s] the approach speed allowed at
+d = d_i; the allowed approach speed falls linearly to 0 at d = d_s, so (to first
+order, with xi dt < d_i - d_s) d never falls below d_s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from pinodual._validate import finite_float
+from pinodual.control.constraints.constraint import Constraint, ConstraintRows
+from pinodual.control.state import KinematicState
+from pinodual.exceptions import ModelError, OptionError
+from pinodual.models.dual_arm import DualArm
+
+__all__ = ["ArmDistance", "collision_model"]
+
+
+def _from_text(model: pin.Model, text: bytes | str, dirs: list[str]) -> pin.GeometryModel:
+    xml = text.decode("utf-8") if isinstance(text, bytes) else text
+    try:
+        geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION,
+                                           package_dirs=dirs)
+        if geom.ngeoms == 0:
+            geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
+                                               package_dirs=dirs)
+    except Exception as exc:  # Pinocchio raises RuntimeError/ValueError
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"cannot build the collision geometry ({first})") from None
+    return geom
+
+
+def collision_model(arm: DualArm) -> pin.GeometryModel:
+    """The geometry :class:`ArmDistance` measures on (see the module docstring).
+
+    Raises:
+        ModelError: The model has neither URDF text nor arm parts, or its geometry
+            cannot be built (a mesh not found ...).
+
+    """
+    from pinodual.models.dual_arm import _prefixed
+    from pinodual.models.loading import load_urdf_file, package_dirs
+
+    dirs = [str(p) for p in (*arm.package_dirs, *package_dirs())]
+    if arm.urdf is not None:
+        return _from_text(arm.model, arm.urdf, dirs)
+    if not arm.parts:
+        raise ModelError("this model has no URDF text and no arm parts to take the "
+                         "collision geometry from")
+    model = pin.Model()
+    geometry = pin.GeometryModel()
+    for part in arm.parts:
+        single, raw = load_urdf_file(part.urdf_path, allow_mimic=True,
+                                     extra_packages=arm.package_dirs)
+        geom = _from_text(single, raw, dirs)
+        if part.locked_ids:
+            single, geom = pin.buildReducedModel(single, geom, list(part.locked_ids),
+                                                 part.q_ref)
+        for obj in geom.geometryObjects:
+            obj.name = part.prefix + obj.name
+        model, geometry = pin.appendModel(model, _prefixed(single, part.prefix), geometry,
+                                          geom, 0, part.placement)
+    if list(model.names) != list(arm.model.names):
+        raise ModelError("the arms' collision geometry does not match the model's joints")
+    return geometry
+
+
+def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class ArmDistance(Constraint):
+    """Keep arm A's and arm B's links at least ``min_distance`` apart.
+
+    Args:
+        arm: The robot.
+        min_distance: d_s [m], >= 0.
+        influence_distance: d_i [m], > d_s: pairs closer than this get a row.
+        gain: xi [m/s], > 0: the approach speed allowed at d = d_i.
+        pairs: Pairs of geometry object names (arm A's, arm B's); default every
+            A object against every B object.
+        geometry: The geometry model to use; default :func:`collision_model`.
+        name: Name in the stack.
+
+    Attributes:
+        geometry: The Pinocchio geometry model.
+        pairs: The (A object, B object) names of the collision pairs.
+
+    Raises:
+        OptionError: Bad distances or gain, an unknown object name, a pair not
+            of one A and one B object, or no pair at all.
+        ModelError: The geometry cannot be built.
+
+    """
+
+    unit = "m"
+
+    def __init__(self, arm: DualArm, min_distance: float = 0.05,
+                 influence_distance: float = 0.2, gain: float = 0.5,
+                 pairs: Sequence[tuple[str, str]] | None = None,
+                 geometry: pin.GeometryModel | None = None,
+                 name: str = "arm-distance") -> None:
+        self.arm = arm
+        self.name = str(name)
+        self.min_distance = finite_float(min_distance, "min_distance", lo=0.0, unit="m")
+        self.influence_distance = finite_float(influence_distance, "influence_distance",
+                                               lo=self.min_distance, lo_open=True, unit="m")
+        self.gain = finite_float(gain, "gain", lo=0.0, lo_open=True, unit="m/s")
+        model = arm.model
+        geom = collision_model(arm) if geometry is None else pin.GeometryModel(geometry)
+        a_v, b_v = set(int(i) for i in arm.a_idx), set(int(i) for i in arm.b_idx)
+
+        def side(obj: pin.GeometryObject) -> str:
+            jid = int(obj.parentJoint)
+            if jid == 0:
+                return ""
+            iv = int(model.joints[jid].idx_v)
+            # an object is on the arm of its parent joint, or of the closest arm joint above
+            while jid != 0:
+                iv = int(model.joints[jid].idx_v)
+                if iv in a_v:
+                    return "A"
+                if iv in b_v:
+                    return "B"
+                jid = int(model.parents[jid])
+            return ""
+
+        sides = {obj.name: side(obj) for obj in geom.geometryObjects}
+        if pairs is None:
+            a_objs = [n for n, s in sides.items() if s == "A"]
+            b_objs = [n for n, s in sides.items() if s == "B"]
+            chosen = [(a, b) for a in a_objs for b in b_objs]
+        else:
+            chosen = []
+            for k, pair in enumerate(pairs):
+                try:
+                    a, b = (str(pair[0]), str(pair[1]))
+                except (TypeError, IndexError, KeyError):
+                    raise OptionError(f"pairs[{k}] must be two geometry object names") from None
+                for nm, want in ((a, "A"), (b, "B")):
+                    if nm not in sides:
+                        raise OptionError(f"pairs[{k}]: no geometry object {nm!r}; objects: "
+                                          f"{', '.join(sides)}")
+                    if sides[nm] != want:
+                        raise OptionError(f"pairs[{k}]: {nm!r} is not moved by arm {want}")
+                chosen.append((a, b))
+        if not chosen:
+            raise OptionError("no collision pair between arm A's and arm B's geometry")
+        for a, b in chosen:
+            geom.addCollisionPair(pin.CollisionPair(geom.getGeometryId(a),
+                                                    geom.getGeometryId(b)))
+        self.geometry = geom
+        self.pairs: tuple[tuple[str, str], ...] = tuple(chosen)
+        self._data = model.createData()
+        self._gdata = pin.GeometryData(geom)
+        self._joints = [(int(geom.geometryObjects[geom.getGeometryId(a)].parentJoint),
+                         int(geom.geometryObjects[geom.getGeometryId(b)].parentJoint))
+                        for a, b in chosen]
+
+    def distances(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Distance of every pair at q [m] (negative: penetration depth), shape (npairs,)."""
+        pin.computeDistances(self.arm.model, self._data, self.geometry, self._gdata,
+                             np.asarray(q, dtype=float))
+        return np.array([r.min_distance for r in self._gdata.distanceResults])
+
+    def witnesses(self, q: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                             NDArray[np.float64]]:
+        """Per pair at q: distance d [m] (npairs,), witness points p_a, p_b [m] (npairs, 3)
+        in world coordinates and the rows ``n^T (J_pb - J_pa)`` (npairs, nv) of d_dot."""
+        model, data = self.arm.model, self._data
+        q = np.asarray(q, dtype=float)
+        pin.computeDistances(model, data, self.geometry, self._gdata, q)
+        pin.computeJointJacobians(model, data, q)
+        n_p = len(self.pairs)
+        d = np.empty(n_p)
+        pa = np.empty((n_p, 3))
+        pb = np.empty((n_p, 3))
+        rows = np.empty((n_p, model.nv))
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        for k, (res, (ja, jb)) in enumerate(zip(self._gdata.distanceResults, self._joints,
+                                                strict=True)):
+            d[k] = res.min_distance
+            pa[k] = res.getNearestPoint1()
+            pb[k] = res.getNearestPoint2()
+            diff = pb[k] - pa[k]
+            norm = float(np.linalg.norm(diff))
+            if d[k] > 1e-9 and norm > 1e-12:
+                nrm = diff / norm
+            else:  # touching or penetrating: coal's normal points from object a to b
+                nrm = np.asarray(res.normal, dtype=float)
+            Jpa = self._point_jacobian(ja, pa[k], lwa)
+            Jpb = self._point_jacobian(jb, pb[k], lwa)
+            rows[k] = nrm @ (Jpb - Jpa)
+        return d, pa, pb, rows
+
+    def _point_jacobian(self, jid: int, p: NDArray[np.float64], frame: pin.ReferenceFrame
+                        ) -> NDArray[np.float64]:
+        J = pin.getJointJacobian(self.arm.model, self._data, jid, frame)
+        o = self._data.oMi[jid].translation
+        return np.asarray(J[:3] - _skew(p - o) @ J[3:])
+
+    def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
+        """One damper row per pair closer than the influence distance at ``state.q``."""
+        d, _, _, rows = self.witnesses(np.array(state.q))
+        near = d < self.influence_distance
+        ds, di = self.min_distance, self.influence_distance
+        lower = -self.gain * (d[near] - ds) / (di - ds)
+        return ConstraintRows(rows[near], lower, np.full(int(near.sum()), np.inf))
+
+    def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
+        """Smallest pair distance minus ``min_distance`` [m] (< 0: closer than allowed)."""
+        return float(np.min(self.distances(q)) - self.min_distance)

@@ -1,0 +1,82 @@
+"""Joint position limits as a discrete-time velocity damper on qdot.
+
+For joint j with range [lower_j, upper_j] [rad] (or [m]), margin s_j [rad] and
+gain g in (0, 1], at configuration q and step dt [s]::
+
+    min(0, g (lower_j + s_j - q_j) / dt) <= qdot_j <= max(0, g (upper_j - s_j - q_j) / dt)
+
+In one step of the kinematic integrator (``q + qdot dt``) the joint covers at
+most the fraction g of its distance to the margin band, so it approaches
+``lower_j + s_j`` geometrically (the distance shrinks by at least (1 - g) per
+step) and never crosses it, hence never crosses ``lower_j``. The ``min(0, .)``
+keeps qdot = 0 feasible when q starts inside the band: the joint may then stay
+or leave the band, never go deeper. This is the velocity damper of Faverjon and
+Tournassoud (ICRA 1987) in the discrete form of Kanoun et al. (T-RO 2011) with
+the influence distance equal to the margin band and xi = g s / dt.
+
+The margin is ``min(margin, 0.1 (upper_j - lower_j))`` per joint; joints with an
+infinite range get no row.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pinodual._validate import finite_float
+from pinodual.control.constraints.constraint import Constraint, ConstraintRows
+from pinodual.control.state import KinematicState
+from pinodual.models.dual_arm import DualArm
+
+__all__ = ["JointPositionLimits"]
+
+
+class JointPositionLimits(Constraint):
+    """Keep every joint inside its position range with a margin (see the module docstring).
+
+    Args:
+        arm: The robot (its model's ``lowerPositionLimit``/``upperPositionLimit``).
+        margin: Distance kept from each bound [rad], in [0, 0.5]; per joint at most
+            a tenth of the joint's range. Default 0.05.
+        gain: Fraction of the distance to the margin band one step may cover, in (0, 1].
+        name: Name in the stack.
+
+    Raises:
+        OptionError: A bad margin or gain.
+
+    """
+
+    unit = "rad"
+
+    def __init__(self, arm: DualArm, margin: float = 0.05, gain: float = 0.5,
+                 name: str = "joint-position") -> None:
+        self.arm = arm
+        self.name = str(name)
+        self.margin_value = finite_float(margin, "margin", lo=0.0, hi=0.5, unit="rad")
+        self.gain = finite_float(gain, "gain", lo=0.0, lo_open=True, hi=1.0)
+        model = arm.model
+        self.lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        finite = np.isfinite(self.lower) & np.isfinite(self.upper) & (self.upper > self.lower)
+        self._idx = np.flatnonzero(finite)
+        span = self.upper[self._idx] - self.lower[self._idx]
+        self.margins = np.minimum(self.margin_value, 0.1 * span)
+        nv = int(model.nv)
+        self._A = np.eye(nv)[self._idx]
+        self._A.setflags(write=False)
+
+    def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
+        """Box rows on the joints with a finite range at ``state.q``."""
+        q = state.q[self._idx]
+        g = self.gain / dt
+        lo = np.minimum(0.0, g * (self.lower[self._idx] + self.margins - q))
+        hi = np.maximum(0.0, g * (self.upper[self._idx] - self.margins - q))
+        return ConstraintRows(self._A, lo, hi)
+
+    def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
+        """Smallest distance of a joint to its position bound [rad] (< 0: outside its range)."""
+        qi = np.asarray(q, dtype=float)[self._idx]
+        if qi.size == 0:
+            return float("inf")
+        return float(min(np.min(qi - self.lower[self._idx]),
+                         np.min(self.upper[self._idx] - qi)))

@@ -1,0 +1,57 @@
+"""Joint velocity limits: ``-scale v_j <= qdot_j <= scale v_j`` with v_j the model's limit."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pinodual._validate import finite_float
+from pinodual.control.constraints.constraint import Constraint, ConstraintRows
+from pinodual.control.state import KinematicState
+from pinodual.exceptions import ModelError
+from pinodual.models.dual_arm import DualArm
+
+__all__ = ["JointVelocityLimits"]
+
+
+class JointVelocityLimits(Constraint):
+    """Bound each joint speed by ``scale`` times the model's ``velocityLimit`` [rad/s].
+
+    Args:
+        arm: The robot.
+        scale: Fraction of the model's limits to allow, in (0, 1].
+        name: Name in the stack.
+
+    Raises:
+        OptionError: A bad scale.
+        ModelError: A joint with a velocity limit of 0 (a URDF without limits).
+
+    """
+
+    unit = "rad/s"
+
+    def __init__(self, arm: DualArm, scale: float = 1.0, name: str = "joint-velocity") -> None:
+        self.arm = arm
+        self.name = str(name)
+        self.scale = finite_float(scale, "scale", lo=0.0, lo_open=True, hi=1.0)
+        vmax = np.array(arm.model.velocityLimit, dtype=float)
+        zero = np.flatnonzero(vmax <= 0.0)
+        if zero.size:
+            joints = [str(arm.model.names[j]) for j in range(1, arm.model.njoints)
+                      if arm.model.joints[j].idx_v in zero]
+            raise ModelError(f"joints {joints} have a velocity limit of 0; give the model "
+                             "velocity limits before constraining them")
+        self._idx = np.flatnonzero(np.isfinite(vmax))
+        self.limits = self.scale * vmax[self._idx]
+        self._A = np.eye(int(arm.model.nv))[self._idx]
+        self._A.setflags(write=False)
+
+    def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
+        """The constant box ``-limits <= qdot <= limits`` (joints with a finite limit)."""
+        return ConstraintRows(self._A, -self.limits, self.limits.copy())
+
+    def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
+        """Smallest ``scale v_j - |qdot_j|`` [rad/s] (< 0: too fast)."""
+        if self._idx.size == 0:
+            return float("inf")
+        return float(np.min(self.limits - np.abs(np.asarray(qdot, dtype=float)[self._idx])))
