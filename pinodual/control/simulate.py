@@ -11,6 +11,14 @@ that exceeds the model's velocity limits is scaled down as a whole (its
 direction, hence the task priorities, is kept); with
 ``position_limits="clamp"`` the integrated q is clamped into the model's
 position range. Each sample records whether a limit was active.
+
+A stack with constraints (``TaskStack(..., constraints=[JointPositionLimits(arm),
+JointVelocityLimits(arm)])``) keeps the limits inside its hierarchy: the clamp
+and the scaling then never act (``position_limited`` and ``velocity_scaled``
+stay False) and may be switched off (``position_limits="none"``); the old
+scale-and-clamp of an unconstrained stack stays available for comparison.
+Every sample records the margins to the model's limits
+(``position_margin``, ``velocity_margin``) and each constraint's own margin.
 """
 
 from __future__ import annotations
@@ -62,6 +70,13 @@ class Result:
         diverged: True if the run stopped early on a non-finite velocity.
         diverged_at: Time [s] of the first step whose velocity was not finite, or None.
         metadata: Free-form information saved with the result.
+        position_margin: Per sample, the smallest distance of a joint to its
+            position bound, ``min_j min(q_j - lower_j, upper_j - q_j)`` [rad]
+            (< 0: outside its range), shape (N+1,).
+        velocity_margin: Per sample, the smallest ``v_j - |qdot_j|`` over joints
+            with a velocity limit v_j > 0 [rad/s] (< 0: too fast), shape (N+1,).
+        constraint_margins: Constraint name -> its :meth:`Constraint.margin` per
+            sample (its unit), shape (N+1,); empty without constraints.
 
     """
 
@@ -77,6 +92,9 @@ class Result:
     diverged: bool = False
     diverged_at: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    position_margin: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    velocity_margin: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    constraint_margins: dict[str, NDArray[np.float64]] = field(default_factory=dict)
 
     @property
     def weights(self) -> dict[str, NDArray[np.float64]]:
@@ -201,8 +219,10 @@ def simulate(
         q0: Start configuration [rad]; ``arm.q0`` when ``None``.
         duration: Simulated time [s], > 0.
         dt: Integration step [s], > 0 and <= duration.
-        position_limits: ``"clamp"`` to keep q inside the model's limits, ``"none"``.
-        velocity_limits: Scale qdot down to the model's velocity limits.
+        position_limits: ``"clamp"`` to keep q inside the model's limits, ``"none"``
+            (a stack with position constraints needs no clamp).
+        velocity_limits: Scale qdot down to the model's velocity limits (a stack
+            with velocity constraints needs no scaling).
         progress: Show a progress bar; ``None`` shows one for long runs on a terminal.
         reset: Reset the stack's gain providers first.
 
@@ -250,6 +270,11 @@ def simulate(
         )
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     vmax = model.velocityLimit.copy()
+    finite_pos = np.isfinite(lower) & np.isfinite(upper)
+    has_vmax = np.isfinite(vmax) & (vmax > 0.0)
+    pos_margin = np.full(n, np.inf)
+    vel_margin = np.full(n, np.inf)
+    C_margin = {c.name: np.empty(n) for c in stack.constraints}
     t_arr: NDArray[np.float64] = np.arange(n, dtype=float) * dt
     Q = np.empty((n, model.nq))
     QD = np.empty((n, model.nv))
@@ -279,6 +304,13 @@ def simulate(
                     vel_lim[k] = True
             Q[k] = q
             QD[k] = qdot
+            if finite_pos.any():
+                pos_margin[k] = min(np.min(q[finite_pos] - lower[finite_pos]),
+                                    np.min(upper[finite_pos] - q[finite_pos]))
+            if has_vmax.any():
+                vel_margin[k] = np.min(vmax[has_vmax] - np.abs(qdot[has_vmax]))
+            for c in stack.constraints:
+                C_margin[c.name][k] = c.margin(q, qdot)
             for task, e, u in zip(stack.tasks, stack.errors, stack.commands, strict=True):
                 E[task.name][k] = e
                 U[task.name][k] = u
@@ -313,4 +345,7 @@ def simulate(
         dt=float(dt),
         diverged=diverged_at is not None,
         diverged_at=diverged_at,
+        position_margin=pos_margin[sl],
+        velocity_margin=vel_margin[sl],
+        constraint_margins={name: arr[sl] for name, arr in C_margin.items()},
     )

@@ -145,6 +145,24 @@ def _layout(result: Result, config: dict[str, Any] | None) -> dict[str, dict[str
             for i, (name, e) in enumerate(result.errors.items())}
 
 
+def _worst(values: Any) -> float | None:
+    arr = np.asarray(values, dtype=float)
+    if arr.size == 0 or not np.all(np.isfinite(arr)):
+        return None
+    return float(arr.min())
+
+
+def _margins(result: Result) -> dict[str, Any]:
+    """The worst margins of a run: to the position range [rad], to the velocity limits
+    [rad/s] and per constraint (its unit); ``None`` when not recorded or not finite."""
+    out: dict[str, Any] = {"worst_position_margin": _worst(result.position_margin),
+                           "worst_velocity_margin": _worst(result.velocity_margin)}
+    if result.constraint_margins:
+        out["worst_constraint_margins"] = {name: _worst(arr) for name, arr in
+                                           result.constraint_margins.items()}
+    return out
+
+
 def result_metrics(result: Result, config: dict[str, Any] | None = None) -> dict[str, Any]:
     """Metrics of a result (see :mod:`pinodual.study.metrics`).
 
@@ -167,6 +185,7 @@ def result_metrics(result: Result, config: dict[str, Any] | None = None) -> dict
             out = _finite_or_none(stack_metrics(errors, layout, result.dt, result.diverged,
                                                 result.position_limited,
                                                 result.velocity_scaled, result.qdot))
+    out.update(_margins(result))
     t_div = diverged_at(result)
     if t_div is not None:
         out["diverged_at"] = t_div
