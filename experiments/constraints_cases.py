@@ -66,12 +66,14 @@ class Case:
     distance: bool = False
 
     def constraints(self) -> list[Constraint]:
+        """Position and velocity limits, and the arm distance when the case asks for it."""
         out: list[Constraint] = [JointPositionLimits(self.arm), JointVelocityLimits(self.arm)]
         if self.distance:
             out.append(distance_constraint(self.arm))
         return out
 
     def stack(self, constrained: bool) -> pd.TaskStack:
+        """The two-level stack, with or without :meth:`constraints`."""
         return pd.TaskStack(
             [pd.RelativePoseTask(self.arm, self.T23, pd.FixedGain(self.gain)),
              pd.FramePoseTask(self.arm, self.T12, pd.FixedGain(self.gain))],
@@ -158,6 +160,7 @@ def summary(c: Case, res: pd.Result) -> dict[str, float]:
 
 
 def figure(c: Case, plain: pd.Result, constrained: pd.Result, path: Path) -> None:
+    """Errors against time, and the three joints closest to a limit, both runs."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -194,6 +197,7 @@ def figure(c: Case, plain: pd.Result, constrained: pd.Result, path: Path) -> Non
 
 
 def main(names: list[str]) -> None:
+    """Run the cases, write their figures and print their numbers."""
     FIGURES.mkdir(parents=True, exist_ok=True)
     for name in names or list(CASES):
         c = case(name)

@@ -47,6 +47,13 @@ _EXPORTS: dict[str, str] = {
     "Task": "pinodual.control.tasks",
     "Trajectory": "pinodual.control.tasks",
     "TaskStack": "pinodual.control.stack",
+    "ArmDistance": "pinodual.control.constraints",
+    "Constraint": "pinodual.control.constraints",
+    "ConstraintRows": "pinodual.control.constraints",
+    "JointPositionLimits": "pinodual.control.constraints",
+    "JointVelocityLimits": "pinodual.control.constraints",
+    "HierarchyResult": "pinodual.control.hierarchy",
+    "solve_hierarchy": "pinodual.control.hierarchy",
     "Result": "pinodual.control.simulate",
     "simulate": "pinodual.control.simulate",
     # errors
@@ -68,8 +75,11 @@ __all__ = [
     "FRAMES",
     "NIPID",
     "ArgumentTypeError",
+    "ArmDistance",
     "ConfigError",
     "ConstantPose",
+    "Constraint",
+    "ConstraintRows",
     "DHJoint",
     "DHTable",
     "DHTableError",
@@ -82,7 +92,10 @@ __all__ = [
     "FrameTask",
     "GainError",
     "GainProvider",
+    "HierarchyResult",
+    "JointPositionLimits",
     "JointTask",
+    "JointVelocityLimits",
     "KinematicState",
     "ModelError",
     "ModifiedDHJoint",
@@ -110,6 +123,7 @@ __all__ = [
     "pseudo_inverse",
     "simulate",
     "single_arm_urdf",
+    "solve_hierarchy",
     "testing",
     "viz",
 ]
@@ -132,7 +146,15 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from pinodual import testing, viz
+    from pinodual.control.constraints import (
+        ArmDistance,
+        Constraint,
+        ConstraintRows,
+        JointPositionLimits,
+        JointVelocityLimits,
+    )
     from pinodual.control.gains import NIPID, FixedGain, GainProvider
+    from pinodual.control.hierarchy import HierarchyResult, solve_hierarchy
     from pinodual.control.linalg import PseudoInverse, pseudo_inverse
     from pinodual.control.pose_error import orientation_error
     from pinodual.control.simulate import Result, simulate

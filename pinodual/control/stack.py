@@ -171,8 +171,8 @@ class TaskStack:
         # no singular value it keeps lies below rcond * s_max (what the SVD path drops).
         self.arm = arm
         self.constraints = _constraints(constraints, arm)
-        self.constrained_solver = choice(constrained_solver, "constrained_solver",
-                                         HIERARCHY_METHODS)
+        choice(constrained_solver, "constrained_solver", HIERARCHY_METHODS)
+        self.constrained_solver: HierarchyMethod = constrained_solver
         self.constrained_steps = 0
         self.relaxed_steps = 0
         self.frames = tuple(dict.fromkeys([*(f for task in self.tasks for f in task.frames),
@@ -258,7 +258,7 @@ class TaskStack:
 
     def _constrain(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                    ) -> NDArray[np.float64]:
-        """qdot itself when it satisfies every constraint row, else the constrained optimum."""
+        """The equality-only qdot if it meets every constraint row, else the constrained one."""
         if not self.constraints:
             return qdot
         rows = [c.rows(state, dt) for c in self.constraints]

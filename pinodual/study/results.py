@@ -153,8 +153,11 @@ def _worst(values: Any) -> float | None:
 
 
 def _margins(result: Result) -> dict[str, Any]:
-    """The worst margins of a run: to the position range [rad], to the velocity limits
-    [rad/s] and per constraint (its unit); ``None`` when not recorded or not finite."""
+    """The worst margins of a run.
+
+    To the position range [rad], to the velocity limits [rad/s] and per
+    constraint (its unit); ``None`` when not recorded or not finite.
+    """
     out: dict[str, Any] = {"worst_position_margin": _worst(result.position_margin),
                            "worst_velocity_margin": _worst(result.velocity_margin)}
     if result.constraint_margins:

@@ -192,8 +192,12 @@ class ArmDistance(Constraint):
     def witnesses(self, q: NDArray[np.float64]
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                              NDArray[np.float64]]:
-        """Per pair at q: distance d [m] (npairs,), witness points p_a, p_b [m] (npairs, 3)
-        in world coordinates and the rows ``n^T (J_pb - J_pa)`` (npairs, nv) of d_dot."""
+        """Per pair at q: distances, witness points and the rows of d_dot.
+
+        Returns:
+            d [m] (npairs,); p_a, p_b [m] (npairs, 3) in world coordinates; the
+            rows ``n^T (J_pb - J_pa)`` (npairs, nv), d_dot = rows @ qdot [m/s].
+        """
         model, data = self.arm.model, self._data
         q = np.asarray(q, dtype=float)
         pin.computeDistances(model, data, self.geometry, self._gdata, q)
