@@ -39,7 +39,11 @@ from pinodual.control.state import KinematicState
 from pinodual.exceptions import ModelError, OptionError
 from pinodual.models.dual_arm import DualArm
 
-__all__ = ["ArmDistance", "collision_model"]
+__all__ = ["GJK_TOLERANCE", "ArmDistance", "collision_model"]
+
+GJK_TOLERANCE = 1e-10
+"""Tolerance of coal's GJK distance iterations [m] (coal's default, 1e-6, leaves noise of
+that size in the distances and witness points, hence in the rows' bounds)."""
 
 
 def _from_text(model: pin.Model, text: bytes | str, dirs: list[str]) -> pin.GeometryModel:
@@ -179,6 +183,8 @@ class ArmDistance(Constraint):
         self.pairs: tuple[tuple[str, str], ...] = tuple(chosen)
         self._data = model.createData()
         self._gdata = pin.GeometryData(geom)
+        for request in self._gdata.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
         self._joints = [(int(geom.geometryObjects[geom.getGeometryId(a)].parentJoint),
                          int(geom.geometryObjects[geom.getGeometryId(b)].parentJoint))
                         for a, b in chosen]

@@ -1,0 +1,180 @@
+"""Constraints: their rows against hand formulas and finite differences; the stall cases."""
+
+import importlib.util
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pinodual import (
+    ArmDistance,
+    DualArm,
+    JointPositionLimits,
+    JointVelocityLimits,
+    KinematicState,
+    ModelError,
+    OptionError,
+)
+from pinodual.control.constraints import collision_model
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return DualArm.baxter(offset=(0, -0.5, 0))
+
+
+@pytest.fixture(scope="module")
+def cases(root):
+    path = root / "experiments" / "constraints_cases.py"
+    spec = importlib.util.spec_from_file_location("constraints_cases", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["constraints_cases"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_position_rows_are_the_discrete_damper(arm, rng):
+    lim = JointPositionLimits(arm, margin=0.05, gain=0.5)
+    lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
+    dt = 0.01
+    for _ in range(50):
+        q = rng.uniform(lo, hi)
+        A, low, up = lim.rows(KinematicState(arm.model, [], q), dt)
+        np.testing.assert_array_equal(A, np.eye(14))
+        s = np.minimum(0.05, 0.1 * (hi - lo))
+        np.testing.assert_allclose(low, np.minimum(0.0, 0.5 * (lo + s - q) / dt), rtol=1e-15)
+        np.testing.assert_allclose(up, np.maximum(0.0, 0.5 * (hi - s - q) / dt), rtol=1e-15)
+        # any qdot inside the rows: one step covers at most half the way to the band
+        qdot = rng.uniform(low, up)
+        q1 = q + qdot * dt
+        gap, gap1 = q - (lo + s), q1 - (lo + s)
+        outside = gap > 0
+        assert np.all(gap1[outside] >= 0.5 * gap[outside] - 1e-15)
+        assert np.all(q1[~outside] >= q[~outside] - 1e-15)  # inside the band: never deeper
+    assert lim.margin(lo + 0.2, np.zeros(14)) == pytest.approx(0.2)
+
+
+def test_velocity_rows_and_margin(arm):
+    lim = JointVelocityLimits(arm, scale=0.5)
+    A, low, up = lim.rows(KinematicState(arm.model, [], arm.q0), 0.01)
+    np.testing.assert_array_equal(A, np.eye(14))
+    np.testing.assert_allclose(up, 0.5 * arm.model.velocityLimit)
+    np.testing.assert_allclose(low, -up)
+    qdot = 0.25 * arm.model.velocityLimit
+    assert lim.margin(arm.q0, qdot) == pytest.approx(float(np.min(0.25 * arm.model.velocityLimit)))
+
+
+def test_constraint_option_errors(arm):
+    with pytest.raises(OptionError, match="margin"):
+        JointPositionLimits(arm, margin=-0.1)
+    with pytest.raises(OptionError, match="gain"):
+        JointPositionLimits(arm, gain=0.0)
+    with pytest.raises(OptionError, match="scale"):
+        JointVelocityLimits(arm, scale=1.5)
+    with pytest.raises(OptionError, match="influence_distance"):
+        ArmDistance(arm, min_distance=0.2, influence_distance=0.1)
+    with pytest.raises(OptionError, match="no geometry object 'nope'"):
+        ArmDistance(arm, pairs=[("nope", "b_ee_0")])
+    with pytest.raises(OptionError, match="not moved by arm A"):
+        ArmDistance(arm, pairs=[("b_ee_0", "b_ee_0")])
+    model = pin.Model(arm.model)
+    model.velocityLimit = np.zeros(14)
+    with pytest.raises(ModelError, match="velocity limit of 0"):
+        JointVelocityLimits(DualArm(model, urdf=arm.urdf))
+
+
+def test_distance_pairs_are_between_the_arms_only(arm):
+    d = ArmDistance(arm)
+    assert all(a.startswith("a_") and b.startswith("b_") for a, b in d.pairs)
+    assert not any("base" in a or "base" in b for a, b in d.pairs)  # fixed to the world
+    assert len(d.pairs) == 15 * 15
+
+
+def test_distance_rows_match_finite_differences_of_coal_distances(arm, rng):
+    d = ArmDistance(arm, influence_distance=10.0)
+    lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
+    h = 1e-4
+    checked = 0
+    for _ in range(5):
+        q = rng.uniform(lo + 0.1, hi - 0.1)
+        dist, pa, pb, rows = d.witnesses(q)
+        np.testing.assert_allclose(np.linalg.norm(pb - pa, axis=1)[dist > 0], dist[dist > 0],
+                                   rtol=1e-9)
+        fd = np.empty_like(rows)
+        for i in range(14):
+            e = np.zeros(14)
+            e[i] = h
+            fd[:, i] = (d.distances(q + e) - d.distances(q - e)) / (2 * h)
+        ok = dist > 0.02
+        scale = 1.0 + np.abs(fd[ok]).max()
+        np.testing.assert_allclose(rows[ok], fd[ok], rtol=0, atol=1e-5 * scale)
+        checked += int(ok.sum())
+        # the rows of the constraint are these rows with the damper bound
+        A, low, up = d.rows(KinematicState(arm.model, [], q), 0.01)
+        np.testing.assert_allclose(A, rows, rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(low, -0.5 * (dist - 0.05) / (10.0 - 0.05))
+        assert np.all(up == np.inf)
+    assert checked > 500
+
+
+def test_collision_geometry_of_every_kind_of_model():
+    """Generated DH (visual shapes), a URDF with collision shapes, two merged single arms."""
+    real = DualArm.preset("baxter")
+    geom = collision_model(real)
+    assert "left_wrist_0" in [o.name for o in geom.geometryObjects]
+    d = ArmDistance(real)
+    assert all(a.startswith(("left", "l_")) and b.startswith(("right", "r_")) for a, b in d.pairs)
+    assert d.margin(real.q0, np.zeros(14)) > 0.0
+    pandas = DualArm.preset("panda-pair")
+    d = ArmDistance(pandas)
+    tcp = np.linalg.norm(pandas.placement(pandas.q0, 2).translation
+                         - pandas.placement(pandas.q0, 3).translation)
+    # the hands' meshes (around their TCP frames) are closer than the TCPs, and apart
+    assert d.pairs and 0.0 < d.margin(pandas.q0, np.zeros(14)) + 0.05 < tcp
+
+
+def _within_limits(case, res):
+    lo, hi = case.arm.model.lowerPositionLimit, case.arm.model.upperPositionLimit
+    vmax = case.arm.model.velocityLimit
+    assert np.all(res.q >= lo) and np.all(res.q <= hi)
+    assert np.all(np.abs(res.qdot) <= vmax * (1 + 1e-12))
+    assert res.position_margin.min() >= 0.05 - 1e-12  # the margin band is never entered
+    assert not res.position_limited.any() and not res.velocity_scaled.any()
+
+
+@pytest.mark.parametrize("name", ["panda", "baxter", "baxter-dh"])
+def test_constraints_converge_where_scale_and_clamp_stalls(cases, name):
+    case = cases.case(name)
+    plain, con = case.run(False), case.run(True)
+    s0, s1 = cases.summary(case, plain), cases.summary(case, con)
+    # scale-and-clamp: joints on their stops, the primary task stalls
+    assert s0["samples_on_a_stop"] > 0.3 * s0["samples"]
+    assert s0["eR_final"] > 0.15
+    # constraints: the primary converges, the limits are never crossed
+    assert s1["eR_final"] < 1e-3
+    assert s1["samples_on_a_stop"] == 0
+    _within_limits(case, con)
+    if name == "panda":  # both tasks stall under the clamp; the secondary ends 16x closer
+        assert s0["ek_final"] > 0.5 and s1["ek_final"] < 0.06
+    if name == "baxter":  # the right wrist w1 pins under the clamp
+        j = case.arm.model.getJointId("right_w1") - 1
+        lo, hi = case.arm.model.lowerPositionLimit[j], case.arm.model.upperPositionLimit[j]
+        assert np.mean(np.minimum(plain.q[:, j] - lo, hi - plain.q[:, j]) < 1e-9) > 0.5
+    if name == "baxter-dh":  # the target is reachable within the limits: both tasks converge
+        assert s0["ek_final"] > 0.5 and s1["ek_final"] < 1e-3
+
+
+def test_arms_commanded_through_each_other_keep_their_distance(cases):
+    case = cases.case("through")
+    plain, con = case.run(False), case.run(True)
+    bound = case.constraints()[2]
+    # without the constraint the hands do pass closer than the bound
+    assert min(bound.margin(q, q) for q in plain.q) < -0.04
+    margins = con.constraint_margins["arm-distance"]
+    assert margins.min() >= -1e-3  # first-order damper: at most 1 mm below 5 cm
+    _within_limits(case, con)
+    eR = np.linalg.norm(con.errors["R"], axis=1)
+    t = con.t
+    assert eR[(t > 2.5) & (t < 3.0)].min() > 0.1  # held away from the target inside B's hand
+    assert eR[-1] < 0.03 and eR[-1] < 0.1 * eR[t >= 3.0][0]  # the primary task resumes
