@@ -178,3 +178,65 @@ def test_arms_commanded_through_each_other_keep_their_distance(cases):
     t = con.t
     assert eR[(t > 2.5) & (t < 3.0)].min() > 0.1  # held away from the target inside B's hand
     assert eR[-1] < 0.03 and eR[-1] < 0.1 * eR[t >= 3.0][0]  # the primary task resumes
+
+
+# --- experiment files -----------------------------------------------------------------
+def _limits_file(root):
+    from pinodual.io import parse_toml
+
+    path = root / "pinodual" / "study" / "data" / "constant_limits.toml"
+    return parse_toml(path.read_bytes())
+
+
+@pytest.mark.parametrize(("entry", "key", "fragment"), [
+    ({"type": "joint-limits"}, "constraints[0].type", "must be one of"),
+    ({"margin": 0.1}, "constraints[0].type", "missing key"),
+    ({"type": "joint-position", "margin": -0.1}, "constraints[0].margin", ">= 0.0"),
+    ({"type": "joint-position", "gain": 2.0}, "constraints[0].gain", "<= 1"),
+    ({"type": "joint-position", "scale": 1.0}, "constraints[0].scale", "unknown key"),
+    ({"type": "joint-velocity", "scale": 0.0}, "constraints[0].scale", "> 0.0"),
+    ({"type": "arm-distance", "min_distance": 0.3, "influence_distance": 0.2},
+     "constraints[0].influence_distance", "> 0.3"),
+    ({"type": "arm-distance", "pairs": [["a_ee_0"]]}, "constraints[0].pairs[0]", "two geometry"),
+    ({"type": "arm-distance", "gain": "fast"}, "constraints[0].gain", "must be a number"),
+])
+def test_bad_constraint_entries_name_their_key(root, entry, key, fragment):
+    from pinodual import ConfigError
+    from pinodual.study.experiments import experiment_from_dict
+
+    data = _limits_file(root)
+    data["constraints"] = [entry]
+    with pytest.raises(ConfigError, match=fragment) as info:
+        experiment_from_dict(data)
+    assert info.value.key == key
+
+
+def test_constraints_that_do_not_fit_the_robot_name_their_entry(root):
+    from pinodual import ConfigError
+    from pinodual.study.experiments import build_stack, experiment_from_dict, make_arm
+
+    data = _limits_file(root)
+    data["constraints"] = [{"type": "arm-distance", "pairs": [["a_ee_0", "nope"]]}]
+    cfg = experiment_from_dict(data).resolved("fixed")
+    with pytest.raises(ConfigError, match="no geometry object 'nope'") as info:
+        build_stack(make_arm(cfg), cfg, "fixed")
+    assert info.value.key == "constraints[0]"
+    data["constraints"] = [{"type": "joint-velocity"}, {"type": "joint-velocity"}]
+    with pytest.raises(ConfigError, match="already used") as info:
+        experiment_from_dict(data)
+    assert info.value.key == "constraints[1].name"
+
+
+@pytest.mark.parametrize("name", ["constant_limits", "sinusoidal_limits"])
+def test_limits_experiments_keep_every_sample_inside_the_limits(root, name):
+    from pinodual.study.experiments import load_experiment, run_experiment
+    from pinodual.study.results import result_metrics
+
+    exp = load_experiment(root / "pinodual" / "study" / "data" / f"{name}.toml")
+    result, cfg = run_experiment(exp, "nipid-scaled", duration=3.0)
+    assert [c["type"] for c in cfg["constraints"]] == ["joint-position", "joint-velocity"]
+    metrics = result_metrics(result, cfg)
+    assert metrics["worst_position_margin"] >= 0.05 - 1e-12
+    assert metrics["worst_velocity_margin"] >= -1e-12
+    assert set(metrics["worst_constraint_margins"]) == {"joint-position", "joint-velocity"}
+    assert metrics["position_limited_samples"] == 0 and metrics["velocity_scaled_samples"] == 0

@@ -49,6 +49,12 @@ import numpy as np
 import pinocchio as pin
 
 from pinodual._validate import shown
+from pinodual.control.constraints import (
+    ArmDistance,
+    Constraint,
+    JointPositionLimits,
+    JointVelocityLimits,
+)
 from pinodual.control.gains import NIPID, FixedGain, GainProvider
 from pinodual.control.simulate import MAX_STEPS, Result, simulate
 from pinodual.control.stack import TaskStack
@@ -485,6 +491,72 @@ def _simulation(data: Any, src: str) -> dict[str, Any]:
     return sim
 
 
+CONSTRAINT_TYPES = ("joint-position", "joint-velocity", "arm-distance")
+"""The ``type`` of a ``[[constraints]]`` entry."""
+MAX_CONSTRAINTS = 16
+"""Most ``[[constraints]]`` entries of an experiment."""
+_CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
+    "joint-position": ("margin", "gain"),
+    "joint-velocity": ("scale",),
+    "arm-distance": ("min_distance", "influence_distance", "gain", "pairs"),
+}
+
+
+def _constraint(data: Any, key: str, src: str) -> dict[str, Any]:
+    """One ``[[constraints]]`` entry, every parameter filled in (defaults of the classes)."""
+    if not isinstance(data, Mapping):
+        raise ConfigError("must be a table", src, key)
+    if "type" not in data:
+        raise ConfigError(f"missing key (one of {', '.join(CONSTRAINT_TYPES)})", src,
+                          f"{key}.type")
+    kind = _enum(data["type"], f"{key}.type", src, CONSTRAINT_TYPES)
+    t = _table(data, key, src, ("type",), ("name", *_CONSTRAINT_KEYS[kind]))
+    out: dict[str, Any] = {"type": kind, "name": _str(t.get("name", kind), f"{key}.name", src)}
+    if kind == "joint-position":
+        out["margin"] = float(_num(t.get("margin", 0.05), f"{key}.margin", src, lo=0.0, hi=0.5))
+        out["gain"] = float(_num(t.get("gain", 0.5), f"{key}.gain", src, lo=0.0, lo_open=True,
+                                 hi=1.0))
+    elif kind == "joint-velocity":
+        out["scale"] = float(_num(t.get("scale", 1.0), f"{key}.scale", src, lo=0.0,
+                                  lo_open=True, hi=1.0))
+    else:
+        out["min_distance"] = float(_num(t.get("min_distance", 0.05), f"{key}.min_distance",
+                                         src, lo=0.0, hi=MAX_POSITION_M))
+        out["influence_distance"] = float(_num(t.get("influence_distance", 0.2),
+                                               f"{key}.influence_distance", src,
+                                               lo=out["min_distance"], lo_open=True,
+                                               hi=MAX_POSITION_M))
+        out["gain"] = float(_num(t.get("gain", 0.5), f"{key}.gain", src, lo=0.0, lo_open=True,
+                                 hi=MAX_GAIN))
+        if "pairs" in t:
+            pairs = t["pairs"]
+            if not isinstance(pairs, list) or not 1 <= len(pairs) <= 4096:
+                raise ConfigError(f"must be a list of 1 to 4096 [arm A object, arm B object] "
+                                  f"name pairs, got {shown(pairs)}", src, f"{key}.pairs")
+            for i, pair in enumerate(pairs):
+                if (not isinstance(pair, list) or len(pair) != 2
+                        or not all(isinstance(n, str) and n for n in pair)):
+                    raise ConfigError(f"must be two geometry object names, got {shown(pair)}",
+                                      src, f"{key}.pairs[{i}]")
+            out["pairs"] = [list(p) for p in pairs]
+    return out
+
+
+def _constraints(data: Any, src: str) -> list[dict[str, Any]]:
+    if not isinstance(data, list) or len(data) > MAX_CONSTRAINTS:
+        raise ConfigError(f"must be an array of at most {MAX_CONSTRAINTS} tables "
+                          "[[constraints]]", src, "constraints")
+    out = [_constraint(c, f"constraints[{i}]", src) for i, c in enumerate(data)]
+    seen: dict[str, int] = {}
+    for i, c in enumerate(out):
+        if c["name"] in seen:
+            raise ConfigError(f"constraint name {c['name']!r} is already used by "
+                              f"constraints[{seen[c['name']]}] (give one with name = ...)",
+                              src, f"constraints[{i}].name")
+        seen[c["name"]] = i
+    return out
+
+
 def _header(top: Mapping[str, Any], src: str) -> tuple[str, str]:
     if not isinstance(top["name"], str) or not top["name"]:
         raise ConfigError("must be a non-empty string", src, "name")
@@ -496,7 +568,7 @@ def _header(top: Mapping[str, Any], src: str) -> tuple[str, str]:
 
 def _validate_v2(data: Mapping[str, Any], src: str, base: Path) -> dict[str, Any]:
     top = _table(data, "", src, ("name", "robot", "simulation", "levels"),
-                 ("description", "nipid", "nipid_scaled"))
+                 ("description", "nipid", "nipid_scaled", "constraints"))
     name, desc = _header(top, src)
     robot = _robot(top["robot"], src, base)
     sim = _simulation(top["simulation"], src)
@@ -532,6 +604,8 @@ def _validate_v2(data: Mapping[str, Any], src: str, base: Path) -> dict[str, Any
     for section in ("nipid", "nipid_scaled"):
         if section in top:
             out[section] = _nipid(top[section], section, src)
+    if "constraints" in top:
+        out["constraints"] = _constraints(top["constraints"], src)
     return out
 
 
@@ -882,7 +956,35 @@ def build_stack(arm: DualArm, cfg: Mapping[str, Any], gains: str) -> TaskStack:
                                   f"levels[{i}].tasks[{j}]") from None
         levels.append(tasks)
     sim = cfg["simulation"]
-    return TaskStack(levels, projection=sim["projection"], damping=sim["damping"])
+    return TaskStack(levels, projection=sim["projection"], damping=sim["damping"],
+                     constraints=build_constraints(arm, cfg))
+
+
+def build_constraints(arm: DualArm, cfg: Mapping[str, Any]) -> list[Constraint]:
+    """The constraints of ``cfg["constraints"]`` on ``arm`` (none without the section).
+
+    Raises:
+        ConfigError: A constraint cannot be built on this robot (an unknown
+            geometry object in ``pairs``, a model without velocity limits ...),
+            naming the entry's key.
+    """
+    out: list[Constraint] = []
+    for i, c in enumerate(cfg.get("constraints", [])):
+        try:
+            if c["type"] == "joint-position":
+                out.append(JointPositionLimits(arm, margin=c["margin"], gain=c["gain"],
+                                               name=c["name"]))
+            elif c["type"] == "joint-velocity":
+                out.append(JointVelocityLimits(arm, scale=c["scale"], name=c["name"]))
+            else:
+                pairs = [(str(a), str(b)) for a, b in c["pairs"]] if "pairs" in c else None
+                out.append(ArmDistance(arm, min_distance=c["min_distance"],
+                                       influence_distance=c["influence_distance"],
+                                       gain=c["gain"], pairs=pairs, name=c["name"]))
+        except PinodualError as exc:
+            raise ConfigError(" ".join(str(exc).split())[:300], cfg.get("source"),
+                              f"constraints[{i}]") from None
+    return out
 
 
 def run_experiment(
