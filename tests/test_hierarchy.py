@@ -51,7 +51,8 @@ def _brute_force(M, b, C, lo, hi, tol=1e-9):
     return best
 
 
-def test_cascade_is_the_lexicographic_optimum_of_small_problems(rng):
+@pytest.mark.parametrize("method", ["daqp-hierarchical", "cascade"])
+def test_lexicographic_optimum_of_small_problems(rng, method):
     """Each level's cost is the exact optimum (enumerated active sets) given the levels above."""
     n = 5
     solved = 0
@@ -60,7 +61,7 @@ def test_cascade_is_the_lexicographic_optimum_of_small_problems(rng):
         J2, r2 = rng.standard_normal((2, n)), 2 * rng.standard_normal(2)
         C = rng.standard_normal((4, n))
         lo, hi = -0.5 * np.ones(4), 0.7 * np.ones(4)
-        res = solve_hierarchy([(J1, r1), (J2, r2)], C, lo, hi)
+        res = solve_hierarchy([(J1, r1), (J2, r2)], C, lo, hi, method=method)
         x = res.qdot
         solved += res.qp_solves > 0
         assert np.all(C @ x >= lo - 1e-10) and np.all(C @ x <= hi + 1e-10)
@@ -181,14 +182,20 @@ def test_infeasible_rows_are_relaxed_to_contain_zero():
     np.testing.assert_allclose(res.qdot, [0.0, 0.5], atol=1e-12)
 
 
-def test_daqp_hierarchical_mode_keeps_the_constraints(arm, rng):
+def test_both_methods_give_the_same_qdot(arm, rng):
+    """DAQP's hierarchical mode (then exact on its active set) against the cascade of QPs."""
     lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
-    q = rng.uniform(lo + 0.06, hi - 0.06)
-    tasks = [RelativePoseTask(arm, arm.relative_placement(q + 1.0), FixedGain(1.0))]
-    stack = TaskStack(tasks, constraints=[JointVelocityLimits(arm, 0.1)],
-                      constrained_solver="daqp-hierarchical")
-    x = stack.velocity(q, 0.0, 0.01)
-    assert np.all(np.abs(x) <= 0.1 * arm.model.velocityLimit + 1e-8)
+    for _ in range(20):
+        q = rng.uniform(lo + 0.06, hi - 0.06)
+        q_star = q + rng.uniform(-1.0, 1.0, 14)
+        out = []
+        for method in ("daqp-hierarchical", "cascade"):
+            stack = _stack(arm, q_star, 3, "siciliano",
+                           [JointPositionLimits(arm), JointVelocityLimits(arm, scale=0.1)])
+            stack.constrained_solver = method
+            out.append(stack.velocity(q, 0.0, 0.01))
+            assert stack.constrained_steps == 1
+        np.testing.assert_allclose(out[0], out[1], rtol=0, atol=1e-9 * np.abs(out[1]).max())
 
 
 def test_solver_and_stack_input_errors(arm):

@@ -9,40 +9,47 @@ Given constraint rows ``lower <= C qdot <= upper`` (C of shape (mc, nv), qdot
     all subject to lower <= C qdot <= upper:
 
 the constraints hold above every level and each level is solved as well as the
-constraints and the levels above allow. The last level (minimum norm) makes
-the answer unique; without active constraints it is the Siciliano-Slotine
-solution of the levels.
+constraints and the levels above allow (the hierarchical QP of Kanoun,
+Lamiraux, Wieber, "Kinematic control of redundant manipulators: generalizing
+the task-priority framework to inequality task", IEEE T-RO 27(4), 2011). The
+last level (minimum norm) makes the answer unique; without active constraints
+it is the Siciliano-Slotine solution of the levels. Rows with a single entry
++-1 (joint position and velocity limits) are merged into bounds on qdot.
 
-Two methods:
+Two methods, both exact to rounding error (docs/performance.md, "Constrained
+solver", compares them):
 
-``"cascade"`` (default): a cascade of strictly smaller quadratic programs (the
-hierarchical QP of Kanoun, Lamiraux, Wieber, "Kinematic control of redundant
-manipulators: generalizing the task-priority framework to inequality task",
-IEEE T-RO 27(4), 2011, in the null-space form of Escande, Mansard, Wieber,
-"Hierarchical quadratic programming", IJRR 33(7), 2014). Level k is solved over
-``qdot = x_k + Z_k z`` where ``Z_k`` is an orthonormal basis of the null space
-of the levels above (each level's Jacobian restricted to ``Z_k`` through a
-rank-revealing SVD with threshold ``rcond``), so ``J_i qdot`` of every level
-i < k is fixed exactly (to rounding) at its optimum: the minimisers of a convex
-least squares over a convex set share one ``J_i qdot``. Each QP is first tried
-without the inequalities (the minimum-norm least-squares step); when that step
-violates a row, the QP is solved by DAQP (Arnstrom, Bemporad, Axehill, "A dual
-active-set solver for embedded quadratic programming using recursive LDL^T
-updates", IEEE TAC 67(8), 2022) with its proximal-point iterations for the
-singular Hessian, and its active set is then polished: the equality-constrained
-least squares of that active set is solved exactly by SVD and kept if it is
-feasible, so each level is optimal to rounding error, not to the QP
-tolerance.
+``"daqp-hierarchical"`` (default): DAQP's hierarchical mode (Arnstrom, Bemporad,
+Axehill, "A dual active-set solver for embedded quadratic programming using
+recursive LDL^T updates", IEEE TAC 67(8), 2022; ``daqp.solve(..., break_points=)``)
+finds the active set in one call: the constraints are its first (hard) level,
+each task level and the minimum norm a soft level. DAQP normalises the rows of a
+soft level, which weights each row's residual by 1/|a_i|; every level is
+therefore first rotated by an orthogonal matrix into rows of equal norm (its
+left singular vectors, then a normalised Hadamard matrix), which leaves
+|J_k qdot - r_k| unchanged. The answer is then recomputed exactly on that
+active set: the active bounds fix their joints, the other active rows are held
+as equalities, and the levels are solved in the remaining null space by SVD
+(the equality-only cascade). If that solution violates a row the cascade below
+is used instead.
 
-``"daqp-hierarchical"``: DAQP's own hierarchical mode (one call, every level a
-soft equality level, the constraints the first, hard, level; Arnstrom, Axehill,
-"A unifying complexity certification framework ... / Lexicographic" mode of
-DAQP 0.5+). Its answer is optimal to DAQP's tolerances (about 1e-8); see
-docs/performance.md, "Constrained solver", for the comparison.
+``"cascade"``: a cascade of strictly smaller quadratic programs in the
+null-space form of Escande, Mansard, Wieber, "Hierarchical quadratic
+programming", IJRR 33(7), 2014. Level k is solved over ``qdot = x_k + Z_k z``
+where ``Z_k`` is an orthonormal basis of the null space of the levels above
+(each level's Jacobian restricted to ``Z_k`` through a rank-revealing SVD with
+threshold ``rcond``), so ``J_i qdot`` of every level i < k stays exactly (to
+rounding) at its optimum: the minimisers of a convex least squares over a
+convex set share one ``J_i qdot``. Each QP is first tried without the
+inequalities (the minimum-norm least-squares step); when that step violates a
+row the QP is solved by DAQP with its proximal-point iterations for the
+singular Hessian, and its active set is polished: the equality-constrained
+least squares on that active set is solved by SVD and kept if it is feasible.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -50,15 +57,15 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual.control import _hierarchy_kernels as kernels
 from pinodual.exceptions import DimensionError
 
 __all__ = ["HIERARCHY_METHODS", "HierarchyMethod", "HierarchyResult", "solve_hierarchy"]
 
-HierarchyMethod = Literal["cascade", "daqp-hierarchical"]
-HIERARCHY_METHODS: tuple[HierarchyMethod, ...] = ("cascade", "daqp-hierarchical")
+HierarchyMethod = Literal["daqp-hierarchical", "cascade"]
+HIERARCHY_METHODS: tuple[HierarchyMethod, ...] = ("daqp-hierarchical", "cascade")
 
 _BIG = 1e20  # stands for an infinite bound in DAQP
-_FEAS_TOL = 1e-10  # a row counts as satisfied within this (relative to 1 + |bound|)
 
 
 @dataclass
@@ -83,8 +90,8 @@ class HierarchyResult:
 
 def _feasible(Cx: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
               ) -> bool:
-    return bool(np.all(Cx >= lo - _FEAS_TOL * (1.0 + np.abs(lo)))
-                and np.all(Cx <= hi + _FEAS_TOL * (1.0 + np.abs(hi))))
+    """Every row within 1e-10 (1 + |bound|) of its bounds."""
+    return bool(kernels.feasible(Cx, lo, hi))
 
 
 def _svd(M: NDArray[np.float64], rcond: float
@@ -178,18 +185,107 @@ def _cascade(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
     return HierarchyResult(x, len(status), False, status)
 
 
+@functools.lru_cache(maxsize=16)
+def _hadamard(m: int) -> NDArray[np.float64]:
+    """The normalised Sylvester-Hadamard matrix of the smallest power of 2 >= m (a constant)."""
+    H = np.ones((1, 1))
+    while H.shape[0] < m:
+        H = np.vstack([np.hstack([H, H]), np.hstack([H, -H])])
+    H = H / np.sqrt(H.shape[0])
+    H.setflags(write=False)
+    return H
+
+
+def _equal_rows(J: NDArray[np.float64], r: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Rows (W J, W r) with W orthogonal (|W (J x - r)| = |J x - r|) of equal norms.
+
+    DAQP's hierarchical mode normalises every row of a soft level, so it minimises
+    sum_i ((a_i x - r_i) / |a_i|)^2; with rows of equal norm that is the plain least
+    squares. ``U^T J`` (J J^T = U S^2 U^T) has orthogonal rows of norms s_i; a normalised
+    Hadamard matrix H (rows padded with zeros to a power of 2) mixes them into rows
+    of norm ``sqrt(sum s_i^2 / m')`` each.
+    """
+    return kernels.equal_rows(np.ascontiguousarray(J), np.ascontiguousarray(r),
+                              _hadamard(J.shape[0]))
+
+
 def _daqp_hierarchical(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-                       C: NDArray[np.float64], lower: NDArray[np.float64],
-                       upper: NDArray[np.float64], nv: int) -> HierarchyResult:
-    blocks = [C, *(J for J, _ in levels), np.eye(nv)]
+                       G: NDArray[np.float64], glo: NDArray[np.float64],
+                       ghi: NDArray[np.float64], lb: NDArray[np.float64],
+                       ub: NDArray[np.float64]) -> tuple[NDArray[np.float64], int]:
+    """DAQP's hierarchical mode: bounds and general rows hard, then each level, then |x|."""
+    nv = lb.shape[0]
+    mixed = [_equal_rows(J, r) for J, r in levels]
+    blocks = [G, *(J for J, _ in mixed), np.eye(nv)]
     A = np.vstack(blocks)
-    lo = np.concatenate([lower, *(r for _, r in levels), np.zeros(nv)])
-    hi = np.concatenate([upper, *(r for _, r in levels), np.zeros(nv)])
-    breaks = np.cumsum([b.shape[0] for b in blocks]).astype(np.int32)
-    sense = np.zeros(A.shape[0], dtype=np.int32)
+    lo = np.concatenate([lb, glo, *(r for _, r in mixed), np.zeros(nv)])
+    hi = np.concatenate([ub, ghi, *(r for _, r in mixed), np.zeros(nv)])
+    breaks = np.cumsum([nv + G.shape[0], *(b.shape[0] for b in blocks[1:])]).astype(np.int32)
+    sense = np.zeros(lo.shape[0], dtype=np.int32)
     x, _, flag, _ = daqp.solve(None, None, A, hi, lo, sense, break_points=breaks,
-                               primal_tol=1e-10, dual_tol=1e-10)
-    return HierarchyResult(np.asarray(x, dtype=float), 1, False, [int(flag)])
+                               primal_tol=1e-12, dual_tol=1e-12)
+    return np.asarray(x, dtype=float), int(flag)
+
+
+def _on_active_set(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+                   G: NDArray[np.float64], glo: NDArray[np.float64], ghi: NDArray[np.float64],
+                   lb: NDArray[np.float64], ub: NDArray[np.float64], x: NDArray[np.float64],
+                   rcond: float) -> NDArray[np.float64] | None:
+    """The exact lexicographic optimum with the bounds and rows active at ``x`` held.
+
+    Bounds and rows within 1e-9 (relative) of their bound at x are held there,
+    the levels, then the minimum norm, are solved in the remaining null space by
+    SVD (compiled: :func:`pinodual.control._hierarchy_kernels.on_active_set`).
+    None when the result violates a row (the active set was not the optimum's).
+    """
+    nv = lb.shape[0]
+    J = np.ascontiguousarray(np.vstack([Jk for Jk, _ in levels])) if levels else np.zeros((0, nv))
+    r = np.concatenate([rk for _, rk in levels]) if levels else np.zeros(0)
+    offsets = np.cumsum([0, *(Jk.shape[0] for Jk, _ in levels)]).astype(np.int64)
+    y, ok = kernels.on_active_set(J, r, offsets, np.ascontiguousarray(G), glo, ghi, lb, ub,
+                                  x, float(rcond))
+    return y if ok else None
+
+
+def _split(C: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                      NDArray[np.float64], NDArray[np.float64]]:
+    """Rows with one entry +-1 as bounds (lb, ub) on x (intersected), the others as rows."""
+    lb, ub, keep = kernels.split_bounds(np.ascontiguousarray(C), lower, upper, _BIG)
+    return lb, ub, C[keep], lower[keep], upper[keep]
+
+
+def _as_rows(lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.float64],
+             glo: NDArray[np.float64], ghi: NDArray[np.float64]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    bounded = np.flatnonzero((lb > -_BIG) | (ub < _BIG))
+    rows = np.eye(lb.shape[0])[bounded]
+    return (np.vstack([rows, G]), np.concatenate([lb[bounded], glo]),
+            np.concatenate([ub[bounded], ghi]))
+
+
+def _solve(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+           lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.float64],
+           glo: NDArray[np.float64], ghi: NDArray[np.float64], rcond: float,
+           method: HierarchyMethod) -> HierarchyResult:
+    nv = lb.shape[0]
+    if method == "daqp-hierarchical" and np.all(lb <= ub):
+        free = _on_active_set(levels, G, glo, ghi, lb, ub, np.full(nv, np.nan), rcond)
+        if free is not None:  # the equality-only optimum violates nothing
+            return HierarchyResult(free, 0, False, [])
+        x, flag = _daqp_hierarchical(levels, G, glo, ghi, lb, ub)
+        if flag >= 1:
+            exact = _on_active_set(levels, G, glo, ghi, lb, ub, x, rcond)
+            if exact is not None:
+                return HierarchyResult(exact, 1, False, [flag])
+        C, lo, hi = _as_rows(lb, ub, G, glo, ghi)
+        fallback = _cascade(levels, C, lo, hi, rcond, nv)
+        fallback.qp_solves += 1
+        fallback.status.insert(0, flag)
+        return fallback
+    C, lo, hi = _as_rows(lb, ub, G, glo, ghi)
+    return _cascade(levels, C, lo, hi, rcond, nv)
 
 
 def solve_hierarchy(
@@ -198,7 +294,7 @@ def solve_hierarchy(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
     rcond: float = 1e-8,
-    method: HierarchyMethod = "cascade",
+    method: HierarchyMethod = "daqp-hierarchical",
 ) -> HierarchyResult:
     """The lexicographic optimum of ``levels`` under ``lower <= C qdot <= upper``.
 
@@ -209,7 +305,7 @@ def solve_hierarchy(
         lower: Lower bounds of ``C qdot``, (mc,); ``-inf`` for none.
         upper: Upper bounds, (mc,); ``inf`` for none.
         rcond: Relative singular-value threshold of each level's rank decision.
-        method: ``"cascade"`` or ``"daqp-hierarchical"`` (module docstring).
+        method: ``"daqp-hierarchical"`` or ``"cascade"`` (module docstring).
 
     Returns:
         The :class:`HierarchyResult`. When the rows have no common solution
@@ -233,15 +329,13 @@ def solve_hierarchy(
     lo = np.clip(lower, -_BIG, _BIG)
     hi = np.clip(upper, -_BIG, _BIG)
     keep = (lo > -_BIG) | (hi < _BIG)
-    C, lo, hi = C[keep], lo[keep], hi[keep]
-    if method == "daqp-hierarchical":
-        result = _daqp_hierarchical(levels, C, lo, hi, nv)
-    else:
-        result = _cascade(levels, C, lo, hi, rcond, nv)
-    if C.shape[0] and not _feasible(C @ result.qdot, lo, hi):
-        lo0, hi0 = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
-        again = (_daqp_hierarchical(levels, C, lo0, hi0, nv) if method == "daqp-hierarchical"
-                 else _cascade(levels, C, lo0, hi0, rcond, nv))
+    lb, ub, G, glo, ghi = _split(C[keep], lo[keep], hi[keep])
+    result = _solve(levels, lb, ub, G, glo, ghi, rcond, method)
+    x = result.qdot
+    if not (_feasible(x, lb, ub) and _feasible(G @ x, glo, ghi)):
+        lb0, ub0 = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
+        again = _solve(levels, lb0, ub0, G, np.minimum(glo, 0.0), np.maximum(ghi, 0.0), rcond,
+                       method)
         again.relaxed = True
         again.qp_solves += result.qp_solves
         again.status = result.status + again.status

@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
+from pinodual.control._hierarchy_kernels import rows_hold
 from pinodual.control._kernels import COND_LIMIT, stack_solve
 from pinodual.control.constraints.constraint import Constraint
 from pinodual.control.hierarchy import HIERARCHY_METHODS, HierarchyMethod, solve_hierarchy
@@ -115,8 +116,8 @@ class TaskStack:
             constraints (:mod:`pinodual.control.hierarchy`; with either
             projection this is the constrained Siciliano-Slotine solution,
             undamped).
-        constrained_solver: ``"cascade"`` (default) or ``"daqp-hierarchical"``
-            (see :mod:`pinodual.control.hierarchy`).
+        constrained_solver: ``"daqp-hierarchical"`` (default) or ``"cascade"``
+            (see :mod:`pinodual.control.hierarchy`; both exact to rounding).
 
     Attributes:
         arm: The arm every task acts on.
@@ -148,7 +149,7 @@ class TaskStack:
         rcond: float = DEFAULT_RCOND,
         solver: Solver = "fast",
         constraints: Iterable[Constraint] = (),
-        constrained_solver: HierarchyMethod = "cascade",
+        constrained_solver: HierarchyMethod = "daqp-hierarchical",
     ) -> None:
         self.levels = _levels(levels)
         self.tasks = [task for level in self.levels for task in level]
@@ -262,14 +263,12 @@ class TaskStack:
         if not self.constraints:
             return qdot
         rows = [c.rows(state, dt) for c in self.constraints]
+        if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # to 1e-12 relative
+            return qdot
+        self.constrained_steps += 1
         C = np.vstack([r.A for r in rows])
         lower = np.concatenate([r.lower for r in rows])
         upper = np.concatenate([r.upper for r in rows])
-        Cq = C @ qdot
-        tol = 1e-12 * (1.0 + np.abs(Cq))
-        if np.all(Cq >= lower - tol) and np.all(Cq <= upper + tol):
-            return qdot
-        self.constrained_steps += 1
         levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
         result = solve_hierarchy(levels, C, lower, upper, self.rcond, self.constrained_solver)
         self.relaxed_steps += int(result.relaxed)

@@ -1,0 +1,184 @@
+"""Cost of one constrained control step: pinodual's constrained hierarchy beside pink's QP.
+
+Both controllers get the same problem: the paper's dual Baxter (baxter-dh, Rethink's
+joint limits), the relative pose {3} in {2} and arm A's hand {2} in {1}, joint
+position and velocity limits on, dt = 0.01 s. Each variant integrates the same
+closed-loop run from q0 (``STEPS`` steps), repeated ``REPEATS`` times from q0; the
+table gives the time per step of the fastest repeat [us] and how many steps needed the
+constrained solver.
+
+Problems:
+
+- ``paper``: the paper's constant targets (experiment 1): the limits are rarely active,
+  so most pinodual steps are the equality-only stack plus a check of the rows.
+- ``stall``: the targets of experiments/constraints_cases.py's ``baxter-dh`` case,
+  where scale-and-clamp stalls: the limits are active in most steps.
+
+Variants:
+
+- ``pinodual_cascade_us``: TaskStack(..., constraints=[JointPositionLimits,
+  JointVelocityLimits]), "siciliano" projection, FixedGain, cascade of QPs on DAQP.
+- ``pinodual_daqp_hierarchical_us``: the same with DAQP's hierarchical mode.
+- ``pink_us``: pink's RelativeFrameTask + FrameTask with ConfigurationLimit and
+  VelocityLimit, one weighted QP per step (DAQP through qpsolvers).
+
+Run:  python benchmarks/constrained.py [--json FILE]
+``benchmarks/step.py`` can call :func:`bench_constrained` for its table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+import pinodual as pd
+
+DT = 0.01
+STEPS = 600
+REPEATS = 7
+
+_STALL_Q = np.array([1.171, -0.011, 0.237, 1.046, -0.645, -0.143, -0.795,
+                     -0.34, -0.389, -0.838, 0.107, 0.295, 0.883, -0.615])
+
+
+def targets(arm: pd.DualArm, problem: str) -> tuple[pin.SE3, pin.SE3]:
+    """(T*_23, T*_12) of ``problem`` (``"paper"`` or ``"stall"``)."""
+    if problem == "paper":
+        T23 = arm.relative_placement(arm.q0)
+        T12 = arm.absolute_placement(arm.q0)
+        return (pin.SE3(T23.rotation, np.array([0.0, -0.5, 0.2])),
+                pin.SE3(T12.rotation, np.array([0.7, 0.0, 0.5])))
+    return arm.relative_placement(_STALL_Q), arm.absolute_placement(_STALL_Q)
+
+
+def _time(make: Callable[[], Callable[[], None]]) -> float:
+    samples = []
+    for _ in range(REPEATS):
+        step = make()
+        t0 = time.perf_counter()
+        for _ in range(STEPS):
+            step()
+        samples.append((time.perf_counter() - t0) / STEPS * 1e6)
+    return min(samples)  # the least disturbed repeat (the machine is shared)
+
+
+def _pinodual(arm: pd.DualArm, problem: str, method: str) -> tuple[float, dict[str, Any]]:
+    T23, T12 = targets(arm, problem)
+    info: dict[str, Any] = {}
+
+    def make() -> Callable[[], None]:
+        stack = pd.TaskStack(
+            [pd.RelativePoseTask(arm, T23, pd.FixedGain(2.0)),
+             pd.FramePoseTask(arm, T12, pd.FixedGain(2.0))],
+            projection="siciliano",
+            constraints=[pd.JointPositionLimits(arm), pd.JointVelocityLimits(arm)],
+            constrained_solver=method)  # type: ignore[arg-type]
+        state = {"q": arm.q0.copy(), "t": 0.0, "k": 0}
+
+        def step() -> None:
+            q = state["q"]
+            qdot = stack.velocity(q, state["t"], DT)
+            state["q"] = pin.integrate(arm.model, q, qdot * DT)
+            state["t"] += DT
+            state["k"] += 1
+            if state["k"] == STEPS:
+                info["constrained_steps"] = stack.constrained_steps
+                info["eR_final"] = float(np.linalg.norm(stack.errors[0]))
+                info["ek_final"] = float(np.linalg.norm(stack.errors[1]))
+                lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
+                info["inside_limits"] = bool(np.all(state["q"] >= lo)
+                                             and np.all(state["q"] <= hi))
+
+        return step
+
+    make()()  # compile the kernels
+    return _time(make), info
+
+
+def _pink(arm: pd.DualArm, problem: str) -> tuple[float | None, dict[str, Any]]:
+    try:
+        import pink
+        import qpsolvers
+        from pink.limits import ConfigurationLimit, VelocityLimit
+        from pink.tasks import FrameTask, RelativeFrameTask
+    except ImportError:
+        return None, {}
+    if "daqp" not in qpsolvers.available_solvers:
+        return None, {}
+    T23, T12 = targets(arm, problem)
+    b_ee, a_ee = arm.frames[3], arm.frames[2]
+    info: dict[str, Any] = {}
+
+    def make() -> Callable[[], None]:
+        rel = RelativeFrameTask(b_ee, a_ee, position_cost=1.0, orientation_cost=1.0, gain=1.0)
+        rel.set_target(T23)
+        hand = FrameTask(a_ee, position_cost=1.0, orientation_cost=1.0, gain=1.0)
+        hand.set_target(T12)
+        limits = [ConfigurationLimit(arm.model, config_limit_gain=0.5), VelocityLimit(arm.model)]
+        conf = pink.Configuration(arm.model, arm.model.createData(), arm.q0.copy())
+        count = {"k": 0}
+
+        def step() -> None:
+            v = pink.solve_ik(conf, [rel, hand], DT, solver="daqp", damping=1e-8,
+                              limits=limits, safety_break=False)
+            conf.integrate_inplace(v, DT)
+            count["k"] += 1
+            if count["k"] == STEPS:
+                info["eR_translation_final"] = float(np.linalg.norm(
+                    arm.relative_placement(conf.q).translation - T23.translation))
+                info["ek_translation_final"] = float(np.linalg.norm(
+                    arm.absolute_placement(conf.q).translation - T12.translation))
+
+        return step
+
+    return _time(make), info
+
+
+def bench_constrained(arm: pd.DualArm | None = None) -> dict[str, Any]:
+    """Median time per step [us] of every variant on both problems, and what the runs reached."""
+    arm = arm if arm is not None else pd.DualArm.preset("baxter-dh")
+    out: dict[str, Any] = {"steps": STEPS, "repeats": REPEATS, "dt": DT}
+    for problem in ("paper", "stall"):
+        row: dict[str, Any] = {}
+        row["pinodual_cascade_us"], row["pinodual_cascade"] = _pinodual(arm, problem, "cascade")
+        (row["pinodual_daqp_hierarchical_us"],
+         row["pinodual_daqp_hierarchical"]) = _pinodual(arm, problem, "daqp-hierarchical")
+        row["pink_us"], row["pink"] = _pink(arm, problem)
+        if row["pink_us"] is not None:
+            row["pink_over_cascade"] = row["pink_us"] / row["pinodual_cascade_us"]
+        out[problem] = row
+    return out
+
+
+def main() -> int:
+    """Print the table (and write it as JSON with ``--json``)."""
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--json", help="write the numbers to this file")
+    args = parser.parse_args()
+    res = bench_constrained()
+    for problem in ("paper", "stall"):
+        row = res[problem]
+        print(f"{problem}:")
+        for key in ("pinodual_cascade_us", "pinodual_daqp_hierarchical_us", "pink_us"):
+            value = row[key]
+            print(f"  {key:32s} {'n/a' if value is None else f'{value:9.1f}'}")
+        for key in ("pinodual_cascade", "pinodual_daqp_hierarchical", "pink"):
+            print(f"  {key:32s} {row[key]}")
+        if "pink_over_cascade" in row:
+            print(f"  pink / pinodual cascade = {row['pink_over_cascade']:.1f}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(res, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

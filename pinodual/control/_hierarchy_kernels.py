@@ -1,0 +1,193 @@
+"""Compiled (numba) steps of the constrained solver in :mod:`pinodual.control.hierarchy`.
+
+The same mathematics as the NumPy code there, without NumPy's per-call cost on
+the small matrices of one control step (14 joints, 6-row levels).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+__all__ = ["equal_rows", "feasible", "on_active_set", "rows_hold", "split_bounds"]
+
+_jit = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+_FEAS_TOL = 1e-10
+
+
+@_jit
+def feasible(Cx: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+             ) -> bool:
+    """Every ``lo_i - tol <= Cx_i <= hi_i + tol``, tol = 1e-10 (1 + |bound|)."""
+    for i in range(Cx.shape[0]):
+        if Cx[i] < lo[i] - _FEAS_TOL * (1.0 + abs(lo[i])):
+            return False
+        if Cx[i] > hi[i] + _FEAS_TOL * (1.0 + abs(hi[i])):
+            return False
+    return True
+
+
+@_jit
+def _rank(s: NDArray[np.float64], rcond: float) -> int:
+    if s.shape[0] == 0 or s[0] <= 1e-12:
+        return 0
+    tol = max(rcond * s[0], 1e-12)
+    k = 0
+    for v in s:
+        if v > tol:
+            k += 1
+    return k
+
+
+@_jit
+def equal_rows(J: NDArray[np.float64], r: NDArray[np.float64], H: NDArray[np.float64]
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(H [U^T J; 0], H [U^T r; 0])`` with J J^T = U S^2 U^T (see hierarchy._equal_rows)."""
+    m, n = J.shape
+    mp = H.shape[0]
+    _, U = np.linalg.eigh(J @ J.T)  # J J^T = U S^2 U^T: the rows of U^T J are orthogonal
+    B = np.zeros((mp, n))
+    c = np.zeros(mp)
+    B[:m] = U.T @ J
+    c[:m] = U.T @ r
+    return H @ B, H @ c
+
+
+@_jit
+def _lstsq_step(M: NDArray[np.float64], b: NDArray[np.float64], rcond: float
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Minimum-norm least-squares solution of M z = b and a basis of M's null space."""
+    U, s, Vt = np.linalg.svd(np.ascontiguousarray(M), full_matrices=True)
+    k = _rank(s, rcond)
+    w = U[:, :k].T @ b
+    for i in range(k):
+        w[i] /= s[i]
+    z = Vt[:k].T @ w
+    return z, np.ascontiguousarray(Vt[k:].T)
+
+
+@_jit
+def on_active_set(J: NDArray[np.float64], r: NDArray[np.float64],
+                  offsets: NDArray[np.int64], G: NDArray[np.float64],
+                  glo: NDArray[np.float64], ghi: NDArray[np.float64],
+                  lb: NDArray[np.float64], ub: NDArray[np.float64],
+                  x: NDArray[np.float64], rcond: float
+                  ) -> tuple[NDArray[np.float64], bool]:
+    """The lexicographic optimum with the bounds and rows active at x held.
+
+    Levels are the row blocks ``J[offsets[k]:offsets[k+1]]``; a minimum-norm
+    level ends the cascade. A bound active at x fixes its variable; the active
+    rows of G are held as equalities in the remaining variables. Returns
+    ``(y, ok)``: ok is False when the active rows are inconsistent or y violates
+    a bound or a row.
+    """
+    nv = lb.shape[0]
+    y = np.zeros(nv)
+    free = np.ones(nv, dtype=np.bool_)
+    nfree = nv
+    for j in range(nv):
+        if abs(x[j] - lb[j]) <= 1e-9 * (1.0 + abs(lb[j])):
+            y[j] = lb[j]
+        elif abs(x[j] - ub[j]) <= 1e-9 * (1.0 + abs(ub[j])):
+            y[j] = ub[j]
+        else:
+            continue
+        free[j] = False
+        nfree -= 1
+    Z = np.zeros((nv, nfree))
+    k = 0
+    for j in range(nv):
+        if free[j]:
+            Z[j, k] = 1.0
+            k += 1
+    mg = G.shape[0]
+    if mg:
+        Gx = G @ x
+        act = np.zeros(mg, dtype=np.bool_)
+        e_all = np.zeros(mg)
+        na = 0
+        for i in range(mg):
+            if abs(Gx[i] - glo[i]) <= 1e-9 * (1.0 + abs(glo[i])):
+                act[i] = True
+                e_all[i] = glo[i]
+                na += 1
+            elif abs(Gx[i] - ghi[i]) <= 1e-9 * (1.0 + abs(ghi[i])):
+                act[i] = True
+                e_all[i] = ghi[i]
+                na += 1
+        if na and nfree:
+            E = np.empty((na, nv))
+            e = np.empty(na)
+            k = 0
+            for i in range(mg):
+                if act[i]:
+                    E[k] = G[i]
+                    e[k] = e_all[i]
+                    k += 1
+            b = e - E @ y
+            w, N = _lstsq_step(E @ Z, b, rcond)
+            y = y + Z @ w
+            res = E @ y - e
+            for i in range(na):
+                if abs(res[i]) > 1e-9 * (1.0 + abs(e[i])):
+                    return y, False
+            Z = np.ascontiguousarray(Z @ N)
+    for lv in range(offsets.shape[0] - 1):
+        if Z.shape[1] == 0:
+            break
+        Jk = np.ascontiguousarray(J[offsets[lv]:offsets[lv + 1]])
+        b = r[offsets[lv]:offsets[lv + 1]] - Jk @ y
+        z, V0 = _lstsq_step(Jk @ Z, b, rcond)
+        y = y + Z @ z
+        Z = np.ascontiguousarray(Z @ V0)
+    if Z.shape[1]:  # minimum norm: Z has orthonormal columns
+        y = y - Z @ (Z.T @ y)
+    ok = feasible(y, lb, ub)
+    if ok and mg:
+        ok = feasible(G @ y, glo, ghi)
+    return y, ok
+
+
+@_jit
+def rows_hold(A: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64],
+              qdot: NDArray[np.float64]) -> bool:
+    """``lower <= A qdot <= upper`` up to 1e-12 (1 + |A qdot|), row by row."""
+    m, n = A.shape
+    for i in range(m):
+        v = 0.0
+        for j in range(n):
+            v += A[i, j] * qdot[j]
+        tol = 1e-12 * (1.0 + abs(v))
+        if v < lower[i] - tol or v > upper[i] + tol:
+            return False
+    return True
+
+
+@_jit
+def split_bounds(C: NDArray[np.float64], lower: NDArray[np.float64],
+                 upper: NDArray[np.float64], big: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Rows with one entry +-1 merged into bounds ``lb <= x <= ub`` (others: ``keep``)."""
+    m, n = C.shape
+    lb = np.full(n, -big)
+    ub = np.full(n, big)
+    keep = np.ones(m, dtype=np.bool_)
+    for i in range(m):
+        col = -1
+        count = 0
+        for j in range(n):
+            if C[i, j] != 0.0:
+                count += 1
+                col = j
+        if count != 1 or abs(C[i, col]) != 1.0:
+            continue
+        keep[i] = False
+        if C[i, col] > 0.0:
+            lo, hi = lower[i], upper[i]
+        else:
+            lo, hi = -upper[i], -lower[i]
+        lb[col] = max(lb[col], lo)
+        ub[col] = min(ub[col], hi)
+    return lb, ub, keep
