@@ -152,8 +152,85 @@ def bench_constrained(arm: pd.DualArm | None = None) -> dict[str, Any]:
          row["pinodual_daqp_hierarchical"]) = _pinodual(arm, problem, "daqp-hierarchical")
         row["pink_us"], row["pink"] = _pink(arm, problem)
         if row["pink_us"] is not None:
-            row["pink_over_cascade"] = row["pink_us"] / row["pinodual_cascade_us"]
+            row["pink_over_pinodual"] = row["pink_us"] / row["pinodual_daqp_hierarchical_us"]
         out[problem] = row
+    return out
+
+
+def recorded_problems(arm: pd.DualArm, problem: str = "stall"
+                      ) -> list[tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray,
+                                      np.ndarray, np.ndarray]]:
+    """The constrained problems (levels, C, lower, upper) of one closed-loop run."""
+    T23, T12 = targets(arm, problem)
+    stack = pd.TaskStack(
+        [pd.RelativePoseTask(arm, T23, pd.FixedGain(2.0)),
+         pd.FramePoseTask(arm, T12, pd.FixedGain(2.0))],
+        projection="siciliano",
+        constraints=[pd.JointPositionLimits(arm), pd.JointVelocityLimits(arm)])
+    q, t, out = arm.q0.copy(), 0.0, []
+    for _ in range(STEPS):
+        before = stack.constrained_steps
+        qdot = stack.velocity(q, t, DT)
+        if stack.constrained_steps > before:
+            rows = [c.rows(stack.state, DT) for c in stack.constraints]
+            out.append(([(stack._J[sl].copy(), stack._r[sl].copy())
+                         for sl in stack._level_slices],
+                        np.vstack([r.A for r in rows]),
+                        np.concatenate([r.lower for r in rows]),
+                        np.concatenate([r.upper for r in rows])))
+        q = pin.integrate(arm.model, q, qdot * DT)
+        t += DT
+    return out
+
+
+def _raw_daqp(levels: list[tuple[np.ndarray, np.ndarray]], C: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray) -> np.ndarray:
+    """DAQP's hierarchical mode on the levels as they are (rows not equalised)."""
+    import daqp
+
+    nv = C.shape[1]
+    blocks = [C, *(J for J, _ in levels), np.eye(nv)]
+    lo = np.concatenate([lower, *(r for _, r in levels), np.zeros(nv)])
+    hi = np.concatenate([upper, *(r for _, r in levels), np.zeros(nv)])
+    breaks = np.cumsum([b.shape[0] for b in blocks]).astype(np.int32)
+    x, *_ = daqp.solve(None, None, np.vstack(blocks), hi, lo,
+                       np.zeros(lo.shape[0], dtype=np.int32), break_points=breaks)
+    return np.asarray(x)
+
+
+def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
+    """Both methods (and DAQP's raw hierarchical mode) on the stall run's constrained steps.
+
+    Times one :func:`solve_hierarchy` call (fastest of 5 passes over the problems)
+    and compares the answers: the largest relative qdot difference from the
+    cascade, and per level the largest excess of the residual over the cascade's.
+    """
+    from pinodual.control.hierarchy import solve_hierarchy
+
+    arm = arm if arm is not None else pd.DualArm.preset("baxter-dh")
+    probs = recorded_problems(arm)
+    ref = [solve_hierarchy(*p, method="cascade").qdot for p in probs]
+    out: dict[str, Any] = {"problems": len(probs)}
+    variants: dict[str, Callable[[Any], np.ndarray]] = {
+        "daqp-hierarchical": lambda p: solve_hierarchy(*p, method="daqp-hierarchical").qdot,
+        "cascade": lambda p: solve_hierarchy(*p, method="cascade").qdot,
+        "daqp-raw": lambda p: _raw_daqp(*p),
+    }
+    for name, solve in variants.items():
+        best = float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter()
+            xs = [solve(p) for p in probs]
+            best = min(best, (time.perf_counter() - t0) / len(probs) * 1e6)
+        diff = max(float(np.abs(x - r).max() / np.abs(r).max())
+                   for x, r in zip(xs, ref, strict=True))
+        excess = [max(float(np.linalg.norm(J @ x - rr) - np.linalg.norm(J @ r - rr))
+                      for x, r, p in zip(xs, ref, probs, strict=True) for J, rr in [p[0][k]])
+                  for k in range(2)]
+        viol = max(float(max(0.0, np.max(p[2] - p[1] @ x), np.max(p[1] @ x - p[3])))
+                   for x, p in zip(xs, probs, strict=True))
+        out[name] = {"us_per_solve": best, "max_rel_qdot_diff_from_cascade": diff,
+                     "max_level_residual_excess": excess, "max_row_violation": viol}
     return out
 
 
@@ -162,8 +239,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", help="write the numbers to this file")
+    parser.add_argument("--methods", action="store_true",
+                        help="also compare the solver methods on the stall run's problems")
     args = parser.parse_args()
     res = bench_constrained()
+    if args.methods:
+        res["methods"] = compare_methods()
+        for name, row in res["methods"].items():
+            print(f"{name}: {row}")
     for problem in ("paper", "stall"):
         row = res[problem]
         print(f"{problem}:")
@@ -172,8 +255,9 @@ def main() -> int:
             print(f"  {key:32s} {'n/a' if value is None else f'{value:9.1f}'}")
         for key in ("pinodual_cascade", "pinodual_daqp_hierarchical", "pink"):
             print(f"  {key:32s} {row[key]}")
-        if "pink_over_cascade" in row:
-            print(f"  pink / pinodual cascade = {row['pink_over_cascade']:.1f}")
+        if "pink_over_pinodual" in row:
+            print(f"  pink / pinodual (default daqp-hierarchical) = "
+                  f"{row['pink_over_pinodual']:.1f}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(res, fh, indent=2)

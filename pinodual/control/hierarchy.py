@@ -268,12 +268,13 @@ def _as_rows(lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.flo
 def _solve(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
            lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.float64],
            glo: NDArray[np.float64], ghi: NDArray[np.float64], rcond: float,
-           method: HierarchyMethod) -> HierarchyResult:
+           method: HierarchyMethod, try_equalities: bool) -> HierarchyResult:
     nv = lb.shape[0]
     if method == "daqp-hierarchical" and np.all(lb <= ub):
-        free = _on_active_set(levels, G, glo, ghi, lb, ub, np.full(nv, np.nan), rcond)
-        if free is not None:  # the equality-only optimum violates nothing
-            return HierarchyResult(free, 0, False, [])
+        if try_equalities:
+            free = _on_active_set(levels, G, glo, ghi, lb, ub, np.full(nv, np.nan), rcond)
+            if free is not None:  # the equality-only optimum violates nothing
+                return HierarchyResult(free, 0, False, [])
         x, flag = _daqp_hierarchical(levels, G, glo, ghi, lb, ub)
         if flag >= 1:
             exact = _on_active_set(levels, G, glo, ghi, lb, ub, x, rcond)
@@ -295,6 +296,7 @@ def solve_hierarchy(
     upper: NDArray[np.float64],
     rcond: float = 1e-8,
     method: HierarchyMethod = "daqp-hierarchical",
+    try_equalities: bool = True,
 ) -> HierarchyResult:
     """The lexicographic optimum of ``levels`` under ``lower <= C qdot <= upper``.
 
@@ -306,6 +308,9 @@ def solve_hierarchy(
         upper: Upper bounds, (mc,); ``inf`` for none.
         rcond: Relative singular-value threshold of each level's rank decision.
         method: ``"daqp-hierarchical"`` or ``"cascade"`` (module docstring).
+        try_equalities: With ``"daqp-hierarchical"``, first try the equality-only
+            optimum (the Siciliano-Slotine qdot) and return it if it violates no
+            row; False skips that try (the caller knows it violates one).
 
     Returns:
         The :class:`HierarchyResult`. When the rows have no common solution
@@ -330,12 +335,12 @@ def solve_hierarchy(
     hi = np.clip(upper, -_BIG, _BIG)
     keep = (lo > -_BIG) | (hi < _BIG)
     lb, ub, G, glo, ghi = _split(C[keep], lo[keep], hi[keep])
-    result = _solve(levels, lb, ub, G, glo, ghi, rcond, method)
+    result = _solve(levels, lb, ub, G, glo, ghi, rcond, method, try_equalities)
     x = result.qdot
     if not (_feasible(x, lb, ub) and _feasible(G @ x, glo, ghi)):
         lb0, ub0 = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
         again = _solve(levels, lb0, ub0, G, np.minimum(glo, 0.0), np.maximum(ghi, 0.0), rcond,
-                       method)
+                       method, True)
         again.relaxed = True
         again.qp_solves += result.qp_solves
         again.status = result.status + again.status

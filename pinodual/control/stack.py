@@ -270,7 +270,9 @@ class TaskStack:
         lower = np.concatenate([r.lower for r in rows])
         upper = np.concatenate([r.upper for r in rows])
         levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
-        result = solve_hierarchy(levels, C, lower, upper, self.rcond, self.constrained_solver)
+        # with damping 0, the Siciliano-Slotine qdot just checked is the equality-only optimum
+        result = solve_hierarchy(levels, C, lower, upper, self.rcond, self.constrained_solver,
+                                 try_equalities=not (self._siciliano and self.damping == 0.0))
         self.relaxed_steps += int(result.relaxed)
         return result.qdot
 
