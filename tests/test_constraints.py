@@ -240,3 +240,16 @@ def test_limits_experiments_keep_every_sample_inside_the_limits(root, name):
     assert metrics["worst_velocity_margin"] >= -1e-12
     assert set(metrics["worst_constraint_margins"]) == {"joint-position", "joint-velocity"}
     assert metrics["position_limited_samples"] == 0 and metrics["velocity_scaled_samples"] == 0
+
+
+def test_collision_meshes_outside_the_allowed_folders_are_refused(arm, tmp_path):
+    outside = tmp_path / "elsewhere.stl"
+    outside.write_text("solid x\nendsolid x\n")
+    text = arm.urdf.decode()
+    link = '<link name="a_link7">'
+    assert link in text
+    text = text.replace(link, link + f'<collision><geometry><mesh filename="{outside}"/>'
+                        "</geometry></collision>", 1)
+    other = DualArm(arm.model, q0=arm.q0, urdf=text)
+    with pytest.raises(ModelError, match="outside"):
+        ArmDistance(other)

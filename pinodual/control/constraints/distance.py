@@ -28,6 +28,7 @@ order, with xi dt < d_i - d_s) d never falls below d_s.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -46,8 +47,30 @@ GJK_TOLERANCE = 1e-10
 that size in the distances and witness points, hence in the rows' bounds)."""
 
 
-def _from_text(model: pin.Model, text: bytes | str, dirs: list[str]) -> pin.GeometryModel:
-    xml = text.decode("utf-8") if isinstance(text, bytes) else text
+def _from_text(model: pin.Model, text: bytes | str, dirs: list[str],
+               urdf_path: Path | None, extra: Sequence[Path]) -> pin.GeometryModel:
+    """Collision (else visual) geometry of URDF text, every mesh checked first.
+
+    Meshes go through :func:`pinodual.models.loading.resolve_meshes` (inside the
+    URDF's folder or a package folder, symbolic links resolved) and are replaced
+    by the files they were checked as, so Pinocchio opens exactly those.
+    """
+    from lxml import etree
+
+    from pinodual.models.loading import decode_urdf, parse_urdf, resolve_meshes
+
+    source = str(urdf_path) if urdf_path is not None else "the model's URDF"
+    root = parse_urdf(text, source, allow_mimic=True)
+    folder = urdf_path.parent if urdf_path is not None else None
+    meshes = resolve_meshes(root, source, folder, strict=True, extra_packages=extra)
+    if meshes:
+        for element in root.iter("mesh"):
+            name = element.get("filename")
+            if name is not None:
+                element.set("filename", str(meshes[name]))
+        xml = etree.tostring(root, encoding="unicode")
+    else:
+        xml = decode_urdf(text, source)
     try:
         geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION,
                                            package_dirs=dirs)
@@ -64,8 +87,9 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
     """The geometry :class:`ArmDistance` measures on (see the module docstring).
 
     Raises:
-        ModelError: The model has neither URDF text nor arm parts, or its geometry
-            cannot be built (a mesh not found ...).
+        ModelError: The model has neither URDF text nor arm parts, a mesh is
+            missing or outside the URDF's folder and the package folders, or the
+            geometry cannot be built.
 
     """
     from pinodual.models.dual_arm import _prefixed
@@ -73,7 +97,7 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
 
     dirs = [str(p) for p in (*arm.package_dirs, *package_dirs())]
     if arm.urdf is not None:
-        return _from_text(arm.model, arm.urdf, dirs)
+        return _from_text(arm.model, arm.urdf, dirs, arm.urdf_path, arm.package_dirs)
     if not arm.parts:
         raise ModelError("this model has no URDF text and no arm parts to take the "
                          "collision geometry from")
@@ -82,7 +106,7 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
     for part in arm.parts:
         single, raw = load_urdf_file(part.urdf_path, allow_mimic=True,
                                      extra_packages=arm.package_dirs)
-        geom = _from_text(single, raw, dirs)
+        geom = _from_text(single, raw, dirs, Path(part.urdf_path), arm.package_dirs)
         if part.locked_ids:
             single, geom = pin.buildReducedModel(single, geom, list(part.locked_ids),
                                                  part.q_ref)
