@@ -253,3 +253,24 @@ def test_collision_meshes_outside_the_allowed_folders_are_refused(arm, tmp_path)
     other = DualArm(arm.model, q0=arm.q0, urdf=text)
     with pytest.raises(ModelError, match="outside"):
         ArmDistance(other)
+
+
+@pytest.mark.parametrize("preset", ["baxter-dh", "panda-pair"])
+def test_pruned_rows_are_the_rows_of_every_pair_within_the_influence_distance(preset, rng):
+    """Pairs left out by the bounding-sphere test are never within the influence distance."""
+    arm = DualArm.preset(preset)
+    d = ArmDistance(arm, influence_distance=0.6)
+    assert len(d.distances(arm.q0)) == len(d.pairs)  # only the pairs chosen are computed
+    lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
+    near_seen = pruned_seen = 0
+    for _ in range(3):
+        q = np.clip(arm.q0 + rng.uniform(-0.8, 0.8, arm.nq), lo, hi)
+        dist, _, _, rows = d.witnesses(q)
+        near = dist < 0.6
+        A, low, _up = d.rows(KinematicState(arm.model, [], q), 0.01)
+        assert A.shape[0] == int(near.sum())
+        np.testing.assert_allclose(A, rows[near], rtol=0, atol=1e-5)  # GJK witnesses
+        np.testing.assert_allclose(low, -0.5 * (dist[near] - 0.05) / 0.55, rtol=1e-6, atol=1e-9)
+        near_seen += int(near.sum())
+        pruned_seen += len(d.pairs) - len(d.candidates(q))
+    assert near_seen > 0 and pruned_seen > 0

@@ -200,6 +200,7 @@ class ArmDistance(Constraint):
                 chosen.append((a, b))
         if not chosen:
             raise OptionError("no collision pair between arm A's and arm B's geometry")
+        geom.removeAllCollisionPairs()  # exactly the pairs chosen, in their order
         for a, b in chosen:
             geom.addCollisionPair(pin.CollisionPair(geom.getGeometryId(a),
                                                     geom.getGeometryId(b)))
@@ -209,6 +210,16 @@ class ArmDistance(Constraint):
         self._gdata = pin.GeometryData(geom)
         for request in self._gdata.distanceRequests:
             request.gjk_tolerance = GJK_TOLERANCE
+        self._ids = [(int(geom.getGeometryId(a)), int(geom.getGeometryId(b))) for a, b in chosen]
+        self._ids_a = np.array([a for a, _ in self._ids], dtype=int)
+        self._ids_b = np.array([b for _, b in self._ids], dtype=int)
+        self._centres: list[NDArray[np.float64]] = []
+        radii = []
+        for obj in geom.geometryObjects:  # bounding sphere of each object's local box
+            obj.geometry.computeLocalAABB()
+            self._centres.append(np.array(obj.geometry.aabb_center, dtype=float))
+            radii.append(float(obj.geometry.aabb_radius))
+        self._radii = np.array(radii)
         self._joints = [(int(geom.geometryObjects[geom.getGeometryId(a)].parentJoint),
                          int(geom.geometryObjects[geom.getGeometryId(b)].parentJoint))
                         for a, b in chosen]
@@ -219,40 +230,62 @@ class ArmDistance(Constraint):
                              np.asarray(q, dtype=float))
         return np.array([r.min_distance for r in self._gdata.distanceResults])
 
-    def witnesses(self, q: NDArray[np.float64]
+    def witnesses(self, q: NDArray[np.float64], pairs: Sequence[int] | None = None
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                              NDArray[np.float64]]:
         """Per pair at q: distances, witness points and the rows of d_dot.
 
+        Args:
+            q: Configuration [rad].
+            pairs: Indices into :attr:`pairs` to compute (default: all).
+
         Returns:
-            d [m] (npairs,); p_a, p_b [m] (npairs, 3) in world coordinates; the
-            rows ``n^T (J_pb - J_pa)`` (npairs, nv), d_dot = rows @ qdot [m/s].
+            d [m] (k,); p_a, p_b [m] (k, 3) in world coordinates; the rows
+            ``n^T (J_pb - J_pa)`` (k, nv), d_dot = rows @ qdot [m/s].
         """
-        model, data = self.arm.model, self._data
+        model, data, geom, gdata = self.arm.model, self._data, self.geometry, self._gdata
         q = np.asarray(q, dtype=float)
-        pin.computeDistances(model, data, self.geometry, self._gdata, q)
-        pin.computeJointJacobians(model, data, q)
-        n_p = len(self.pairs)
+        chosen = range(len(self.pairs)) if pairs is None else [int(k) for k in pairs]
+        pin.computeJointJacobians(model, data, q)  # also the joint placements
+        pin.updateGeometryPlacements(model, data, geom, gdata)
+        n_p = len(chosen)
         d = np.empty(n_p)
         pa = np.empty((n_p, 3))
         pb = np.empty((n_p, 3))
         rows = np.empty((n_p, model.nv))
         lwa = pin.LOCAL_WORLD_ALIGNED
-        for k, (res, (ja, jb)) in enumerate(zip(self._gdata.distanceResults, self._joints,
-                                                strict=True)):
-            d[k] = res.min_distance
-            pa[k] = res.getNearestPoint1()
-            pb[k] = res.getNearestPoint2()
-            diff = pb[k] - pa[k]
+        for i, k in enumerate(chosen):
+            res = pin.computeDistance(geom, gdata, k)
+            ja, jb = self._joints[k]
+            d[i] = res.min_distance
+            pa[i] = res.getNearestPoint1()
+            pb[i] = res.getNearestPoint2()
+            diff = pb[i] - pa[i]
             norm = float(np.linalg.norm(diff))
-            if d[k] > 1e-9 and norm > 1e-12:
+            if d[i] > 1e-9 and norm > 1e-12:
                 nrm = diff / norm
             else:  # touching or penetrating: coal's normal points from object a to b
                 nrm = np.asarray(res.normal, dtype=float)
-            Jpa = self._point_jacobian(ja, pa[k], lwa)
-            Jpb = self._point_jacobian(jb, pb[k], lwa)
-            rows[k] = nrm @ (Jpb - Jpa)
+            Jpa = self._point_jacobian(ja, pa[i], lwa)
+            Jpb = self._point_jacobian(jb, pb[i], lwa)
+            rows[i] = nrm @ (Jpb - Jpa)
         return d, pa, pb, rows
+
+    def candidates(self, q: NDArray[np.float64]) -> list[int]:
+        """Pairs that may be closer than the influence distance at q (indices into :attr:`pairs`).
+
+        A pair is left out when the distance between the bounding spheres of its
+        objects' local bounding boxes exceeds the influence distance: the objects
+        are then at least that far apart, so the pair gets no row.
+        """
+        model, data, geom, gdata = self.arm.model, self._data, self.geometry, self._gdata
+        pin.forwardKinematics(model, data, np.asarray(q, dtype=float))
+        pin.updateGeometryPlacements(model, data, geom, gdata)
+        centres = np.array([gdata.oMg[i].act(c) for i, c in enumerate(self._centres)])
+        ia, ib = self._ids_a, self._ids_b
+        gaps = (np.linalg.norm(centres[ia] - centres[ib], axis=1)
+                - self._radii[ia] - self._radii[ib])
+        return [int(k) for k in np.flatnonzero(gaps < self.influence_distance)]
 
     def _point_jacobian(self, jid: int, p: NDArray[np.float64], frame: pin.ReferenceFrame
                         ) -> NDArray[np.float64]:
@@ -262,7 +295,8 @@ class ArmDistance(Constraint):
 
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
         """One damper row per pair closer than the influence distance at ``state.q``."""
-        d, _, _, rows = self.witnesses(np.array(state.q))
+        q = np.array(state.q)
+        d, _, _, rows = self.witnesses(q, self.candidates(q))
         near = d < self.influence_distance
         ds, di = self.min_distance, self.influence_distance
         lower = -self.gain * (d[near] - ds) / (di - ds)
