@@ -137,8 +137,10 @@ class ArmDistance(Constraint):
         name: Name in the stack.
 
     Attributes:
-        geometry: The Pinocchio geometry model.
+        geometry: The Pinocchio geometry model (a copy, with exactly :attr:`pairs`).
         pairs: The (A object, B object) names of the collision pairs.
+        min_distance, influence_distance: d_s and d_i [m].
+        gain: xi [m/s].
 
     Raises:
         OptionError: Bad distances or gain, an unknown object name, a pair not

@@ -41,6 +41,12 @@ class JointPositionLimits(Constraint):
         gain: Fraction of the distance to the margin band one step may cover, in (0, 1].
         name: Name in the stack.
 
+    Attributes:
+        lower, upper: The model's position limits, shape (nq,) [rad].
+        margin_value: The margin asked for [rad].
+        margins: Per joint with a finite range, the margin used [rad].
+        gain: The damper gain.
+
     Raises:
         OptionError: A bad margin or gain.
 

@@ -22,6 +22,10 @@ class JointVelocityLimits(Constraint):
         scale: Fraction of the model's limits to allow, in (0, 1].
         name: Name in the stack.
 
+    Attributes:
+        scale: The fraction of the model's limits.
+        limits: Per joint with a finite limit, ``scale`` times its limit [rad/s].
+
     Raises:
         OptionError: A bad scale.
         ModelError: A joint with a velocity limit of 0 (a URDF without limits).
