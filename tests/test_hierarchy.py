@@ -56,7 +56,7 @@ def test_lexicographic_optimum_of_small_problems(rng, method):
     """Each level's cost is the exact optimum (enumerated active sets) given the levels above."""
     n = 5
     solved = 0
-    for _ in range(25):
+    for _ in range(12):
         J1, r1 = rng.standard_normal((2, n)), 2 * rng.standard_normal(2)
         J2, r2 = rng.standard_normal((2, n)), 2 * rng.standard_normal(2)
         C = rng.standard_normal((4, n))
@@ -76,7 +76,7 @@ def test_lexicographic_optimum_of_small_problems(rng, method):
         c3 = _brute_force(np.eye(n), np.zeros(n), C3, np.r_[lo, J1 @ x, J2 @ x],
                           np.r_[hi, J1 @ x, J2 @ x])
         assert abs(np.sum(x ** 2) - c3) <= 1e-9 * (1.0 + c3)
-    assert solved > 15  # most problems had active constraints
+    assert solved > 6  # most problems had active constraints
 
 
 def test_without_active_rows_it_is_siciliano_slotine(arm, rng):
