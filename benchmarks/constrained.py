@@ -58,18 +58,21 @@ def targets(arm: pd.DualArm, problem: str) -> tuple[pin.SE3, pin.SE3]:
     return arm.relative_placement(_STALL_Q), arm.absolute_placement(_STALL_Q)
 
 
-def _time(make: Callable[[], Callable[[], None]]) -> float:
-    samples = []
+def _time(makers: dict[str, Callable[[], Callable[[], None]]]) -> dict[str, float]:
+    """Per variant, the fastest of ``REPEATS`` runs [us per step], the variants interleaved."""
+    best = {name: float("inf") for name in makers}
     for _ in range(REPEATS):
-        step = make()
-        t0 = time.perf_counter()
-        for _ in range(STEPS):
-            step()
-        samples.append((time.perf_counter() - t0) / STEPS * 1e6)
-    return min(samples)  # the least disturbed repeat (the machine is shared)
+        for name, make in makers.items():  # interleaved: each sees the same load
+            step = make()
+            t0 = time.perf_counter()
+            for _ in range(STEPS):
+                step()
+            best[name] = min(best[name], (time.perf_counter() - t0) / STEPS * 1e6)
+    return best
 
 
-def _pinodual(arm: pd.DualArm, problem: str, method: str) -> tuple[float, dict[str, Any]]:
+def _pinodual(arm: pd.DualArm, problem: str, method: str
+              ) -> tuple[Callable[[], Callable[[], None]], dict[str, Any]]:
     T23, T12 = targets(arm, problem)
     info: dict[str, Any] = {}
 
@@ -99,10 +102,11 @@ def _pinodual(arm: pd.DualArm, problem: str, method: str) -> tuple[float, dict[s
         return step
 
     make()()  # compile the kernels
-    return _time(make), info
+    return make, info
 
 
-def _pink(arm: pd.DualArm, problem: str) -> tuple[float | None, dict[str, Any]]:
+def _pink(arm: pd.DualArm, problem: str
+          ) -> tuple[Callable[[], Callable[[], None]] | None, dict[str, Any]]:
     try:
         import pink
         import qpsolvers
@@ -138,19 +142,25 @@ def _pink(arm: pd.DualArm, problem: str) -> tuple[float | None, dict[str, Any]]:
 
         return step
 
-    return _time(make), info
+    return make, info
 
 
 def bench_constrained(arm: pd.DualArm | None = None) -> dict[str, Any]:
-    """Median time per step [us] of every variant on both problems, and what the runs reached."""
+    """Time per step [us] of every variant on both problems, and what the runs reached."""
     arm = arm if arm is not None else pd.DualArm.preset("baxter-dh")
     out: dict[str, Any] = {"steps": STEPS, "repeats": REPEATS, "dt": DT}
     for problem in ("paper", "stall"):
         row: dict[str, Any] = {}
-        row["pinodual_cascade_us"], row["pinodual_cascade"] = _pinodual(arm, problem, "cascade")
-        (row["pinodual_daqp_hierarchical_us"],
-         row["pinodual_daqp_hierarchical"]) = _pinodual(arm, problem, "daqp-hierarchical")
-        row["pink_us"], row["pink"] = _pink(arm, problem)
+        makers: dict[str, Callable[[], Callable[[], None]]] = {}
+        for key, method in (("pinodual_cascade", "cascade"),
+                            ("pinodual_daqp_hierarchical", "daqp-hierarchical")):
+            makers[key], row[key] = _pinodual(arm, problem, method)
+        pink_make, row["pink"] = _pink(arm, problem)
+        if pink_make is not None:
+            makers["pink"] = pink_make
+        times = _time(makers)
+        for key in ("pinodual_cascade", "pinodual_daqp_hierarchical", "pink"):
+            row[f"{key}_us"] = times.get(key)
         if row["pink_us"] is not None:
             row["pink_over_pinodual"] = row["pink_us"] / row["pinodual_daqp_hierarchical_us"]
         out[problem] = row
@@ -209,11 +219,12 @@ def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
 
     arm = arm if arm is not None else pd.DualArm.preset("baxter-dh")
     probs = recorded_problems(arm)
-    ref = [solve_hierarchy(*p, method="cascade").qdot for p in probs]
+    ref = [solve_hierarchy(p[0], p[1], p[2], p[3], method="cascade").qdot for p in probs]
     out: dict[str, Any] = {"problems": len(probs)}
     variants: dict[str, Callable[[Any], np.ndarray]] = {
-        "daqp-hierarchical": lambda p: solve_hierarchy(*p, method="daqp-hierarchical").qdot,
-        "cascade": lambda p: solve_hierarchy(*p, method="cascade").qdot,
+        "daqp-hierarchical": lambda p: solve_hierarchy(p[0], p[1], p[2], p[3],
+                                                       method="daqp-hierarchical").qdot,
+        "cascade": lambda p: solve_hierarchy(p[0], p[1], p[2], p[3], method="cascade").qdot,
         "daqp-raw": lambda p: _raw_daqp(*p),
     }
     for name, solve in variants.items():

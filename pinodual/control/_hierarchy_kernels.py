@@ -10,7 +10,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["equal_rows", "feasible", "on_active_set", "rows_hold", "split_bounds"]
+__all__ = ["daqp_inputs", "equal_rows", "feasible", "on_active_set", "prepare_rows", "rows_hold",
+           "split_bounds"]
 
 _jit = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -50,8 +51,9 @@ def equal_rows(J: NDArray[np.float64], r: NDArray[np.float64], H: NDArray[np.flo
     _, U = np.linalg.eigh(J @ J.T)  # J J^T = U S^2 U^T: the rows of U^T J are orthogonal
     B = np.zeros((mp, n))
     c = np.zeros(mp)
-    B[:m] = U.T @ J
-    c[:m] = U.T @ r
+    Ut = np.ascontiguousarray(U.T)
+    B[:m] = Ut @ J
+    c[:m] = Ut @ r
     return H @ B, H @ c
 
 
@@ -61,10 +63,10 @@ def _lstsq_step(M: NDArray[np.float64], b: NDArray[np.float64], rcond: float
     """Minimum-norm least-squares solution of M z = b and a basis of M's null space."""
     U, s, Vt = np.linalg.svd(np.ascontiguousarray(M), full_matrices=True)
     k = _rank(s, rcond)
-    w = U[:, :k].T @ b
+    w = np.ascontiguousarray(U[:, :k].T) @ b
     for i in range(k):
         w[i] /= s[i]
-    z = Vt[:k].T @ w
+    z = np.ascontiguousarray(Vt[:k].T) @ w
     return z, np.ascontiguousarray(Vt[k:].T)
 
 
@@ -138,12 +140,12 @@ def on_active_set(J: NDArray[np.float64], r: NDArray[np.float64],
         if Z.shape[1] == 0:
             break
         Jk = np.ascontiguousarray(J[offsets[lv]:offsets[lv + 1]])
-        b = r[offsets[lv]:offsets[lv + 1]] - Jk @ y
+        b = np.ascontiguousarray(r[offsets[lv]:offsets[lv + 1]]) - Jk @ y
         z, V0 = _lstsq_step(Jk @ Z, b, rcond)
         y = y + Z @ z
         Z = np.ascontiguousarray(Z @ V0)
     if Z.shape[1]:  # minimum norm: Z has orthonormal columns
-        y = y - Z @ (Z.T @ y)
+        y = y - Z @ (np.ascontiguousarray(Z.T) @ y)
     ok = feasible(y, lb, ub)
     if ok and mg:
         ok = feasible(G @ y, glo, ghi)
@@ -191,3 +193,75 @@ def split_bounds(C: NDArray[np.float64], lower: NDArray[np.float64],
         lb[col] = max(lb[col], lo)
         ub[col] = min(ub[col], hi)
     return lb, ub, keep
+
+
+@_jit
+def daqp_inputs(J: NDArray[np.float64], r: NDArray[np.float64], offsets: NDArray[np.int64],
+                G: NDArray[np.float64], glo: NDArray[np.float64], ghi: NDArray[np.float64],
+                lb: NDArray[np.float64], ub: NDArray[np.float64], H: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                           NDArray[np.int32]]:
+    """The rows, bounds and break points of DAQP's hierarchical mode.
+
+    Bounds ``lb <= x <= ub`` and the rows G are the first (hard) level; each task
+    level follows as ``H [U^T J_k; 0] x = H [U^T r_k; 0]`` (equal-norm rows, see
+    :func:`equal_rows`; every level padded to H's size), then ``x = 0``.
+    """
+    nv = lb.shape[0]
+    mg = G.shape[0]
+    nl = offsets.shape[0] - 1
+    mp = H.shape[0]
+    m = mg + nl * mp + nv
+    A = np.zeros((m, nv))
+    lo = np.empty(nv + m)
+    hi = np.empty(nv + m)
+    lo[:nv] = lb
+    hi[:nv] = ub
+    A[:mg] = G
+    lo[nv:nv + mg] = glo
+    hi[nv:nv + mg] = ghi
+    breaks = np.empty(nl + 2, dtype=np.int32)
+    breaks[0] = nv + mg
+    row = mg
+    for k in range(nl):
+        Jk = np.ascontiguousarray(J[offsets[k]:offsets[k + 1]])
+        rk = r[offsets[k]:offsets[k + 1]]
+        B, c = equal_rows(Jk, np.ascontiguousarray(rk), H)
+        A[row:row + mp] = B
+        lo[nv + row:nv + row + mp] = c
+        hi[nv + row:nv + row + mp] = c
+        row += mp
+        breaks[k + 1] = nv + row
+    for j in range(nv):
+        A[row + j, j] = 1.0
+    lo[nv + row:] = 0.0
+    hi[nv + row:] = 0.0
+    breaks[nl + 1] = nv + m
+    return A, lo, hi, breaks
+
+
+@_jit
+def prepare_rows(C: NDArray[np.float64], lower: NDArray[np.float64],
+                 upper: NDArray[np.float64], big: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_],
+                            NDArray[np.float64], NDArray[np.float64], bool]:
+    """Bounds clipped to +-big; rows with one entry +-1 merged into ``lb <= x <= ub``.
+
+    Returns ``(lb, ub, keep, lo, hi, ordered)``: ``keep`` marks the other rows
+    that bound anything (lo, hi their clipped bounds, all rows), ``ordered`` is
+    False when a lower bound is above its upper bound.
+    """
+    m = C.shape[0]
+    lo = np.empty(m)
+    hi = np.empty(m)
+    ordered = True
+    for i in range(m):
+        if lower[i] > upper[i]:
+            ordered = False
+        lo[i] = min(max(lower[i], -big), big)
+        hi[i] = min(max(upper[i], -big), big)
+    lb, ub, keep = split_bounds(C, lo, hi, big)
+    for i in range(m):
+        if keep[i] and lo[i] <= -big and hi[i] >= big:
+            keep[i] = False
+    return lb, ub, keep, lo, hi, ordered

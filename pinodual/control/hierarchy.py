@@ -210,28 +210,40 @@ def _equal_rows(J: NDArray[np.float64], r: NDArray[np.float64]
                               _hadamard(J.shape[0]))
 
 
-def _daqp_hierarchical(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-                       G: NDArray[np.float64], glo: NDArray[np.float64],
+_Stacked = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]
+"""The levels stacked: all rows J, all references r, and the level offsets into them."""
+
+
+def _stacked(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]], nv: int
+             ) -> _Stacked:
+    J = np.ascontiguousarray(np.vstack([Jk for Jk, _ in levels])) if levels else np.zeros((0, nv))
+    r = np.ascontiguousarray(np.concatenate([rk for _, rk in levels])) if levels else np.zeros(0)
+    offsets = np.cumsum([0, *(Jk.shape[0] for Jk, _ in levels)]).astype(np.int64)
+    return J, r, offsets
+
+
+def _daqp_hierarchical(stacked: _Stacked, G: NDArray[np.float64], glo: NDArray[np.float64],
                        ghi: NDArray[np.float64], lb: NDArray[np.float64],
                        ub: NDArray[np.float64]) -> tuple[NDArray[np.float64], int]:
-    """DAQP's hierarchical mode: bounds and general rows hard, then each level, then |x|."""
-    nv = lb.shape[0]
-    mixed = [_equal_rows(J, r) for J, r in levels]
-    blocks = [G, *(J for J, _ in mixed), np.eye(nv)]
-    A = np.vstack(blocks)
-    lo = np.concatenate([lb, glo, *(r for _, r in mixed), np.zeros(nv)])
-    hi = np.concatenate([ub, ghi, *(r for _, r in mixed), np.zeros(nv)])
-    breaks = np.cumsum([nv + G.shape[0], *(b.shape[0] for b in blocks[1:])]).astype(np.int32)
+    """DAQP's hierarchical mode: bounds and general rows hard, then each level, then |x|.
+
+    Each level is rotated into rows of equal norm (:func:`_equal_rows`), all padded
+    to one normalised Hadamard size (built in
+    :func:`pinodual.control._hierarchy_kernels.daqp_inputs`).
+    """
+    J, r, offsets = stacked
+    most = int(np.max(np.diff(offsets))) if offsets.shape[0] > 1 else 1
+    A, lo, hi, breaks = kernels.daqp_inputs(J, r, offsets, np.ascontiguousarray(G), glo, ghi,
+                                            lb, ub, _hadamard(most))
     sense = np.zeros(lo.shape[0], dtype=np.int32)
     x, _, flag, _ = daqp.solve(None, None, A, hi, lo, sense, break_points=breaks,
                                primal_tol=1e-12, dual_tol=1e-12)
     return np.asarray(x, dtype=float), int(flag)
 
 
-def _on_active_set(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-                   G: NDArray[np.float64], glo: NDArray[np.float64], ghi: NDArray[np.float64],
-                   lb: NDArray[np.float64], ub: NDArray[np.float64], x: NDArray[np.float64],
-                   rcond: float) -> NDArray[np.float64] | None:
+def _on_active_set(stacked: _Stacked, G: NDArray[np.float64], glo: NDArray[np.float64],
+                   ghi: NDArray[np.float64], lb: NDArray[np.float64], ub: NDArray[np.float64],
+                   x: NDArray[np.float64], rcond: float) -> NDArray[np.float64] | None:
     """The exact lexicographic optimum with the bounds and rows active at ``x`` held.
 
     Bounds and rows within 1e-9 (relative) of their bound at x are held there,
@@ -239,21 +251,10 @@ def _on_active_set(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]]
     SVD (compiled: :func:`pinodual.control._hierarchy_kernels.on_active_set`).
     None when the result violates a row (the active set was not the optimum's).
     """
-    nv = lb.shape[0]
-    J = np.ascontiguousarray(np.vstack([Jk for Jk, _ in levels])) if levels else np.zeros((0, nv))
-    r = np.concatenate([rk for _, rk in levels]) if levels else np.zeros(0)
-    offsets = np.cumsum([0, *(Jk.shape[0] for Jk, _ in levels)]).astype(np.int64)
+    J, r, offsets = stacked
     y, ok = kernels.on_active_set(J, r, offsets, np.ascontiguousarray(G), glo, ghi, lb, ub,
                                   x, float(rcond))
     return y if ok else None
-
-
-def _split(C: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]
-           ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                      NDArray[np.float64], NDArray[np.float64]]:
-    """Rows with one entry +-1 as bounds (lb, ub) on x (intersected), the others as rows."""
-    lb, ub, keep = kernels.split_bounds(np.ascontiguousarray(C), lower, upper, _BIG)
-    return lb, ub, C[keep], lower[keep], upper[keep]
 
 
 def _as_rows(lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.float64],
@@ -271,13 +272,14 @@ def _solve(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
            method: HierarchyMethod, try_equalities: bool) -> HierarchyResult:
     nv = lb.shape[0]
     if method == "daqp-hierarchical" and np.all(lb <= ub):
+        stacked = _stacked(levels, nv)
         if try_equalities:
-            free = _on_active_set(levels, G, glo, ghi, lb, ub, np.full(nv, np.nan), rcond)
+            free = _on_active_set(stacked, G, glo, ghi, lb, ub, np.full(nv, np.nan), rcond)
             if free is not None:  # the equality-only optimum violates nothing
                 return HierarchyResult(free, 0, False, [])
-        x, flag = _daqp_hierarchical(levels, G, glo, ghi, lb, ub)
+        x, flag = _daqp_hierarchical(stacked, G, glo, ghi, lb, ub)
         if flag >= 1:
-            exact = _on_active_set(levels, G, glo, ghi, lb, ub, x, rcond)
+            exact = _on_active_set(stacked, G, glo, ghi, lb, ub, x, rcond)
             if exact is not None:
                 return HierarchyResult(exact, 1, False, [flag])
         C, lo, hi = _as_rows(lb, ub, G, glo, ghi)
@@ -329,15 +331,15 @@ def solve_hierarchy(
                                  f"{J.shape} and {r.shape}")
     if lower.shape != (C.shape[0],) or upper.shape != (C.shape[0],):
         raise DimensionError(f"lower and upper must have shape ({C.shape[0]},)")
-    if np.any(lower > upper):
+    lb, ub, keep, lo, hi, ordered = kernels.prepare_rows(
+        np.ascontiguousarray(C, dtype=float), np.asarray(lower, dtype=float),
+        np.asarray(upper, dtype=float), _BIG)
+    if not ordered:
         raise DimensionError("a lower bound is above its upper bound")
-    lo = np.clip(lower, -_BIG, _BIG)
-    hi = np.clip(upper, -_BIG, _BIG)
-    keep = (lo > -_BIG) | (hi < _BIG)
-    lb, ub, G, glo, ghi = _split(C[keep], lo[keep], hi[keep])
+    G, glo, ghi = C[keep], lo[keep], hi[keep]
     result = _solve(levels, lb, ub, G, glo, ghi, rcond, method, try_equalities)
     x = result.qdot
-    if not (_feasible(x, lb, ub) and _feasible(G @ x, glo, ghi)):
+    if not (_feasible(x, lb, ub) and (G.shape[0] == 0 or _feasible(G @ x, glo, ghi))):
         lb0, ub0 = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
         again = _solve(levels, lb0, ub0, G, np.minimum(glo, 0.0), np.maximum(ghi, 0.0), rcond,
                        method, True)
