@@ -33,6 +33,7 @@ _EXPORTS: dict[str, str] = {
     "PseudoInverse": "pinodual.control.linalg",
     "pseudo_inverse": "pinodual.control.linalg",
     "NIPID": "pinodual.control.gains",
+    "AdaptiveGain": "pinodual.control.gains",
     "FixedGain": "pinodual.control.gains",
     "GainProvider": "pinodual.control.gains",
     "ConstantPose": "pinodual.control.tasks",
@@ -67,6 +68,7 @@ _SUBMODULES = ("viz", "models", "control", "study", "testing")
 __all__ = [
     "FRAMES",
     "NIPID",
+    "AdaptiveGain",
     "ArgumentTypeError",
     "ConfigError",
     "ConstantPose",
@@ -132,7 +134,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from pinodual import testing, viz
-    from pinodual.control.gains import NIPID, FixedGain, GainProvider
+    from pinodual.control.gains import NIPID, AdaptiveGain, FixedGain, GainProvider
     from pinodual.control.linalg import PseudoInverse, pseudo_inverse
     from pinodual.control.pose_error import orientation_error
     from pinodual.control.simulate import Result, simulate

@@ -163,6 +163,7 @@ class TaskStack:
                                 NDArray[np.float64], NDArray[np.float64], float,
                                 NDArray[np.float64]]] = []
         row = 0
+        self._task_level = [k for k, level in enumerate(self.levels) for _ in level]
         for level in self.levels:
             for task in level:
                 sl = slice(row, row + task.dim)
@@ -210,13 +211,67 @@ class TaskStack:
             if sw:
                 J *= sw
                 r *= sw
+        qdot = self._solve(self._r)
+        if any(task.gain.limits_joint_speed for task in self.tasks):
+            qdot = self._limit_speed(qdot)
+        return qdot
+
+    def _solve(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """qdot of this step's Jacobians for the level right-hand sides ``r`` (a new array)."""
         if self.solver == "fast":
-            solved = stack_solve(self._J, self._r, self._offsets, self._siciliano,
+            solved = stack_solve(self._J, r, self._offsets, self._siciliano,
                                  self.damping, self._qdot, self._Qa, self._cond_limit)
             if solved == len(self.levels):
                 return self._qdot.copy()
             self.fallbacks += 1
-        return self._solve_svd(self._J, self._r)
+        return self._solve_svd(self._J, r)
+
+    def _limit_speed(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Scale the feedback commands, level by level, into the joint speed limits.
+
+        The solution is linear in the right-hand sides, so qdot is the
+        feed-forward part plus one part per level's commands. When qdot exceeds
+        the model's velocity limits, each level's part (highest priority first)
+        is scaled by the largest s_k in [0, 1] that keeps every joint within
+        them; the feed-forward is never scaled (if it alone exceeds the limits,
+        every s_k is 0). The tasks' commands are scaled alike and their
+        providers told through ``command_scaled``. Priorities are kept: the
+        result is the stack's solution for the scaled commands.
+        """
+        vmax = self.arm.model.velocityLimit
+        lim = np.where(np.isfinite(vmax) & (vmax > 0.0), vmax, np.inf) * (1.0 - 1e-9)
+        if np.all(np.abs(qdot) <= lim):
+            return qdot
+        r_ff = np.empty_like(self._r)
+        row = 0
+        for _task, _e, _J, xd, _rows, sw, _u in self._items:
+            r_ff[row:row + xd.size] = xd * sw if sw else xd
+            row += xd.size
+        base = self._solve(r_ff)
+        feasible = bool(np.all(np.abs(base) <= lim))
+        r_part = r_ff.copy()
+        partial = base
+        last = len(self.levels) - 1
+        scales = []
+        for k, sl in enumerate(self._level_slices):
+            r_part[sl] = self._r[sl]
+            upto = qdot if k == last else self._solve(r_part)
+            part = upto - partial
+            partial = upto
+            s = 0.0
+            if feasible:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    room = np.where(part > 0.0, (lim - base) / part,
+                                    np.where(part < 0.0, (-lim - base) / part, np.inf))
+                s = float(min(1.0, max(0.0, float(np.min(room)))))
+                base = base + s * part
+            scales.append(s)
+        for (task, _e, _J, _xd, _r, _sw, u), k in zip(self._items, self._task_level,
+                                                      strict=True):
+            if scales[k] < 1.0:
+                u *= scales[k]
+                task.gain.command_scaled(scales[k])
+        return base
 
     def check_terms_finite(self, t: float) -> None:
         """Check the error, Jacobian and feed-forward of every task at the last step.

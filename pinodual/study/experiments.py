@@ -49,7 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinodual._validate import shown
-from pinodual.control.gains import NIPID, FixedGain, GainProvider
+from pinodual.control.gains import NIPID, AdaptiveGain, FixedGain, GainProvider
 from pinodual.control.simulate import MAX_STEPS, Result, simulate
 from pinodual.control.stack import TaskStack
 from pinodual.control.tasks import FrameTask, JointTask, PostureTask, SinusoidalPose, Task
@@ -62,6 +62,7 @@ from pinodual.models.urdf import rpy_matrix
 from pinodual.study.csv_target import CsvPose, read_pose_csv
 
 __all__ = [
+    "ADAPTIVE_DEFAULTS",
     "GAINS",
     "MAX_ANGLE_RAD",
     "MAX_FREQUENCY_HZ",
@@ -80,9 +81,22 @@ __all__ = [
     "task_layout",
 ]
 
-GAINS = ("fixed", "nipid", "nipid-scaled")
-"""Controllers a run can use: the fixed K of each task, the paper's NI-PID, and the
-NI-PID with the documented changes of ``[nipid_scaled]``."""
+GAINS = ("fixed", "nipid", "nipid-scaled", "adaptive")
+"""Controllers a run can use: the fixed K of each task, the paper's NI-PID, the
+NI-PID with the documented changes of ``[nipid_scaled]``, and the adaptive gain of
+``[adaptive]`` (:class:`~pinodual.AdaptiveGain`; the section is optional)."""
+
+ADAPTIVE_DEFAULTS: dict[str, Any] = {
+    "gain_max": 20.0,
+    "rate": 1000.0,
+    "tolerance": 1e-4,
+    "integral_time": 1.0,
+    "integral_max": 0.05,
+    "seed": 0,
+    "limit_joint_speed": True,
+}
+"""The ``[adaptive]`` parameters of every experiment, a key the file leaves out takes
+this value (docs/adaptive.md)."""
 
 TASK_TYPES = ("frame", "joint", "posture")
 """Task types of ``[[levels.tasks]]``."""
@@ -236,6 +250,28 @@ def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
     return out
 
 
+def _adaptive(data: Any, key: str, src: str, dt: float) -> dict[str, Any]:
+    """The ``[adaptive]`` section, every key optional (:data:`ADAPTIVE_DEFAULTS`)."""
+    t = {**ADAPTIVE_DEFAULTS, **_table(data, key, src, (), tuple(ADAPTIVE_DEFAULTS))}
+    out: dict[str, Any] = {
+        "gain_max": float(_num(t["gain_max"], f"{key}.gain_max", src, lo=0.0, lo_open=True,
+                               hi=MAX_GAIN)),
+        "rate": float(_num(t["rate"], f"{key}.rate", src, lo=0.0, hi=MAX_GAIN)),
+        "tolerance": float(_num(t["tolerance"], f"{key}.tolerance", src, lo=0.0,
+                                hi=MAX_POSITION_M)),
+        "integral_time": float(_num(t["integral_time"], f"{key}.integral_time", src, lo=0.0,
+                                    hi=MAX_GAIN)),
+        "integral_max": float(_num(t["integral_max"], f"{key}.integral_max", src, lo=0.0,
+                                   hi=MAX_GAIN)),
+        "seed": _seed(t["seed"], f"{key}.seed", src),
+        "limit_joint_speed": _bool(t["limit_joint_speed"], f"{key}.limit_joint_speed", src),
+    }
+    if out["gain_max"] * dt >= 1.0:
+        raise ConfigError(f"must be < 1 / simulation.dt = {1.0 / dt:g} [1/s], got "
+                          f"{shown(t['gain_max'])}", src, f"{key}.gain_max")
+    return out
+
+
 def _seed(value: Any, key: str, src: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ConfigError(f"must be an integer, got {shown(value)}", src, key)
@@ -261,7 +297,7 @@ def _model_section(data: Any, src: str) -> dict[str, Any]:
 def _validate_v1(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     """Validate a file of the first format (``[model]``, ``[primary]``, ``[secondary]``)."""
     top = _table(data, "", src, ("name", "model", "simulation", "primary", "secondary", "fixed",
-                                 "nipid"), ("description", "nipid_scaled"))
+                                 "nipid"), ("description", "nipid_scaled", "adaptive"))
     if not isinstance(top["name"], str) or not top["name"]:
         raise ConfigError("must be a non-empty string", src, "name")
     desc = top.get("description", "")
@@ -283,6 +319,8 @@ def _validate_v1(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     }
     if "nipid_scaled" in top:
         out["nipid_scaled"] = _nipid(top["nipid_scaled"], "nipid_scaled", src)
+    if "adaptive" in top:
+        out["adaptive"] = _adaptive(top["adaptive"], "adaptive", src, sim["dt"])
     return out
 
 
@@ -496,7 +534,7 @@ def _header(top: Mapping[str, Any], src: str) -> tuple[str, str]:
 
 def _validate_v2(data: Mapping[str, Any], src: str, base: Path) -> dict[str, Any]:
     top = _table(data, "", src, ("name", "robot", "simulation", "levels"),
-                 ("description", "nipid", "nipid_scaled"))
+                 ("description", "nipid", "nipid_scaled", "adaptive"))
     name, desc = _header(top, src)
     robot = _robot(top["robot"], src, base)
     sim = _simulation(top["simulation"], src)
@@ -532,6 +570,8 @@ def _validate_v2(data: Mapping[str, Any], src: str, base: Path) -> dict[str, Any
     for section in ("nipid", "nipid_scaled"):
         if section in top:
             out[section] = _nipid(top[section], section, src)
+    if "adaptive" in top:
+        out["adaptive"] = _adaptive(top["adaptive"], "adaptive", src, sim["dt"])
     return out
 
 
@@ -555,7 +595,7 @@ def _from_v1(old: Mapping[str, Any]) -> dict[str, Any]:
     ]
     out: dict[str, Any] = {"name": old["name"], "description": old["description"],
                            "robot": robot, "simulation": old["simulation"], "levels": levels}
-    for section in ("nipid", "nipid_scaled"):
+    for section in ("nipid", "nipid_scaled", "adaptive"):
         if section in old:
             out[section] = old[section]
     return out
@@ -609,9 +649,12 @@ class Experiment:
         if gains not in GAINS:
             raise ConfigError(f"--gains must be one of {', '.join(GAINS)}, got {shown(gains)}")
         section = _section(gains)
-        if section is not None and section not in self.data:
+        if section is not None and section != "adaptive" and section not in self.data:
             raise ConfigError(f"gains '{gains}' need a [{section}] section", self.source)
-        cfg = _validate(self.data, self.source)
+        data = self.data
+        if section == "adaptive" and section not in data:
+            data = {**data, "adaptive": {}}  # every parameter at its default
+        cfg = _validate(data, self.source)
         if section is None:
             for i, level in enumerate(cfg["levels"]):
                 for j, task in enumerate(level["tasks"]):
@@ -641,7 +684,8 @@ class Experiment:
 
 
 def _section(gains: str) -> str | None:
-    return {"fixed": None, "nipid": "nipid", "nipid-scaled": "nipid_scaled"}[gains]
+    return {"fixed": None, "nipid": "nipid", "nipid-scaled": "nipid_scaled",
+            "adaptive": "adaptive"}[gains]
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -822,6 +866,8 @@ def _gains(arm: DualArm, cfg: Mapping[str, Any], gains: str) -> list[GainProvide
     tasks = [t for level in cfg["levels"] for t in level["tasks"]]
     if gains == "fixed":
         return [FixedGain(t["K"]) for t in tasks]
+    if gains == "adaptive":
+        return _adaptive_gains(arm, cfg["adaptive"], tasks)
     p = cfg[_section(gains) or "nipid"]
     # One seed draws every task's initial weights, in task order (level by level);
     # ``initial_weights`` replaces the draws by the same [w1, w2, w3] everywhere.
@@ -835,6 +881,22 @@ def _gains(arm: DualArm, cfg: Mapping[str, Any], gains: str) -> list[GainProvide
         if "initial_weights" in p:
             w = np.tile(p["initial_weights"], (dim, 1))
         out.append(NIPID(dim, p["gain"], p["eta_i"], p["eta_p"], p["eta_d"], weights=w, **kw))
+    return out
+
+
+def _adaptive_gains(arm: DualArm, p: Mapping[str, Any], tasks: list[dict[str, Any]]
+                    ) -> list[GainProvider]:
+    """One :class:`AdaptiveGain` per task; one seed draws every task's initial gains."""
+    rng = np.random.default_rng(p["seed"])
+    out: list[GainProvider] = []
+    for t in tasks:
+        dim = _dim(arm, t)
+        blocks = (3, 3) if dim == 6 and t["type"] == "frame" else (dim,)
+        k0 = rng.uniform(0.0, p["gain_max"], size=len(blocks))
+        out.append(AdaptiveGain(dim, blocks, gain_max=p["gain_max"], rate=p["rate"],
+                                tolerance=p["tolerance"], integral_time=p["integral_time"],
+                                integral_max=p["integral_max"], gains=k0,
+                                limits_joint_speed=p["limit_joint_speed"]))
     return out
 
 

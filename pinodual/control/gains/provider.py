@@ -32,10 +32,15 @@ class GainProvider(ABC):
     - :meth:`command_into`: the stack's fast path, writing u and
       ``feedforward + u`` into the stack's buffers;
     - :meth:`log_state`: internal state to record at every step
-      (:func:`pinodual.simulate` stores it in ``Result.gain_state``).
+      (:func:`pinodual.simulate` stores it in ``Result.gain_state``);
+    - :attr:`limits_joint_speed` and :meth:`command_scaled`: a provider that
+      sets the flag asks the :class:`~pinodual.TaskStack` holding it to keep
+      the joint speeds within the model's velocity limits by scaling the
+      feedback commands, and is told the factor of each step that was scaled.
     """
 
     dim: int | None = None
+    limits_joint_speed: bool = False
 
     @abstractmethod
     def __call__(self, error: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
@@ -70,6 +75,13 @@ class GainProvider(ABC):
                             f"{command.shape} for an error of shape {error.shape}")
         u[:] = command
         np.add(feedforward, command, out=out)
+
+    def command_scaled(self, scale: float) -> None:  # noqa: B027 - optional hook
+        """This step's command was applied times ``scale`` in [0, 1) (joint speed limits).
+
+        Called by a :class:`~pinodual.TaskStack` after :meth:`command_into`, in
+        the same step, when it scaled the task's command; nothing by default.
+        """
 
     def log_state(self) -> Mapping[str, NDArray[np.float64]]:
         """Internal state after the last step, by name (arrays are copied by the logger).
