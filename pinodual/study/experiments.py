@@ -87,11 +87,11 @@ NI-PID with the documented changes of ``[nipid_scaled]``, and the adaptive gain 
 ``[adaptive]`` (:class:`~pinodual.AdaptiveGain`; the section is optional)."""
 
 ADAPTIVE_DEFAULTS: dict[str, Any] = {
-    "gain_max": 20.0,
-    "rate": 1000.0,
+    "gain_max": 60.0,
+    "rate": 1e5,
     "tolerance": 1e-4,
-    "integral_time": 1.0,
-    "integral_max": 0.05,
+    "integral_time": 0.3,
+    "integral_max": 0.2,
     "seed": 0,
     "limit_joint_speed": True,
 }
