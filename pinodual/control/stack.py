@@ -216,27 +216,35 @@ class TaskStack:
             qdot = self._limit_speed(qdot)
         return qdot
 
-    def _solve(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
-        """qdot of this step's Jacobians for the level right-hand sides ``r`` (a new array)."""
+    def _solve(self, r: NDArray[np.float64], levels: int | None = None
+               ) -> NDArray[np.float64]:
+        """qdot of this step's Jacobians for the right-hand sides ``r`` (a new array).
+
+        With ``levels``, the solution of the stack cut after its first ``levels`` levels.
+        """
+        n_levels = len(self.levels) if levels is None else levels
+        rows = int(self._offsets[n_levels])
         if self.solver == "fast":
-            solved = stack_solve(self._J, r, self._offsets, self._siciliano,
-                                 self.damping, self._qdot, self._Qa, self._cond_limit)
-            if solved == len(self.levels):
+            solved = stack_solve(self._J[:rows], r[:rows], self._offsets[:n_levels + 1],
+                                 self._siciliano, self.damping, self._qdot, self._Qa,
+                                 self._cond_limit)
+            if solved == n_levels:
                 return self._qdot.copy()
             self.fallbacks += 1
-        return self._solve_svd(self._J, r)
+        return self._solve_svd(self._J[:rows], r[:rows], n_levels)
 
     def _limit_speed(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Scale the feedback commands, level by level, into the joint speed limits.
+        """Scale the levels' right-hand sides, by priority, into the joint speed limits.
 
-        The solution is linear in the right-hand sides, so qdot is the
-        feed-forward part plus one part per level's commands. When qdot exceeds
-        the model's velocity limits, each level's part (highest priority first)
-        is scaled by the largest s_k in [0, 1] that keeps every joint within
-        them; the feed-forward is never scaled (if it alone exceeds the limits,
-        every s_k is 0). The tasks' commands are scaled alike and their
-        providers told through ``command_scaled``. Priorities are kept: the
-        result is the stack's solution for the scaled commands.
+        The solution is linear in the right-hand sides, so qdot is the sum of
+        one part per level and kind: level 1's feed-forward, level 1's
+        commands, level 2's feed-forward, ... When qdot exceeds the model's
+        velocity limits, each part in this order is scaled by the largest s in
+        [0, 1] that keeps every joint within them given the parts before it
+        (a lower level is slowed down before a higher one). The tasks'
+        commands are scaled by their level's command factor and their providers
+        told through ``command_scaled``. Priorities are kept: the result is the
+        stack's solution for the scaled right-hand sides.
         """
         vmax = self.arm.model.velocityLimit
         lim = np.where(np.isfinite(vmax) & (vmax > 0.0), vmax, np.inf) * (1.0 - 1e-9)
@@ -247,25 +255,25 @@ class TaskStack:
         for _task, _e, _J, xd, _rows, sw, _u in self._items:
             r_ff[row:row + xd.size] = xd * sw if sw else xd
             row += xd.size
-        base = self._solve(r_ff)
-        feasible = bool(np.all(np.abs(base) <= lim))
-        r_part = r_ff.copy()
-        partial = base
-        last = len(self.levels) - 1
+        r_part = self._r.copy()
+        below = np.zeros_like(qdot)  # solution of the levels above the current one
+        base = np.zeros_like(qdot)
         scales = []
+        last = len(self.levels) - 1
         for k, sl in enumerate(self._level_slices):
+            r_part[sl] = r_ff[sl]
+            ff = self._solve(r_part, k + 1)
             r_part[sl] = self._r[sl]
-            upto = qdot if k == last else self._solve(r_part)
-            part = upto - partial
-            partial = upto
-            s = 0.0
-            if feasible:
+            full = qdot if k == last else self._solve(r_part, k + 1)
+            for p, part in enumerate((ff - below, full - ff)):
                 with np.errstate(divide="ignore", invalid="ignore"):
                     room = np.where(part > 0.0, (lim - base) / part,
                                     np.where(part < 0.0, (-lim - base) / part, np.inf))
                 s = float(min(1.0, max(0.0, float(np.min(room)))))
                 base = base + s * part
-            scales.append(s)
+                if p == 1:
+                    scales.append(s)
+            below = full
         for (task, _e, _J, _xd, _r, _sw, u), k in zip(self._items, self._task_level,
                                                       strict=True):
             if scales[k] < 1.0:
@@ -288,14 +296,19 @@ class TaskStack:
                                          f"t = {t:g} s (is its target a finite pose?)")
 
     def _solve_svd(
-        self, J_all: NDArray[np.float64], r_all: NDArray[np.float64]
+        self, J_all: NDArray[np.float64], r_all: NDArray[np.float64],
+        levels: int | None = None,
     ) -> NDArray[np.float64]:
-        """The same equations through the rank-revealing SVD at every level (robust path)."""
+        """The same equations through the rank-revealing SVD at every level (robust path).
+
+        With ``levels``, only the first ``levels`` levels (the rows they hold).
+        """
         n = J_all.shape[1]
         qdot = np.zeros(n)
         N: NDArray[np.float64] | None = None
-        last = len(self.levels) - 1
-        for k, sl in enumerate(self._level_slices):
+        n_levels = len(self.levels) if levels is None else levels
+        last = n_levels - 1
+        for k, sl in enumerate(self._level_slices[:n_levels]):
             J = J_all[sl]
             r = r_all[sl]
             if self.projection == "paper":
