@@ -218,7 +218,7 @@ class TaskStack:
 
     def _solve(self, r: NDArray[np.float64], levels: int | None = None
                ) -> NDArray[np.float64]:
-        """qdot of this step's Jacobians for the right-hand sides ``r`` (a new array).
+        """Joint velocity of this step's Jacobians for the right-hand sides ``r`` (new array).
 
         With ``levels``, the solution of the stack cut after its first ``levels`` levels.
         """

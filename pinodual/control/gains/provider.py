@@ -77,7 +77,7 @@ class GainProvider(ABC):
         np.add(feedforward, command, out=out)
 
     def command_scaled(self, scale: float) -> None:  # noqa: B027 - optional hook
-        """This step's command was applied times ``scale`` in [0, 1) (joint speed limits).
+        """Told that the step's command was applied times ``scale`` in [0, 1) (speed limits).
 
         Called by a :class:`~pinodual.TaskStack` after :meth:`command_into`, in
         the same step, when it scaled the task's command; nothing by default.
