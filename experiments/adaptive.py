@@ -11,6 +11,10 @@
    T_23 and hand pose T_12 become the targets (so both are reachable together), and
    with probability 1/2 a sinusoid on each target (random axis, 0.05-0.1 m,
    0.05-0.3 Hz); both projections; adaptive (seed i) against fixed (K1 = 2, K2 = 3).
+3. Sensitivity: each ``[adaptive]`` parameter changed alone (a third and three times
+   its default, or the integral off), on the seed study's eight cases with seeds
+   0-4: how many runs converge, and the worst ratio of the adaptive gain's IAE to
+   the fixed gains'.
 
 Run:  python experiments/adaptive.py [--out experiments/adaptive.json] [--seeds 20]
       [--draws 10]
@@ -151,6 +155,37 @@ def off_design(draws: int) -> dict[str, Any]:
     return cases
 
 
+SENSITIVITY = {"gain_max": (20.0, 90.0), "rate": (1e4, 1e6), "tolerance": (1e-5, 1e-3),
+               "integral_time": (0.0, 0.1, 0.9), "integral_max": (0.0667, 0.6)}
+"""The values tried for each parameter (the others at their defaults)."""
+
+
+def sensitivity(seed_cases: dict[str, Any], seeds: int = 5) -> dict[str, Any]:
+    """Each parameter alone off its default: converged runs, worst IAE ratio to fixed."""
+    out: dict[str, Any] = {}
+    for key, values in SENSITIVITY.items():
+        for value in values:
+            rows = []
+            for name in FILES:
+                exp = load_experiment(HERE / f"{name}.toml")
+                exp.data["adaptive"] = {key: value}
+                for projection in PROJECTIONS:
+                    exp.data["simulation"]["projection"] = projection
+                    fixed = seed_cases[f"{name}/{projection}"]["fixed"]
+                    for seed in range(seeds):
+                        r = _row(exp, "adaptive", seed)
+                        r["primary_ratio"] = r["primary_iae"] / fixed["primary_iae"]
+                        r["secondary_ratio"] = r["secondary_iae"] / fixed["secondary_iae"]
+                        rows.append(r)
+            out[f"{key}={value:g}"] = {
+                "runs": len(rows), "converged": sum(r["converged"] for r in rows),
+                "worst_primary_ratio": max(r["primary_ratio"] for r in rows),
+                "worst_secondary_ratio": max(r["secondary_ratio"] for r in rows),
+                "velocity_scaled_samples": max(r["velocity_scaled_samples"] for r in rows)}
+            print(f"{key}={value:g}: {out[f'{key}={value:g}']}", flush=True)
+    return out
+
+
 def main() -> None:
     """Run both studies and write the report."""
     parser = argparse.ArgumentParser(description=__doc__)
@@ -158,8 +193,10 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--draws", type=int, default=10)
     args = parser.parse_args()
+    cases = seed_study(args.seeds)
     report = {"versions": versions(), "seeds": args.seeds, "draws": args.draws,
-              "seed_study": seed_study(args.seeds), "off_design": off_design(args.draws)}
+              "seed_study": cases, "off_design": off_design(args.draws),
+              "sensitivity": sensitivity(cases)}
     args.out.write_text(json.dumps(report, indent=1) + "\n")
 
 

@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-DOCS_WITH_CODE = ["docs/api.md", "README.md", "docs/visualisation.md"]
+DOCS_WITH_CODE = ["docs/api.md", "README.md", "docs/visualisation.md", "docs/adaptive.md"]
 
 
 def _blocks(text):

@@ -4,8 +4,9 @@ Output folder layout (default ``results/``)::
 
     <run>/timeseries.csv, <run>/metrics.json, <run>/animation.html
         for run in constant-fixed, constant-nipid, sinusoidal-fixed, sinusoidal-nipid,
-        and the documented variant constant-nipid-scaled, sinusoidal-nipid-scaled;
-        the same six on the real Baxter (``baxter`` preset, frames left_arm_mount,
+        the documented variant constant-nipid-scaled, sinusoidal-nipid-scaled, and
+        the adaptive gain constant-adaptive, sinusoidal-adaptive (docs/adaptive.md);
+        the same eight on the real Baxter (``baxter`` preset, frames left_arm_mount,
         left_gripper, right_gripper, right_arm_mount) as constant_baxter-<gains>,
         sinusoidal_baxter-<gains>
     <run>.png                       errors of each run (the paper's Figs. 4-7)
@@ -62,8 +63,8 @@ EXPERIMENTS = ("constant", "sinusoidal")
 REAL_EXPERIMENTS = ("constant_baxter", "sinusoidal_baxter")
 """The same experiments on the real Baxter (``baxter`` preset): run when their files are in
 the experiment folder (always for the shipped one), every gain variant and the seed study."""
-RUN_GAINS = ("fixed", "nipid", "nipid-scaled")
-SEED_STUDY_GAINS = ("nipid", "nipid-scaled")
+RUN_GAINS = ("fixed", "nipid", "nipid-scaled", "adaptive")
+SEED_STUDY_GAINS = ("nipid", "nipid-scaled", "adaptive")
 _METRIC_KEYS = tuple(f"{k}_{p}" for k in ("final", "iae", "max", "rms")
                      for p in ("translation", "rotation"))
 
