@@ -236,15 +236,19 @@ class TaskStack:
     def _limit_speed(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
         """Scale the levels' right-hand sides, by priority, into the joint speed limits.
 
-        The solution is linear in the right-hand sides, so qdot is the sum of
-        one part per level and kind: level 1's feed-forward, level 1's
-        commands, level 2's feed-forward, ... When qdot exceeds the model's
-        velocity limits, each part in this order is scaled by the largest s in
-        [0, 1] that keeps every joint within them given the parts before it
-        (a lower level is slowed down before a higher one). The tasks'
-        commands are scaled by their level's command factor and their providers
-        told through ``command_scaled``. Priorities are kept: the result is the
-        stack's solution for the scaled right-hand sides.
+        The solution is linear in the right-hand sides, so qdot is a sum of parts,
+        in priority order: for each level k, its feed-forward's and its commands'
+        own motion (the stack cut after level k, with only level k's rows), then
+        what the levels below k do to hold their tasks against that motion (the
+        whole stack with only level k's rows, minus the own motion; zero with the
+        paper's projection). When qdot exceeds the model's velocity limits, each
+        part in this order is scaled by the largest factor in [0, 1] that keeps
+        every joint within them given the parts before it, so a lower level is
+        slowed down before a higher one. Every part of level k lies in the null
+        space of the levels above k, so the priorities hold: J_1 qdot is level
+        1's scaled right-hand side. The tasks' commands are scaled by their
+        level's command factor and their providers told through
+        ``command_scaled``.
         """
         vmax = self.arm.model.velocityLimit
         lim = np.where(np.isfinite(vmax) & (vmax > 0.0), vmax, np.inf) * (1.0 - 1e-9)
@@ -255,25 +259,32 @@ class TaskStack:
         for _task, _e, _J, xd, _rows, sw, _u in self._items:
             r_ff[row:row + xd.size] = xd * sw if sw else xd
             row += xd.size
-        r_part = self._r.copy()
-        below = np.zeros_like(qdot)  # solution of the levels above the current one
+        r_fb = self._r - r_ff
         base = np.zeros_like(qdot)
+
+        def fit(part: NDArray[np.float64]) -> float:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(part > 0.0, (lim - base) / part,
+                                np.where(part < 0.0, (-lim - base) / part, np.inf))
+            return float(min(1.0, max(0.0, float(np.min(room)))))
+
         scales = []
         last = len(self.levels) - 1
         for k, sl in enumerate(self._level_slices):
-            r_part[sl] = r_ff[sl]
-            ff = self._solve(r_part, k + 1)
-            r_part[sl] = self._r[sl]
-            full = qdot if k == last else self._solve(r_part, k + 1)
-            for p, part in enumerate((ff - below, full - ff)):
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    room = np.where(part > 0.0, (lim - base) / part,
-                                    np.where(part < 0.0, (-lim - base) / part, np.inf))
-                s = float(min(1.0, max(0.0, float(np.min(room)))))
-                base = base + s * part
-                if p == 1:
-                    scales.append(s)
-            below = full
+            factors = []
+            hold = np.zeros_like(qdot)
+            for src in (r_ff, r_fb):
+                r_sel = np.zeros_like(self._r)
+                r_sel[sl] = src[sl]
+                own = self._solve(r_sel, k + 1)
+                s = fit(own)
+                base = base + s * own
+                factors.append(s)
+                if k < last:
+                    hold += s * (self._solve(r_sel) - own)
+            if k < last:
+                base = base + fit(hold) * hold
+            scales.append(factors[1])
         for (task, _e, _J, _xd, _r, _sw, u), k in zip(self._items, self._task_level,
                                                       strict=True):
             if scales[k] < 1.0:
