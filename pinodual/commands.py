@@ -89,7 +89,8 @@ def register(sub: Any) -> None:
     p.add_argument("--out", type=path_arg, required=True, metavar="DIR",
                    help="results folder: new, empty, or one pinodual wrote (then replaced)")
     p.add_argument("--seed", type=_nonneg_int, default=None,
-                   help="NI-PID weight seed (overrides the file's; no effect with fixed gains)")
+                   help="seed of the NI-PID weights or the adaptive initial gains (overrides the "
+                        "file's; no effect with fixed gains)")
     p.add_argument("--duration", type=_positive_float, default=None,
                    help="override the simulated time [s]")
     p.set_defaults(handler=_cmd_run)
