@@ -14,7 +14,14 @@ the null space of the stacked Jacobians [J_1; ...; J_k] (N_0 = I):
     qdot_k = qdot_{k-1} + (J_k N_{k-1})^+ (r_k - J_k qdot_{k-1})
 
 Both keep strict priority: with damping 0, a lower level never changes
-``J_i qdot`` of a level i above it. The Siciliano-Slotine form subtracts what the
+``J_i qdot`` of a level i above it.
+
+Joint speed limits: when a task's gain provider sets
+:attr:`~pinodual.GainProvider.limits_joint_speed`, the stack keeps every joint
+speed within the model's velocity limits by scaling each level's feed-forward
+and commands, highest priority first, and tells the providers through
+:meth:`~pinodual.GainProvider.command_scaled` (see ``TaskStack._limit_speed``
+and docs/adaptive.md); the priorities still hold. The Siciliano-Slotine form subtracts what the
 higher levels already do to task k, so a lower task compatible with the
 higher ones is achieved exactly; the paper's form does not.
 
@@ -216,11 +223,12 @@ class TaskStack:
             qdot = self._limit_speed(qdot)
         return qdot
 
-    def _solve(self, r: NDArray[np.float64], levels: int | None = None
+    def _solve(self, r: NDArray[np.float64], levels: int | None = None, count: bool = True
                ) -> NDArray[np.float64]:
         """Joint velocity of this step's Jacobians for the right-hand sides ``r`` (new array).
 
-        With ``levels``, the solution of the stack cut after its first ``levels`` levels.
+        With ``levels``, the solution of the stack cut after its first ``levels`` levels;
+        ``count=False`` keeps a hand-over to the SVD out of :attr:`fallbacks`.
         """
         n_levels = len(self.levels) if levels is None else levels
         rows = int(self._offsets[n_levels])
@@ -230,7 +238,8 @@ class TaskStack:
                                  self._cond_limit)
             if solved == n_levels:
                 return self._qdot.copy()
-            self.fallbacks += 1
+            if count:
+                self.fallbacks += 1
         return self._solve_svd(self._J[:rows], r[:rows], n_levels)
 
     def _limit_speed(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -276,12 +285,12 @@ class TaskStack:
             for src in (r_ff, r_fb):
                 r_sel = np.zeros_like(self._r)
                 r_sel[sl] = src[sl]
-                own = self._solve(r_sel, k + 1)
+                own = self._solve(r_sel, k + 1, count=False)
                 s = fit(own)
                 base = base + s * own
                 factors.append(s)
                 if k < last:
-                    hold += s * (self._solve(r_sel) - own)
+                    hold += s * (self._solve(r_sel, count=False) - own)
             if k < last:
                 base = base + fit(hold) * hold
             scales.append(factors[1])
