@@ -134,6 +134,20 @@ def test_integral_anti_windup():
     np.testing.assert_array_equal(g.gains, [5.0])
 
 
+def test_zero_gain_and_zero_integral_bound():
+    # k = 0 with integral_max = 0: the command is 0 and stays finite (no 0/0 bound)
+    g = AdaptiveGain(2, gains=[0.0], rate=0.0, integral_max=0.0)
+    ref = AdaptiveReference((2,), [0.0], 60.0, 0.0, 1e-4, 0.3, 0.0)
+    for e in ([0.1, -0.2], [0.3, 0.0], [-0.5, 0.1]):
+        u = g(np.array(e), 0.01)
+        np.testing.assert_array_equal(u, [0.0, 0.0])
+        np.testing.assert_allclose(u, ref.step(e, 0.01), atol=0)
+        np.testing.assert_allclose(g.integral, ref.z, rtol=1e-15)
+    h = AdaptiveGain(2, gains=[3.0], rate=0.0, integral_max=0.0)
+    np.testing.assert_allclose(h(np.array([0.1, -0.2]), 0.01), [0.3, -0.6], rtol=1e-15)
+    np.testing.assert_array_equal(h.integral, [0.0, 0.0])
+
+
 def test_random_initialisation_is_seeded():
     a = AdaptiveGain(6, (3, 3), seed=4)
     b = AdaptiveGain(6, (3, 3), seed=4)

@@ -166,8 +166,9 @@ class AdaptiveGain(GainProvider):
         u = kc * e
         if self.integral_time > 0.0:
             self._z += e * dt
-            with np.errstate(divide="ignore"):
-                zmax = self.integral_max * self.integral_time / kc
+            # no bound while a gain is 0 (its integral command is 0 whatever z)
+            zmax = np.divide(self.integral_max * self.integral_time, kc,
+                             out=np.full(self.dim, np.inf), where=kc > 0.0)
             np.clip(self._z, -zmax, zmax, out=self._z)
             u += kc * self._z / self.integral_time
         return u
@@ -187,13 +188,12 @@ class AdaptiveGain(GainProvider):
         out: NDArray[np.float64], u: NDArray[np.float64],
     ) -> None:
         """One step like :meth:`__call__`, into the caller's buffers."""
-        command = self._step(error, dt)
         if feedforward.shape != self._shape or out.shape != self._shape or (
                 u.shape != self._shape):
             raise GainError(f"AdaptiveGain: feed-forward, output and command must have shape "
                             f"{self._shape}, got {feedforward.shape}, {out.shape}, {u.shape}")
-        u[:] = command
-        np.add(feedforward, command, out=out)
+        u[:] = self._step(error, dt)
+        np.add(feedforward, u, out=out)
 
     def command_scaled(self, scale: float) -> None:
         """The stack applied ``scale`` (< 1) times this step's command: undo its updates.
