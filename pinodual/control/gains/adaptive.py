@@ -168,7 +168,7 @@ class AdaptiveGain(GainProvider):
             self._z += e * dt
             # no bound while a gain is 0 (its integral command is 0 whatever z)
             zmax = np.divide(self.integral_max * self.integral_time, kc,
-                             out=np.full(self.dim, np.inf), where=kc > 0.0)
+                             out=np.full(self._shape, np.inf), where=kc > 0.0)
             np.clip(self._z, -zmax, zmax, out=self._z)
             u += kc * self._z / self.integral_time
         return u
