@@ -15,6 +15,8 @@
    its default, or the integral off), on the seed study's eight cases with seeds
    0-4: how many runs converge, and the worst ratio of the adaptive gain's IAE to
    the fixed gains'.
+4. Other steps: the eight cases at dt = 0.02 s and 0.005 s (the files' 0.01 s changed,
+   nothing else), seeds 0-2, against the fixed gains at the same step.
 
 Run:  python experiments/adaptive.py [--out experiments/adaptive.json] [--seeds 20]
       [--draws 10]
@@ -186,6 +188,27 @@ def sensitivity(seed_cases: dict[str, Any], seeds: int = 5) -> dict[str, Any]:
     return out
 
 
+STEPS = (0.02, 0.005)
+"""The simulation steps [s] of the other-steps check."""
+
+
+def other_steps(seeds: int = 3) -> dict[str, Any]:
+    """The seed study's cases at other steps dt: adaptive (seeds 0..seeds-1) and fixed."""
+    out: dict[str, Any] = {}
+    for dt in STEPS:
+        for name in FILES:
+            exp = load_experiment(HERE / f"{name}.toml")
+            exp.data["simulation"]["dt"] = dt
+            for projection in PROJECTIONS:
+                exp.data["simulation"]["projection"] = projection
+                case = f"{name}/{projection}/dt={dt:g}"
+                out[case] = {"fixed": _row(exp, "fixed"),
+                             "adaptive": _stats([_row(exp, "adaptive", seed)
+                                                 for seed in range(seeds)])}
+                print(f"{case}: {out[case]['adaptive']}", flush=True)
+    return out
+
+
 def main() -> None:
     """Run both studies and write the report."""
     parser = argparse.ArgumentParser(description=__doc__)
@@ -196,7 +219,7 @@ def main() -> None:
     cases = seed_study(args.seeds)
     report = {"versions": versions(), "seeds": args.seeds, "draws": args.draws,
               "seed_study": cases, "off_design": off_design(args.draws),
-              "sensitivity": sensitivity(cases)}
+              "sensitivity": sensitivity(cases), "other_steps": other_steps()}
     args.out.write_text(json.dumps(report, indent=1) + "\n")
 
 

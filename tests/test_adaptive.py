@@ -39,7 +39,7 @@ class AdaptiveReference:
             start += size
             norm = math.sqrt(sum(e[i] ** 2 for i in idx))
             d = max(norm - tol, 0.0)
-            self.k[b] = min(gain_max, self.k[b] + rate * d * d * dt)
+            self.k[b] = min(gain_max, 0.75 / dt, self.k[b] + rate * d * d * dt)
             k = self.k[b]
             for i in idx:
                 ui = k * e[i]
@@ -174,8 +174,8 @@ def test_bad_step():
         g(np.zeros(4), 0.01)
     with pytest.raises(GainError, match="dt"):
         g(np.zeros(3), 0.0)
-    with pytest.raises(GainError, match="gain_max"):
-        g(np.zeros(3), 0.02)  # 60 * 0.02 >= 1
+    g(np.full(3, 1.0), 0.02)  # the step bounds the gain: k dt <= 0.75
+    assert g.gains[0] == 0.75 / 0.02
 
 
 def _stack(arm, projection, seed, limit=True):
@@ -251,7 +251,7 @@ def test_seed_study_against_fixed_gains(name, projection):
 def test_adaptive_section_validation(tmp_path):
     src = (default_experiment_dir() / "constant.toml").read_text()
     for text, key in (("gain_max = 0", "adaptive.gain_max"),
-                      ("gain_max = 100", "adaptive.gain_max"),
+                      ("gain_max = 1e7", "adaptive.gain_max"),
                       ("rate = -1", "adaptive.rate"), ("tolerance = 'x'", "adaptive.tolerance"),
                       ("integral_time = nan", "adaptive.integral_time"),
                       ("integral_max = -0.1", "adaptive.integral_max"),

@@ -250,7 +250,7 @@ def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
     return out
 
 
-def _adaptive(data: Any, key: str, src: str, dt: float) -> dict[str, Any]:
+def _adaptive(data: Any, key: str, src: str) -> dict[str, Any]:
     """The ``[adaptive]`` section, every key optional (:data:`ADAPTIVE_DEFAULTS`)."""
     t = {**ADAPTIVE_DEFAULTS, **_table(data, key, src, (), tuple(ADAPTIVE_DEFAULTS))}
     out: dict[str, Any] = {
@@ -266,9 +266,6 @@ def _adaptive(data: Any, key: str, src: str, dt: float) -> dict[str, Any]:
         "seed": _seed(t["seed"], f"{key}.seed", src),
         "limit_joint_speed": _bool(t["limit_joint_speed"], f"{key}.limit_joint_speed", src),
     }
-    if out["gain_max"] * dt >= 1.0:
-        raise ConfigError(f"must be < 1 / simulation.dt = {1.0 / dt:g} [1/s], got "
-                          f"{shown(t['gain_max'])}", src, f"{key}.gain_max")
     return out
 
 
@@ -320,7 +317,7 @@ def _validate_v1(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     if "nipid_scaled" in top:
         out["nipid_scaled"] = _nipid(top["nipid_scaled"], "nipid_scaled", src)
     if "adaptive" in top:
-        out["adaptive"] = _adaptive(top["adaptive"], "adaptive", src, sim["dt"])
+        out["adaptive"] = _adaptive(top["adaptive"], "adaptive", src)
     return out
 
 
@@ -571,7 +568,7 @@ def _validate_v2(data: Mapping[str, Any], src: str, base: Path) -> dict[str, Any
         if section in top:
             out[section] = _nipid(top[section], section, src)
     if "adaptive" in top:
-        out["adaptive"] = _adaptive(top["adaptive"], "adaptive", src, sim["dt"])
+        out["adaptive"] = _adaptive(top["adaptive"], "adaptive", src)
     return out
 
 

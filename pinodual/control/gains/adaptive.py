@@ -5,14 +5,17 @@ task: translation [m] then rotation [rad]). Block ``b`` has one scalar gain
 ``k_b`` [1/s] and the task keeps the integral ``z`` of its error [m s, rad s].
 At every step, with ``e = e(t)`` and ``d_b = max(|e_b| - tolerance, 0)``::
 
-    k_b(t) = min(k_max, k_b(t-1) + rate * d_b**2 * dt)            adaptation
+    k_b(t) = min(k_max, STEP_GAIN / dt, k_b(t-1) + rate * d_b**2 * dt)   adaptation
     z(t)   = clip(z(t-1) + e dt, -z_max,b, z_max,b)                integral,
              z_max,b = integral_max * integral_time / k_b(t)        clamped (anti-windup)
     u_b(t) = k_b(t) * (e_b + z_b(t) / integral_time)                command
 
-``z_max,b`` keeps the integral command ``k_b z_b / integral_time`` of every
-component within ``integral_max`` [m/s, rad/s]; ``integral_time = 0`` turns
-the integral off (z stays 0).
+The bound ``STEP_GAIN / dt`` keeps ``k dt <= 0.75``, so the sampled loop
+``e(t + dt) = (1 - k dt) e(t)`` of a first-level task stays monotone at any step
+(at dt = 0.01 s it is 75 1/s, above the default ``k_max``). ``z_max,b`` keeps
+the integral command ``k_b z_b / integral_time`` of every component within
+``integral_max`` [m/s, rad/s]; ``integral_time = 0`` turns the integral off
+(z stays 0).
 
 The adaptation is the lambda-tracking controller of non-identifier-based
 adaptive control (Ilchmann; see docs/adaptive.md): for a loop whose gain from
@@ -45,7 +48,10 @@ from pinodual._validate import finite_array, finite_float, integer
 from pinodual.control.gains.provider import GainProvider
 from pinodual.exceptions import GainError
 
-__all__ = ["AdaptiveGain"]
+__all__ = ["STEP_GAIN", "AdaptiveGain"]
+
+STEP_GAIN = 0.75
+"""Largest k dt of any gain: the gains are also bounded by ``STEP_GAIN / dt`` [1/s]."""
 
 
 class AdaptiveGain(GainProvider):
@@ -56,9 +62,8 @@ class AdaptiveGain(GainProvider):
         blocks: Sizes of the blocks that share a gain, in component order, summing
             to ``dim`` (a pose task: ``(3, 3)``, translation then rotation);
             ``None``: one block of ``dim``.
-        gain_max: Upper bound k_max of every gain [1/s], > 0. With the step dt,
-            ``gain_max * dt`` must stay below 1 for the discrete loop to stay
-            monotone (checked at each step).
+        gain_max: Upper bound k_max of every gain [1/s], > 0 (at each step the gains
+            are also kept below :data:`STEP_GAIN` / dt).
         rate: Adaptation rate [1/(unit^2 s^2)] (unit: the block's, m or rad), >= 0.
         tolerance: Half-width of the band in which the gains stop growing
             [m or rad], >= 0.
@@ -155,13 +160,12 @@ class AdaptiveGain(GainProvider):
             raise GainError(f"error must have shape ({self.dim},), got {e.shape}")
         if not dt > 0.0:
             raise GainError(f"AdaptiveGain needs dt > 0 [s], got {dt!r}")
-        if self.gain_max * dt >= 1.0:
-            raise GainError(f"gain_max * dt must be < 1, got {self.gain_max:g} * {dt:g}")
         self._k_prev[:] = self._k
         self._z_prev[:] = self._z
         norms = np.sqrt(np.bincount(self._owner, weights=e * e, minlength=len(self.blocks)))
         d = np.maximum(norms - self.tolerance, 0.0)
-        np.minimum(self._k + self.rate * d * d * dt, self.gain_max, out=self._k)
+        np.minimum(self._k + self.rate * d * d * dt, min(self.gain_max, STEP_GAIN / dt),
+                   out=self._k)
         kc = self._k[self._owner]
         u = kc * e
         if self.integral_time > 0.0:
@@ -177,8 +181,7 @@ class AdaptiveGain(GainProvider):
         """One step: returns u(t) for the error e(t) [task units] and the step dt [s].
 
         Raises:
-            GainError: The error has the wrong shape, dt is not > 0, or
-                ``gain_max * dt >= 1``.
+            GainError: The error has the wrong shape, or dt is not > 0.
 
         """
         return self._step(error, dt)
