@@ -33,6 +33,7 @@ _EXPORTS: dict[str, str] = {
     "PseudoInverse": "pinodual.control.linalg",
     "pseudo_inverse": "pinodual.control.linalg",
     "NIPID": "pinodual.control.gains",
+    "AdaptiveGain": "pinodual.control.gains",
     "FixedGain": "pinodual.control.gains",
     "GainProvider": "pinodual.control.gains",
     "ConstantPose": "pinodual.control.tasks",
@@ -74,6 +75,7 @@ _SUBMODULES = ("viz", "models", "control", "study", "testing")
 __all__ = [
     "FRAMES",
     "NIPID",
+    "AdaptiveGain",
     "ArgumentTypeError",
     "ArmDistance",
     "ConfigError",
@@ -153,7 +155,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         JointPositionLimits,
         JointVelocityLimits,
     )
-    from pinodual.control.gains import NIPID, FixedGain, GainProvider
+    from pinodual.control.gains import NIPID, AdaptiveGain, FixedGain, GainProvider
     from pinodual.control.hierarchy import HierarchyResult, solve_hierarchy
     from pinodual.control.linalg import PseudoInverse, pseudo_inverse
     from pinodual.control.pose_error import orientation_error

@@ -14,7 +14,14 @@ the null space of the stacked Jacobians [J_1; ...; J_k] (N_0 = I):
     qdot_k = qdot_{k-1} + (J_k N_{k-1})^+ (r_k - J_k qdot_{k-1})
 
 Both keep strict priority: with damping 0, a lower level never changes
-``J_i qdot`` of a level i above it. The Siciliano-Slotine form subtracts what the
+``J_i qdot`` of a level i above it.
+
+Joint speed limits: when a task's gain provider sets
+:attr:`~pinodual.GainProvider.limits_joint_speed`, the stack keeps every joint
+speed within the model's velocity limits by scaling each level's feed-forward
+and commands, highest priority first, and tells the providers through
+:meth:`~pinodual.GainProvider.command_scaled` (see ``TaskStack._limit_speed``
+and docs/adaptive.md); the priorities still hold. The Siciliano-Slotine form subtracts what the
 higher levels already do to task k, so a lower task compatible with the
 higher ones is achieved exactly; the paper's form does not.
 
@@ -202,6 +209,7 @@ class TaskStack:
                                 NDArray[np.float64], NDArray[np.float64], float,
                                 NDArray[np.float64]]] = []
         row = 0
+        self._task_level = [k for k, level in enumerate(self.levels) for _ in level]
         for level in self.levels:
             for task in level:
                 sl = slice(row, row + task.dim)
@@ -249,13 +257,88 @@ class TaskStack:
             if sw:
                 J *= sw
                 r *= sw
+        qdot = self._solve(self._r)
+        if any(task.gain.limits_joint_speed for task in self.tasks):
+            qdot = self._limit_speed(qdot)
+        return self._constrain(state, qdot, dt)
+
+    def _solve(self, r: NDArray[np.float64], levels: int | None = None, count: bool = True
+               ) -> NDArray[np.float64]:
+        """Joint velocity of this step's Jacobians for the right-hand sides ``r`` (new array).
+
+        With ``levels``, the solution of the stack cut after its first ``levels`` levels;
+        ``count=False`` keeps a hand-over to the SVD out of :attr:`fallbacks`.
+        """
+        n_levels = len(self.levels) if levels is None else levels
+        rows = int(self._offsets[n_levels])
         if self.solver == "fast":
-            solved = stack_solve(self._J, self._r, self._offsets, self._siciliano,
-                                 self.damping, self._qdot, self._Qa, self._cond_limit)
-            if solved == len(self.levels):
-                return self._constrain(state, self._qdot.copy(), dt)
-            self.fallbacks += 1
-        return self._constrain(state, self._solve_svd(self._J, self._r), dt)
+            solved = stack_solve(self._J[:rows], r[:rows], self._offsets[:n_levels + 1],
+                                 self._siciliano, self.damping, self._qdot, self._Qa,
+                                 self._cond_limit)
+            if solved == n_levels:
+                return self._qdot.copy()
+            if count:
+                self.fallbacks += 1
+        return self._solve_svd(self._J[:rows], r[:rows], n_levels)
+
+    def _limit_speed(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Scale the levels' right-hand sides, by priority, into the joint speed limits.
+
+        The solution is linear in the right-hand sides, so qdot is a sum of parts,
+        in priority order: for each level k, its feed-forward's and its commands'
+        own motion (the stack cut after level k, with only level k's rows), then
+        what the levels below k do to hold their tasks against that motion (the
+        whole stack with only level k's rows, minus the own motion; zero with the
+        paper's projection). When qdot exceeds the model's velocity limits, each
+        part in this order is scaled by the largest factor in [0, 1] that keeps
+        every joint within them given the parts before it, so a lower level is
+        slowed down before a higher one. Every part of level k lies in the null
+        space of the levels above k, so the priorities hold: J_1 qdot is level
+        1's scaled right-hand side. The tasks' commands are scaled by their
+        level's command factor and their providers told through
+        ``command_scaled``.
+        """
+        vmax = self.arm.model.velocityLimit
+        lim = np.where(np.isfinite(vmax) & (vmax > 0.0), vmax, np.inf) * (1.0 - 1e-9)
+        if np.all(np.abs(qdot) <= lim):
+            return qdot
+        r_ff = np.empty_like(self._r)
+        row = 0
+        for _task, _e, _J, xd, _rows, sw, _u in self._items:
+            r_ff[row:row + xd.size] = xd * sw if sw else xd
+            row += xd.size
+        r_fb = self._r - r_ff
+        base = np.zeros_like(qdot)
+
+        def fit(part: NDArray[np.float64]) -> float:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(part > 0.0, (lim - base) / part,
+                                np.where(part < 0.0, (-lim - base) / part, np.inf))
+            return float(min(1.0, max(0.0, float(np.min(room)))))
+
+        scales = []
+        last = len(self.levels) - 1
+        for k, sl in enumerate(self._level_slices):
+            factors = []
+            hold = np.zeros_like(qdot)
+            for src in (r_ff, r_fb):
+                r_sel = np.zeros_like(self._r)
+                r_sel[sl] = src[sl]
+                own = self._solve(r_sel, k + 1, count=False)
+                s = fit(own)
+                base = base + s * own
+                factors.append(s)
+                if k < last:
+                    hold += s * (self._solve(r_sel, count=False) - own)
+            if k < last:
+                base = base + fit(hold) * hold
+            scales.append(factors[1])
+        for (task, _e, _J, _xd, _r, _sw, u), k in zip(self._items, self._task_level,
+                                                      strict=True):
+            if scales[k] < 1.0:
+                u *= scales[k]
+                task.gain.command_scaled(scales[k])
+        return base
 
     def _constrain(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                    ) -> NDArray[np.float64]:
@@ -291,14 +374,19 @@ class TaskStack:
                                          f"t = {t:g} s (is its target a finite pose?)")
 
     def _solve_svd(
-        self, J_all: NDArray[np.float64], r_all: NDArray[np.float64]
+        self, J_all: NDArray[np.float64], r_all: NDArray[np.float64],
+        levels: int | None = None,
     ) -> NDArray[np.float64]:
-        """The same equations through the rank-revealing SVD at every level (robust path)."""
+        """The same equations through the rank-revealing SVD at every level (robust path).
+
+        With ``levels``, only the first ``levels`` levels (the rows they hold).
+        """
         n = J_all.shape[1]
         qdot = np.zeros(n)
         N: NDArray[np.float64] | None = None
-        last = len(self.levels) - 1
-        for k, sl in enumerate(self._level_slices):
+        n_levels = len(self.levels) if levels is None else levels
+        last = n_levels - 1
+        for k, sl in enumerate(self._level_slices[:n_levels]):
             J = J_all[sl]
             r = r_all[sl]
             if self.projection == "paper":
