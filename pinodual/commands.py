@@ -76,7 +76,26 @@ def _host(text: str) -> str:
             f"not an IP address: {text!r} (give one, e.g. 127.0.0.1 or ::1)") from None
 
 
+def _scheduler(text: str) -> str:
+    """A Dask scheduler address tcp://HOST:PORT."""
+    from pinodual.study.parallel import scheduler_address
+
+    try:
+        return scheduler_address(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--scheduler ")) from None
+
+
 NUMERIC_TYPES.update({_nonneg_int, _int_at_least_1, _positive_float, _port})
+
+
+def _add_cluster_flags(p: argparse.ArgumentParser, default: str) -> None:
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=_nonneg_int, default=None, metavar="N",
+                       help="run on a local Dask cluster of N worker processes (127.0.0.1 "
+                            f"only); 0: in this process, one run after the other ({default})")
+    group.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
+                       help="run on an existing Dask cluster")
 
 
 def register(sub: Any) -> None:
@@ -104,7 +123,19 @@ def register(sub: Any) -> None:
     p.add_argument("--duration", type=_positive_float, default=None,
                    help="override the simulated time of every run [s] (quick checks)")
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
+    _add_cluster_flags(p, "default 0; the seed study's runs are the ones distributed")
     p.set_defaults(handler=_cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="run a grid of experiments x gains x parameters x seeds")
+    p.add_argument("sweep_file", type=path_arg, metavar="SWEEP.toml",
+                   help="sweep file (docs/sweeps.md)")
+    p.add_argument("--out", type=path_arg, required=True, metavar="DIR",
+                   help="results folder: new, empty, or one pinodual wrote (then replaced); "
+                        "after an interruption the same DIR resumes the sweep")
+    p.add_argument("--duration", type=_positive_float, default=None,
+                   help="override the simulated time of every run [s] (quick checks)")
+    _add_cluster_flags(p, "default: one worker per core")
+    p.set_defaults(handler=_cmd_sweep)
 
     p = sub.add_parser("view", help="live meshcat viewer (127.0.0.1) of q0 or of a run")
     p.add_argument("config", type=path_arg, nargs="?", default=None, metavar="CONFIG.toml")
@@ -220,7 +251,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     try:
         summary = reproduce(out, folder, duration=args.duration,
-                            seeds=args.seeds, animate=not args.no_animation, progress=say)
+                            seeds=args.seeds, animate=not args.no_animation, progress=say,
+                            cluster=_cluster(args, default_workers=0))
     finally:
         bar.close()
     width = max((len(name) for name in summary["runs"]), default=0)
@@ -243,6 +275,68 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _fmt(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.2e}"
+
+
+def _cluster(args: argparse.Namespace, default_workers: int | None) -> Any:
+    """The :class:`~pinodual.study.parallel.Cluster` of --workers / --scheduler."""
+    from pinodual.study.parallel import Cluster
+    from pinodual.study.parallel import default_workers as cores
+
+    if args.scheduler is not None:
+        return Cluster(scheduler=args.scheduler)
+    if args.workers is not None:
+        return Cluster(workers=args.workers)
+    return Cluster(workers=cores() if default_workers is None else default_workers)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from tqdm import tqdm
+
+    from pinodual.io import check_output_dir
+    from pinodual.study.sweep import load_sweep, run_sweep
+
+    # every check before the first run: nothing is created when one fails
+    out = check_output_dir(args.out)
+    sweep = load_sweep(args.sweep_file, duration=args.duration)
+    cluster = _cluster(args, default_workers=None)
+    start = time.perf_counter()
+    bar = tqdm(total=len(sweep.runs), unit="run", file=sys.stderr,
+               disable=not sys.stderr.isatty(), dynamic_ncols=True, leave=False)
+    step = max(1, len(sweep.runs) // 20)
+    state = {"started": 0, "last": -1}
+
+    def say(done: int, total: int) -> None:
+        if not state["started"]:
+            state["started"] = 1
+            if done:
+                print(f"pinodual: resuming {out}: {done} of {total} runs already done",
+                      file=sys.stderr, flush=True)
+        if not bar.disable:
+            bar.n = done
+            bar.refresh()
+        elif done == total or done - state["last"] >= step:
+            state["last"] = done
+            print(f"[{time.perf_counter() - start:7.1f} s] {done}/{total} runs",
+                  file=sys.stderr, flush=True)
+
+    print(f"sweep {sweep.name}: {len(sweep.runs)} runs on {cluster.describe()}",
+          file=sys.stderr, flush=True)
+    try:
+        with _quiet():
+            summary = run_sweep(sweep, out, cluster, progress=say)
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - start
+    for grid, per_gains in summary["best"].items():
+        for gains, b in per_gains.items():
+            params = ", ".join(f"{k}={v}" for k, v in b["params"].items()) or "-"
+            flag = "" if b["feasible"] else " (no feasible point)"
+            print(f"best {grid}/{gains}: {params} score {_fmt(b['score'])}{flag}")
+    ran = summary["runs"] - summary["resumed"]
+    print(f"wrote {out}/summary.md ({summary['runs']} runs, {ran} run now, {elapsed:.1f} s)")
+    return EXIT_OK
 
 
 def _cmd_view(args: argparse.Namespace) -> int:

@@ -44,6 +44,7 @@ __all__ = [
     "os_reason",
     "parse_toml",
     "read_input_file",
+    "stale_partials",
 ]
 
 _interrupted = False
@@ -425,12 +426,27 @@ def _stale(partial: Path) -> bool:
     return False
 
 
-def _remove_stale_partials(target: Path) -> None:
-    """Delete ``.<name>.*.partial`` folders left by interrupted pinodual runs."""
-    for partial in target.parent.glob(f".{target.name}.*.partial"):
+def stale_partials(path: str | Path) -> list[Path]:
+    """The ``.<name>.*.partial`` folders next to ``path`` left by pinodual runs that ended.
+
+    These are the folders :func:`atomic_dir` removes before it writes ``path``
+    (see :func:`_stale`: same host, writer's process gone); read them first to
+    resume an interrupted job. Sorted by name.
+    """
+    target = Path(path)
+    out = []
+    for partial in sorted(target.parent.glob(f".{target.name}.*.partial")):
         with suppress(OSError):
             if stat.S_ISDIR(os.lstat(partial).st_mode) and _stale(partial):
-                shutil.rmtree(partial)
+                out.append(partial)
+    return out
+
+
+def _remove_stale_partials(target: Path) -> None:
+    """Delete ``.<name>.*.partial`` folders left by interrupted pinodual runs."""
+    for partial in stale_partials(target):
+        with suppress(OSError):
+            shutil.rmtree(partial)
 
 
 def _write_manifest(folder: Path) -> None:

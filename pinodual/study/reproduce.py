@@ -43,6 +43,7 @@ from pinodual.study.experiments import (
     run_urdf,
 )
 from pinodual.study.metrics import run_metrics
+from pinodual.study.parallel import Cluster, connect, run_tasks
 from pinodual.study.plots import plot_comparison, plot_run, plot_weights
 from pinodual.study.results import (
     diverged_at,
@@ -55,7 +56,7 @@ from pinodual.study.results import (
 )
 
 __all__ = ["EXPERIMENTS", "REAL_EXPERIMENTS", "RUN_GAINS", "check_duration",
-           "default_experiment_dir", "reproduce"]
+           "default_experiment_dir", "reproduce", "seed_study_run"]
 
 EXPERIMENTS = ("constant", "sinusoidal")
 """The paper's experiments on Table 1's arms (``baxter-dh``): always run, seed study included."""
@@ -164,6 +165,7 @@ def reproduce(
     animate: bool = True,
     progress: Callable[[str, int, int], None] | None = None,
     gains: Sequence[str] = RUN_GAINS,
+    cluster: Cluster | None = None,
 ) -> dict[str, Any]:
     """Run the study and write every artifact (see the module docstring).
 
@@ -178,6 +180,9 @@ def reproduce(
         progress: Called as ``progress(message, done, total)`` before each run,
             with the number of runs done and the total.
         gains: Controllers to run on each experiment.
+        cluster: Where the seed study's runs go (:mod:`pinodual.study.parallel`;
+            default: one after the other in this process). The results are the
+            same wherever they run.
 
     Returns:
         The summary written to ``summary.json``; ``summary["diverged"]`` maps
@@ -215,7 +220,8 @@ def reproduce(
         count["done"] += 1
 
     summary: dict[str, Any] = {"runs": {}, "seed_study": {}, "diverged": {}}
-    with atomic_dir(out) as tmp, np.errstate(all="ignore"), warnings.catch_warnings():
+    with connect(cluster or Cluster()) as client, atomic_dir(out) as tmp, \
+            np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for exp_name, exp in exps.items():
             results: dict[str, Result] = {}
@@ -244,25 +250,27 @@ def reproduce(
                     plot_weights(result, f"{run}: NI-PID weights", tmp / f"weights-{run}.png")
             plot_comparison(results, f"{exp_name}: controllers compared",
                             tmp / f"compare-{exp_name}.png")
-        seed_rows: dict[str, list[dict[str, Any]]] = {}
+        cases: list[str] = []
+        tasks: list[tuple[Experiment, str, int, float | None]] = []
         for exp_name, exp in exps.items():
             for g in SEED_STUDY_GAINS:
                 if g not in gains or (g == "nipid-scaled" and "nipid_scaled" not in exp.data):
                     continue
-                case = f"{exp_name}-{g}"
-                rows = []
-                for seed in range(seeds):
-                    say(f"seed study {case}, seed {seed}")
-                    result, cfg = run_experiment(exp, g, seed=seed, duration=duration)
-                    m = result_metrics(result, cfg)
-                    for key in ("position_limited_samples", "velocity_scaled_samples",
-                                "max_joint_speed"):
-                        m.pop(key, None)
-                    m["notes"] = [n for n in m["notes"] if not n.startswith("joint ")]
-                    m["seed"] = seed
-                    rows.append(m)
-                seed_rows[case] = rows
-                summary["seed_study"][case] = _seed_summary(rows)
+                cases.append(f"{exp_name}-{g}")
+                tasks += [(exp, g, seed, duration) for seed in range(seeds)]
+
+        def label(i: int) -> str:
+            return f"seed study {cases[i // seeds]}, seed {i % seeds}"
+
+        # serially each run is announced as it starts; on a cluster as it finishes
+        rows_all = run_tasks(seed_study_run, tasks, client,
+                             on_start=(lambda i: say(label(i))) if client is None else None,
+                             on_result=(lambda i, _: say(label(i))) if client else None)
+        seed_rows: dict[str, list[dict[str, Any]]] = {}
+        for k, case in enumerate(cases):
+            rows = rows_all[k * seeds:(k + 1) * seeds]
+            seed_rows[case] = rows
+            summary["seed_study"][case] = _seed_summary(rows)
         meta = {"seeds": seeds, "duration_override": duration, "versions": versions(),
                 "experiments": {n: e.source for n, e in exps.items()}}
         summary["meta"] = meta
@@ -273,6 +281,25 @@ def reproduce(
         atomic_write_text(tmp / "summary.md", _summary_md(summary["runs"],
                                                           summary["seed_study"], meta))
     return summary
+
+
+def seed_study_run(task: tuple[Experiment, str, int, float | None]) -> dict[str, Any]:
+    """One run of the seed study: ``(experiment, gains, seed, duration)`` -> its metrics.
+
+    The metrics of :func:`pinodual.study.results.result_metrics` without the
+    joint-limit counts, the joint-limit notes and the joint speed, with ``"seed"``.
+    A top-level function, so that it can run on a Dask worker.
+    """
+    exp, g, seed, duration = task
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        result, cfg = run_experiment(exp, g, seed=seed, duration=duration)
+        m = result_metrics(result, cfg)
+    for key in ("position_limited_samples", "velocity_scaled_samples", "max_joint_speed"):
+        m.pop(key, None)
+    m["notes"] = [n for n in m["notes"] if not n.startswith("joint ")]
+    m["seed"] = seed
+    return m
 
 
 def metrics_from_timeseries(folder: str | Path) -> dict[str, Any]:
