@@ -308,8 +308,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     state = {"started": 0, "last": -1}
 
     def say(done: int, total: int) -> None:
-        if not state["started"]:
+        if not state["started"]:  # connected, journal read
             state["started"] = 1
+            print(f"sweep {sweep.name}: {total} runs on {cluster.describe()}",
+                  file=sys.stderr, flush=True)
             if done:
                 print(f"pinodual: resuming {out}: {done} of {total} runs already done",
                       file=sys.stderr, flush=True)
@@ -321,8 +323,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             print(f"[{time.perf_counter() - start:7.1f} s] {done}/{total} runs",
                   file=sys.stderr, flush=True)
 
-    print(f"sweep {sweep.name}: {len(sweep.runs)} runs on {cluster.describe()}",
-          file=sys.stderr, flush=True)
     try:
         with _quiet():
             summary = run_sweep(sweep, out, cluster, progress=say)

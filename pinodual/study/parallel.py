@@ -42,7 +42,7 @@ R = TypeVar("R")
 
 DEFAULT_RETRIES = 2
 """Times a task that raised is submitted again before the error is reported."""
-_CONNECT_TIMEOUT_S = 20
+_CONNECT_TIMEOUT_S = 10.0
 _ADDRESS = re.compile(r"^tcp://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})$")
 
 
@@ -105,15 +105,15 @@ class Cluster:
 
 
 @contextmanager
-def connect(cluster: Cluster) -> Iterator[Any]:
+def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[Any]:
     """Open ``cluster``: yields a ``distributed.Client``, or None for serial runs.
 
     A local cluster is started here and shut down on exit (also on errors and
     Ctrl-C); a client of an existing cluster is closed, the cluster left running.
 
     Raises:
-        ConfigError: The scheduler cannot be reached within 20 s, or the local
-            cluster cannot be started (the message says why).
+        ConfigError: The scheduler cannot be reached within ``timeout`` [s], or
+            the local cluster cannot be started (the message says why).
     """
     if cluster.serial:
         yield None
@@ -126,7 +126,7 @@ def connect(cluster: Cluster) -> Iterator[Any]:
         local = None
         try:
             if cluster.scheduler is not None:
-                client = Client(cluster.scheduler, timeout=f"{_CONNECT_TIMEOUT_S}s",
+                client = Client(cluster.scheduler, timeout=f"{timeout}s",
                                 set_as_default=False)
             else:
                 local = LocalCluster(n_workers=cluster.workers, threads_per_worker=1,
