@@ -23,8 +23,8 @@ import pytest
 import sweep_helpers
 from cli_util import assert_one_line, cli, run_cli
 
-from pinodual.study.experiments import load_experiment, run_experiment
 from pinodual.exceptions import ConfigError
+from pinodual.study.experiments import load_experiment, run_experiment
 from pinodual.study.parallel import Cluster, connect
 from pinodual.study.reproduce import default_experiment_dir
 from pinodual.study.results import result_metrics
@@ -87,7 +87,9 @@ def dask_cluster(tmp_path_factory):
     try:
         procs.append(subprocess.Popen(
             [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
-             "--scheduler-file", str(scheduler_file), "--no-dashboard"],
+             "--scheduler-file", str(scheduler_file), "--no-dashboard",
+             # without it, the HTTP endpoints (health, metrics) listen on 0.0.0.0:8787
+             "--dashboard-address", "127.0.0.1:0"],
             env=env, stdout=logs[0], stderr=subprocess.STDOUT, start_new_session=True))
         deadline = time.monotonic() + 60
         while not scheduler_file.is_file() or not scheduler_file.read_text().strip():
@@ -98,7 +100,7 @@ def dask_cluster(tmp_path_factory):
         for log in logs[1:]:
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
-                 "--host", "127.0.0.1", "--no-dashboard"],
+                 "--host", "127.0.0.1", "--no-dashboard", "--dashboard-address", "127.0.0.1:0"],
                 env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
         from distributed import Client
 
@@ -219,7 +221,7 @@ def test_bad_sweep_files_are_one_line_exit_2_and_write_nothing(tmp_path, case):
     text, fragment = BAD[case]
     path = _write(tmp_path, text)
     out = tmp_path / "out"
-    code, stdout, err = cli("sweep", str(path), "--out", str(out), "--workers", "0")
+    code, _, err = cli("sweep", str(path), "--out", str(out), "--workers", "0")
     assert code == 2, err
     assert_one_line(err, fragment=fragment)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["small.toml"]
@@ -377,7 +379,8 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(serial_small, tmp_path):
     out = tmp_path / "resumed"
     script = ("import sys, sweep_helpers\n"
               "from pinodual.study.sweep import load_sweep, run_sweep\n"
-              "run_sweep(load_sweep(sys.argv[1]), sys.argv[2], run=sweep_helpers.interrupt_at_stop)\n")
+              "run_sweep(load_sweep(sys.argv[1]), sys.argv[2],\n"
+              "          run=sweep_helpers.interrupt_at_stop)\n")
     proc = subprocess.run([sys.executable, "-c", script, str(serial_small.path), str(out)],
                           env=_env(), capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "KeyboardInterrupt" in proc.stderr, proc.stderr
