@@ -334,6 +334,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             params = ", ".join(f"{k}={v}" for k, v in b["params"].items()) or "-"
             flag = "" if b["feasible"] else " (no feasible point)"
             print(f"best {grid}/{gains}: {params} score {_fmt(b['score'])}{flag}")
+    if summary["errors"]:
+        print_error(f"{summary['errors']} of {summary['runs']} runs failed; their rows in "
+                    f"{out}/runs.csv say why (column error)", kind="note")
     ran = summary["runs"] - summary["resumed"]
     print(f"wrote {out}/summary.md ({summary['runs']} runs, {ran} run now, {elapsed:.1f} s)")
     return EXIT_OK

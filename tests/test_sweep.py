@@ -399,3 +399,26 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(serial_small, tmp_path):
         assert (out / name).read_bytes() == (serial_small.out / name).read_bytes(), name
     assert not list(tmp_path.glob(".resumed.*")), "the partial folder is gone"
     assert not (out / JOURNAL).exists()
+
+
+def test_a_run_that_raises_is_a_row_with_its_error(tmp_path):
+    text = """
+[set]
+"simulation.duration" = 0.05
+[[grid]]
+experiments = ["constant"]
+gains = ["fixed"]
+[grid.parameters]
+"levels.0.tasks.0.frame" = [3, "no_such_frame"]
+"""
+    out = tmp_path / "out"
+    code, _, err = cli("sweep", str(_write(tmp_path, text)), "--out", str(out),
+                            "--workers", "0")
+    assert code == 0, err
+    assert "pinodual: note: 1 of 2 runs failed" in err
+    first, second = _rows(out)
+    assert first["error"] == "" and first["samples"] == "6"
+    assert "no_such_frame" in second["error"] and second["samples"] == ""
+    summary = json.loads((out / "summary.json").read_text())
+    assert [p["errors"] for p in summary["points"]] == [0, 1]
+    assert [p["feasible"] for p in summary["points"]] == [True, False]

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from pinodual._validate import shown
-from pinodual.exceptions import ConfigError
+from pinodual.exceptions import ConfigError, PinodualError
 from pinodual.io import (
     INCOMPLETE_MARKER,
     atomic_dir,
@@ -53,7 +53,7 @@ from pinodual.io import (
     read_input_file,
     stale_partials,
 )
-from pinodual.study.experiments import GAINS, Experiment, load_experiment, make_arm
+from pinodual.study.experiments import GAINS, Experiment, build_stack, load_experiment, make_arm
 from pinodual.study.parallel import Cluster, connect, run_tasks
 
 __all__ = [
@@ -85,7 +85,7 @@ _JOURNAL_FORMAT = 1
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 _INDEX = re.compile(r"\[(\d+)\]")
 _FIXED_COLUMNS = ("run", "grid", "experiment", "gains", "seed")
-_RUN_COLUMNS = ("converged", "diverged", "samples", "max_joint_speed",
+_RUN_COLUMNS = ("converged", "diverged", "error", "samples", "max_joint_speed",
                 "velocity_scaled_samples", "position_limited_samples")
 _OBJECTIVE_EXPERIMENTS = ("sum", "mean", "max")
 _OBJECTIVE_SEEDS = ("median", "mean", "max")
@@ -520,6 +520,7 @@ def _expand(grid: Grid, combos: list[tuple[Any, ...]], src: str, gkey: str, star
     out: list[RunSpec] = []
     base_digest = {e.name: _digest(e.data) for e in grid.experiments}
     robots: set[str] = set()
+    built: set[tuple[str, str]] = set()
     for gains in grid.gains:
         for combo in combos:
             overrides: list[tuple[str, Any]] = []
@@ -537,10 +538,15 @@ def _expand(grid: Grid, combos: list[tuple[Any, ...]], src: str, gkey: str, star
                 try:
                     run_exp = spec.experiment_with_overrides()
                     cfg = run_exp.resolved(gains, grid.seeds[0])
+                    # build the robot (each one once) and the stack (each grid's first
+                    # point of each provider and experiment) before anything runs
                     robot_key = _digest(cfg["robot"])
-                    if robot_key not in robots:
+                    if robot_key not in robots or (gains, exp.name) not in built:
                         robots.add(robot_key)
-                        make_arm(cfg)
+                        arm = make_arm(cfg)
+                        if (gains, exp.name) not in built:
+                            built.add((gains, exp.name))
+                            build_stack(arm, cfg, gains)
                 except ConfigError as exc:
                     raise ConfigError(f"{where}, experiment {exp.name}: {exc}", src) from None
                 # a provider without random weights (fixed gains) runs once
@@ -589,7 +595,9 @@ def run_point(spec: RunSpec) -> dict[str, Any]:
     (its name), ``gains``, ``seed`` (the one the provider drew its weights
     from; empty for providers without random weights), one column per
     parameter label, ``converged``, ``diverged``, ``samples``,
-    ``max_joint_speed`` [rad/s], ``velocity_scaled_samples``,
+    ``error`` (empty; for a run that raised a :class:`~pinodual.PinodualError`,
+    e.g. a robot that cannot be built with these parameters, its one-line
+    message, and no metrics), ``max_joint_speed`` [rad/s], ``velocity_scaled_samples``,
     ``position_limited_samples``, and the metrics of
     :mod:`pinodual.study.metrics` (``final``, ``iae``, ``max``, ``rms`` of each
     error part, [m, rad, m s, rad s]) of the paper's aliases ``primary.*`` and
@@ -601,15 +609,20 @@ def run_point(spec: RunSpec) -> dict[str, Any]:
     from pinodual.study.results import result_metrics
 
     exp = spec.experiment_with_overrides()
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        result, cfg = run_experiment(exp, spec.gains, seed=spec.seed)
-        m = result_metrics(result, cfg)
     row: dict[str, Any] = {"run": spec.index, "grid": spec.grid, "experiment": exp.name,
-                           "gains": spec.gains, "seed": cfg["seed"]}
+                           "gains": spec.gains, "seed": spec.seed}
     row.update(dict(spec.params))
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            result, cfg = run_experiment(exp, spec.gains, seed=spec.seed)
+            m = result_metrics(result, cfg)
+    except PinodualError as exc:  # this run only: the row says why, the sweep goes on
+        row.update({"converged": False, "error": " ".join(str(exc).split())[:300]})
+        return row
+    row["seed"] = cfg["seed"]
     for k in _RUN_COLUMNS:
-        row[k] = m.get(k)
+        row[k] = m.get(k)  # "error": None
     for alias in ("primary", "secondary"):
         if alias in m:
             row.update(_flat(alias, m[alias]))

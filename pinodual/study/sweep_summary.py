@@ -2,7 +2,8 @@
 
 A *point* is one grid's gain provider with one value of each parameter; its
 runs are every experiment x seed of the grid. For each point the summary
-gives the runs, how many converged (:mod:`pinodual.study.metrics`'s
+gives the runs, how many raised an error (``errors``; such a point is never
+feasible), how many converged (:mod:`pinodual.study.metrics`'s
 criterion) and the fraction, per experiment the median and worst (largest)
 value of the objective metric and of the primary and secondary final and IAE
 translation errors [m, m s], whether every run meets the objective's
@@ -90,6 +91,7 @@ def summarise(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]
         score = _combine(per_seed, obj.seeds)
         feasible = all(req.holds(r) for r in members for req in obj.require)
         converged = sum(1 for r in members if r.get("converged") is True)
+        errors = sum(1 for r in members if r.get("error"))
         exps: dict[str, Any] = {}
         for r in members:
             exps.setdefault(r["experiment"], []).append(r)
@@ -100,7 +102,8 @@ def summarise(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]
                 "runs": len(rs), "converged": sum(1 for r in rs if r.get("converged") is True),
                 **{m: _stats([_number(r.get(m)) for r in rs]) for m in present}}
         points.append({**heads[key], "runs": len(members), "converged": converged,
-                       "converged_fraction": converged / len(members), "feasible": feasible,
+                       "converged_fraction": converged / len(members), "errors": errors,
+                       "feasible": feasible and not errors,
                        "score": score, "experiments": per_exp})
     best: dict[str, dict[str, Any]] = {}
     for i, p in enumerate(points):
@@ -115,6 +118,7 @@ def summarise(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]
                                 "runs": p["runs"]}
     return {"sweep": sweep.name, "runs": len(rows),
             "converged": sum(1 for r in rows if r.get("converged") is True),
+            "errors": sum(1 for r in rows if r.get("error")),
             "objective": {"metric": obj.metric, "experiments": obj.experiments,
                           "seeds": obj.seeds, "requirements": len(obj.require)},
             "points": points, "best": best}
@@ -138,7 +142,8 @@ def summary_markdown(sweep: Sweep, summary: Mapping[str, Any]) -> str:
     lines = [f"# pinodual sweep: {sweep.name}", ""]
     if sweep.description:
         lines += [sweep.description, ""]
-    lines += [f"{summary['runs']} runs, {summary['converged']} converged. Score: "
+    lines += [f"{summary['runs']} runs, {summary['converged']} converged, {summary['errors']} "
+              "failed (see the error column of runs.csv). Score: "
               f"`{obj['metric']}`, {obj['experiments']} over the experiments, {obj['seeds']} "
               f"over the seeds (lower is better); {obj['requirements']} requirement(s) for a "
               "feasible point. Errors in m, IAE in m s.", "", "## Best points", "",
