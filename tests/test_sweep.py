@@ -211,6 +211,12 @@ BAD = {
                           "is the name of a results column"),
     "bad objective": (SMALL + '\n[objective]\nseeds = "mode"\n',
                       "'objective.seeds': must be one of median, mean, max"),
+    "objective column": (SMALL + '\n[objective]\nmetric = "secondary.iae_translaton"\n',
+                         "no column 'secondary.iae_translaton' in the rows of this sweep; "
+                         "did you mean 'secondary.iae_translation'?"),
+    "requirement experiment": (SMALL + '\n[[objective.require]]\nmetric = "diverged"\n'
+                               'equals = false\nexperiments = ["konstant"]\n',
+                               "no experiment named 'konstant' in the grids"),
     "not toml": ("[[[", "invalid TOML"),
     "no grid": ('name = "x"\n', "'grid': missing key"),
 }

@@ -44,7 +44,6 @@ import numpy as np
 from pinodual._validate import shown
 from pinodual.exceptions import ConfigError, PinodualError
 from pinodual.io import (
-    INCOMPLETE_MARKER,
     atomic_dir,
     atomic_write_bytes,
     atomic_write_text,
@@ -511,7 +510,42 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<dict>",
         if total > MAX_RUNS:
             raise ConfigError(f"the sweep would have more than {MAX_RUNS} runs", src, gkey)
         runs += _expand(grid, combos, src, gkey, start=len(runs))
+    _check_objective(objective, grids, src)
     return Sweep(name, desc, src, text, tuple(grids), objective, tuple(runs))
+
+
+def _columns(grids: Sequence[Grid]) -> list[str]:
+    """Every column a row of these grids may have (for checking the objective's names)."""
+    metrics = [f"{m}_{part}" for m in ("final", "iae", "max", "rms")
+               for part in ("translation", "rotation", "joint")]
+    cols = list(_FIXED_COLUMNS) + list(_RUN_COLUMNS)
+    cols += [f"{alias}.{m}" for alias in ("primary", "secondary") for m in metrics]
+    for g in grids:
+        cols += [label for label, _, _ in g.parameters]
+        for e in g.experiments:
+            for task in e.tasks():
+                cols += [f"tasks.{task['name']}.{m}" for m in (*metrics, "converged")]
+    return list(dict.fromkeys(cols))
+
+
+def _check_objective(objective: Objective, grids: Sequence[Grid], src: str) -> None:
+    cols = _columns(grids)
+    names = {e.name for g in grids for e in g.experiments}
+    checks = [(objective.metric, "objective.metric")]
+    checks += [(r.metric, f"objective.require[{i}].metric")
+               for i, r in enumerate(objective.require)]
+    for metric, key in checks:
+        if metric not in cols:
+            close = difflib.get_close_matches(metric, cols, n=1, cutoff=0.6)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise ConfigError(f"no column {shown(metric)} in the rows of this sweep{hint}", src,
+                              key)
+    for i, r in enumerate(objective.require):
+        for name in r.experiments:
+            if name not in names:
+                raise ConfigError(f"no experiment named {shown(name)} in the grids (they are "
+                                  f"{', '.join(sorted(names))})", src,
+                                  f"objective.require[{i}].experiments")
 
 
 def _expand(grid: Grid, combos: list[tuple[Any, ...]], src: str, gkey: str, start: int
@@ -804,7 +838,6 @@ def run_sweep(
             atomic_write_bytes(tmp / "sweep.toml", sweep.text.encode("utf-8"))
             plot_grids(sweep, summary, tmp)
             (tmp / JOURNAL).unlink()
-    assert not (target / INCOMPLETE_MARKER).exists()
     return {**summary, "resumed": len(done)}
 
 
