@@ -173,6 +173,7 @@ def test_shipped_sweep_files_expand_to_the_searches_they_replace():
     tune = load_sweep(ROOT / "experiments" / "tune.toml")
     # fixed 6 x 6 points, NI-PID 7 x 5 and 4 x 4 x 3 points with 5 seeds, two experiments
     assert len(tune.runs) == (36 + 35 * 5 + 48 * 5) * 2
+    assert len(load_sweep(ROOT / "experiments" / "tune_baxter.toml").runs) == len(tune.runs)
     variants = load_sweep(ROOT / "experiments" / "variants.toml")
     assert len(variants.runs) == 2 * 2 * (1 + 20 + 20 + 1)
 

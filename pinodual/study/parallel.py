@@ -134,7 +134,7 @@ def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[A
                                      dashboard_address=None, worker_dashboard_address=None,
                                      silence_logs=logging.ERROR)
                 client = Client(local, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, RuntimeError) as exc:
             if local is not None:
                 local.close()
             where = cluster.scheduler or "the local cluster"
