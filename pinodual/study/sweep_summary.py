@@ -197,6 +197,7 @@ def plot_grids(sweep: Sweep, summary: Mapping[str, Any], folder: Path) -> list[P
             else:
                 fig = _bars(plt, pts, labels, metric)
             fig.suptitle(f"{sweep.name}: grid {grid.name}, gains {gains}")
+            fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.94))
             path = folder / f"{grid.name}-{gains}.png"
             _save(fig, path)
             written.append(path)
@@ -214,30 +215,38 @@ def _heat_maps(plt: Any, pts: list[dict[str, Any]], axes: list[str],
     yi = {_key(v): i for i, v in enumerate(ys)}
     score = np.full((len(ys), len(xs)), np.nan)
     frac = np.full((len(ys), len(xs)), np.nan)
+    feasible = np.zeros((len(ys), len(xs)), dtype=bool)
     for p in pts:
         i, j = yi[_key(p["params"][axes[1]])], xi[_key(p["params"][axes[0]])]
         if p["score"] is not None and not (score[i, j] <= p["score"]):
             score[i, j] = p["score"]
         frac[i, j] = np.nanmax([frac[i, j], p["converged_fraction"]])
-    fig, panels = plt.subplots(1, 2, figsize=(11, 4.6))
-    for ax, data, title, cmap in ((panels[0], score, f"score ({metric}; lower is better)",
-                                   "viridis_r"),
-                                  (panels[1], frac, "converged fraction", "viridis")):
+        feasible[i, j] |= bool(p["feasible"])
+    fig, panels = plt.subplots(1, 2, figsize=(11, 4.8))
+    for ax, data, title, label, cmap in (
+            (panels[0], score, "score, lower is better (x: no feasible point)", metric,
+             "viridis_r"),
+            (panels[1], frac, "converged fraction", "converged fraction", "viridis")):
+        frac_map = cmap == "viridis"
         im = ax.imshow(np.ma.masked_invalid(data), origin="lower", aspect="auto", cmap=cmap,
-                       vmin=0.0 if cmap == "viridis" else None,
-                       vmax=1.0 if cmap == "viridis" else None)
-        fig.colorbar(im, ax=ax)
+                       vmin=0.0 if frac_map else None, vmax=1.0 if frac_map else None)
+        fig.colorbar(im, ax=ax, label=label)
         ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha="right")
         ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
         ax.set_xlabel(axes[0])
         ax.set_ylabel(axes[1])
-        ax.set_title(title)
+        ax.set_title(title, fontsize=10)
         if data.size <= 144:
+            lo, hi = np.nanmin(data) if np.isfinite(data).any() else 0.0, np.nanmax(
+                data) if np.isfinite(data).any() else 1.0
             for (i, j), v in np.ndenumerate(data):
-                if np.isfinite(v):
-                    ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=7,
-                            color="white")
-    fig.tight_layout()
+                if not np.isfinite(v):
+                    continue
+                level = (v - lo) / (hi - lo) if hi > lo else 0.5
+                bright = level > 0.6 if frac_map else level < 0.4
+                text = f"{v:.3g}" + ("" if frac_map or feasible[i, j] else " x")
+                ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                        color="black" if bright else "white")
     return fig
 
 
@@ -254,5 +263,4 @@ def _bars(plt: Any, pts: list[dict[str, Any]], labels: list[str], metric: str) -
     for ax in panels:
         ax.set_xticks(x, names, rotation=45, ha="right")
         ax.set_xlabel(", ".join(labels) or "point")
-    fig.tight_layout()
     return fig
