@@ -19,6 +19,9 @@ Every run folder also holds ``model.urdf`` and each folder a manifest
 folder and renamed into place at the end; an interrupted run leaves the
 previous results untouched. An existing output folder is replaced only when
 pinodual wrote it (see :func:`pinodual.io.atomic_dir`).
+
+The seed study's runs go through :mod:`pinodual.study.parallel` (``cluster``:
+this process by default, or a Dask cluster), with the same results either way.
 """
 
 from __future__ import annotations
@@ -265,7 +268,8 @@ def reproduce(
         # serially each run is announced as it starts; on a cluster as it finishes
         rows_all = run_tasks(seed_study_run, tasks, client,
                              on_start=(lambda i: say(label(i))) if client is None else None,
-                             on_result=(lambda i, _: say(label(i))) if client else None)
+                             on_result=(lambda i, _: say(label(i))) if client is not None
+                             else None)
         seed_rows: dict[str, list[dict[str, Any]]] = {}
         for k, case in enumerate(cases):
             rows = rows_all[k * seeds:(k + 1) * seeds]
