@@ -6,10 +6,11 @@ clusters of N worker processes, into temporary folders, and reports for each:
 the wall time of ``run_sweep`` (cluster start-up, the runs, the summary and the
 figures), runs / s and simulated steps / s over that time, and the same two
 rates over the runs alone (from the first run handed out to the last one
-finished). Every configuration is also checked to give the same ``runs.csv``
-as the first one.
+finished). Each configuration is run ``--repeats`` times, the fastest kept
+(the machine may be shared). Every run is also checked to give the same
+``runs.csv`` as the first one.
 
-    python benchmarks/sweep.py [--sweep FILE] [--workers 0 1 2] [--json FILE]
+    python benchmarks/sweep.py [--sweep FILE] [--workers 0 1 2] [--repeats 3] [--json FILE]
 """
 
 from __future__ import annotations
@@ -54,15 +55,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sweep", type=Path, default=ROOT / "experiments" / "variants.toml")
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     results = []
     reference = None
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.workers:
-            row, text = measure(args.sweep, n, Path(tmp))
-            reference = reference or text
-            row["same_rows_as_first"] = text == reference
+            best = None
+            for k in range(args.repeats):
+                row, text = measure(args.sweep, n, Path(tmp) / str(k))
+                reference = reference or text
+                row["same_rows_as_first"] = text == reference
+                if best is None or row["wall_s"] < best["wall_s"]:
+                    best = row
+                best["same_rows_as_first"] &= row["same_rows_as_first"]
+            row = best
+            row["repeats"] = args.repeats
             results.append(row)
             print(f"workers {n}: {row['runs']} runs, {row['steps']} steps in "
                   f"{row['wall_s']:.1f} s: {row['runs_per_s']:.2f} runs/s, "
