@@ -4,9 +4,10 @@ Runs one sweep file (default ``experiments/variants.toml``: 168 runs of 2000 or
 3000 steps) serially in this process (``--workers 0``) and on local Dask
 clusters of N worker processes, into temporary folders, and reports for each:
 the wall time of ``run_sweep`` (cluster start-up, the runs, the summary and the
-figures), runs / s and simulated steps / s over that time, and the same two
-rates over the runs alone (from the first run handed out to the last one
-finished). Each configuration is run ``--repeats`` times, the fastest kept
+figures), runs / s and simulated steps / s over that time, the same two rates
+over the runs alone (from the first run handed out to the last one finished),
+and after the first result (which also pays for the workers' imports and
+compiled-kernel loading). Each configuration is run ``--repeats`` times, the fastest kept
 (the machine may be shared). Every run is also checked to give the same
 ``runs.csv`` as the first one.
 
@@ -34,8 +35,11 @@ def measure(sweep_file: Path, workers: int, folder: Path) -> tuple[dict, bytes]:
     marks: dict[str, float] = {}
 
     def progress(done: int, total: int) -> None:
-        marks.setdefault("first", time.perf_counter())
-        marks["last"] = time.perf_counter()
+        now = time.perf_counter()
+        marks.setdefault("first", now)  # the first call comes before the first run
+        if done == 1:
+            marks["first_result"] = now
+        marks["last"] = now
 
     out = folder / f"workers-{workers}"
     start = time.perf_counter()
@@ -45,10 +49,14 @@ def measure(sweep_file: Path, workers: int, folder: Path) -> tuple[dict, bytes]:
         rows = list(csv.DictReader(fh))
     steps = sum(int(r["samples"]) - 1 for r in rows if r["samples"])
     runs_time = marks["last"] - marks["first"]
+    steady = marks["last"] - marks["first_result"]
     return {"workers": workers, "runs": len(rows), "steps": steps, "wall_s": wall,
             "runs_per_s": len(rows) / wall, "steps_per_s": steps / wall,
             "runs_only_s": runs_time, "runs_per_s_runs_only": len(rows) / runs_time,
-            "steps_per_s_runs_only": steps / runs_time}, (out / "runs.csv").read_bytes()
+            "steps_per_s_runs_only": steps / runs_time,
+            "runs_per_s_after_first": (len(rows) - 1) / steady,
+            "steps_per_s_after_first": steps * (len(rows) - 1) / len(rows) / steady,
+            }, (out / "runs.csv").read_bytes()
 
 
 def main() -> None:
@@ -77,7 +85,8 @@ def main() -> None:
                   f"{row['wall_s']:.1f} s: {row['runs_per_s']:.2f} runs/s, "
                   f"{row['steps_per_s']:.0f} steps/s "
                   f"(runs alone {row['runs_only_s']:.1f} s: {row['runs_per_s_runs_only']:.2f} "
-                  f"runs/s, {row['steps_per_s_runs_only']:.0f} steps/s); "
+                  f"runs/s, {row['steps_per_s_runs_only']:.0f} steps/s; after the first "
+                  f"{row['runs_per_s_after_first']:.2f} runs/s); "
                   f"same rows: {row['same_rows_as_first']}", flush=True)
     if args.json is not None:
         args.json.write_text(json.dumps({"sweep": str(args.sweep.relative_to(ROOT))

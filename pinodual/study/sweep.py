@@ -349,11 +349,6 @@ def _parameters(data: Any, key: str, src: str
         if not isinstance(values, list) or not 1 <= len(values) <= _MAX_VALUES:
             raise ConfigError(f"must be a list of 1 to {_MAX_VALUES} values, "
                               f"got {shown(values)}", src, where)
-        if isinstance(spec, Mapping):
-            where = f"{where}.values"
-        for i, v in enumerate(values):
-            if isinstance(v, Mapping):
-                raise ConfigError("a value must not be a table", src, f"{where}[{i}]")
         out.append((str(label), keys, tuple(values)))
     return tuple(out)
 
@@ -372,8 +367,9 @@ def _requirement(data: Any, key: str, src: str) -> Requirement:
                               or not math.isfinite(v)):
             raise ConfigError(f"must be a finite number, got {shown(v)}", src, f"{key}.{k}")
     equals = t.get("equals")
-    if equals is not None and (isinstance(equals, (list, Mapping))):
-        raise ConfigError(f"must be true, false, a number or a string, got {shown(equals)}",
+    if equals is not None and (isinstance(equals, (list, Mapping)) or (
+            isinstance(equals, float) and not math.isfinite(equals))):
+        raise ConfigError(f"must be true, false, a finite number or a string, got {shown(equals)}",
                           src, f"{key}.equals")
     exps = tuple(_str_list(t["experiments"], f"{key}.experiments", src)) \
         if "experiments" in t else ()
