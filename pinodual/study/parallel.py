@@ -122,7 +122,10 @@ def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[A
     from distributed import Client, LocalCluster
 
     with dask.config.set({"distributed.worker.daemon": False,
-                          "distributed.scheduler.allowed-failures": 3}):
+                          "distributed.scheduler.allowed-failures": 3,
+                          # the workers' statistical profiler (every 10 ms) slows
+                          # the runs by 5-10 % (docs/performance.md)
+                          "distributed.worker.profile.enabled": False}):
         local = None
         try:
             if cluster.scheduler is not None:
