@@ -208,6 +208,10 @@ def _key(v: Any) -> str:
     return json.dumps(v, sort_keys=True)
 
 
+def _tick(v: Any) -> str:
+    return v if isinstance(v, str) else _fmt(v)
+
+
 def _heat_maps(plt: Any, pts: list[dict[str, Any]], axes: list[str],
                values: Mapping[str, list[Any]], metric: str) -> Any:
     xs, ys = values[axes[0]], values[axes[1]]
@@ -231,8 +235,8 @@ def _heat_maps(plt: Any, pts: list[dict[str, Any]], axes: list[str],
         im = ax.imshow(np.ma.masked_invalid(data), origin="lower", aspect="auto", cmap=cmap,
                        vmin=0.0 if frac_map else None, vmax=1.0 if frac_map else None)
         fig.colorbar(im, ax=ax, label=label)
-        ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha="right")
-        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
+        ax.set_xticks(range(len(xs)), [_tick(v) for v in xs], rotation=45, ha="right")
+        ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
         ax.set_xlabel(axes[0])
         ax.set_ylabel(axes[1])
         ax.set_title(title, fontsize=10)
@@ -251,7 +255,7 @@ def _heat_maps(plt: Any, pts: list[dict[str, Any]], axes: list[str],
 
 
 def _bars(plt: Any, pts: list[dict[str, Any]], labels: list[str], metric: str) -> Any:
-    names = [", ".join(_fmt(p["params"][k]) for k in labels) or "-" for p in pts]
+    names = [", ".join(_tick(p["params"][k]) for k in labels) or "-" for p in pts]
     x = np.arange(len(pts))
     fig, panels = plt.subplots(1, 2, figsize=(11, 4.6))
     panels[0].bar(x, [p["score"] if p["score"] is not None else np.nan for p in pts],
