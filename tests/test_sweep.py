@@ -129,7 +129,9 @@ def _listening(pids: list[int]) -> list[tuple[str, int]]:
         procs += [p, *p.children(recursive=True)]
     for p in procs:
         try:
-            conns = p.net_connections(kind="inet")
+            # psutil >= 6 names it net_connections
+            conns = (p.net_connections if hasattr(p, "net_connections") else p.connections)(
+                kind="inet")
         except psutil.NoSuchProcess:
             continue
         out += [(c.laddr.ip, c.laddr.port) for c in conns if c.status == psutil.CONN_LISTEN]
@@ -167,6 +169,16 @@ def test_tied_keys_and_both_index_syntaxes(tmp_path):
     assert data["nipid"]["eta_i"] == data["nipid"]["eta_p"] == data["nipid"]["eta_d"] == 0.5
     assert data["levels"][0]["tasks"][0]["K"] == 7.0
     assert sweep.labels == ["eta", "levels.0.tasks.0.K"]
+
+
+def test_a_value_may_be_a_whole_target_table():
+    sweep = sweep_from_dict({"grid": [{"experiments": ["constant"], "gains": ["fixed"],
+                                       "parameters": {"levels.1.tasks.0.target": [
+                                           {"translation": [0.6, 0.1, 0.4]}]}}]})
+    exp = sweep.runs[0].experiment_with_overrides()
+    cfg = exp.resolved("fixed")
+    assert cfg["levels"][1]["tasks"][0]["target"] == {"translation": [0.6, 0.1, 0.4],
+                                                      "rotation": "initial"}
 
 
 def test_shipped_sweep_files_expand_to_the_searches_they_replace():
