@@ -121,8 +121,7 @@ def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[A
     import dask
     from distributed import Client, LocalCluster
 
-    with dask.config.set({"distributed.worker.daemon": False,
-                          "distributed.scheduler.allowed-failures": 3,
+    with dask.config.set({"distributed.scheduler.allowed-failures": 3,
                           # the workers' statistical profiler (every 10 ms) slows
                           # the runs by 5-10 % (docs/performance.md)
                           "distributed.worker.profile.enabled": False}):
