@@ -138,7 +138,7 @@ def _within_limits(case, res):
     lo, hi = case.arm.model.lowerPositionLimit, case.arm.model.upperPositionLimit
     vmax = case.arm.model.velocityLimit
     assert np.all(res.q >= lo) and np.all(res.q <= hi)
-    assert np.all(np.abs(res.qdot) <= vmax * (1 + 1e-12))
+    assert np.all(np.abs(res.qdot) <= vmax)
     assert res.position_margin.min() >= 0.05 - 1e-12  # the margin band is never entered
     assert not res.position_limited.any() and not res.velocity_scaled.any()
 
@@ -274,3 +274,20 @@ def test_pruned_rows_are_the_rows_of_every_pair_within_the_influence_distance(pr
         near_seen += int(near.sum())
         pruned_seen += len(d.pairs) - len(d.candidates(q))
     assert near_seen > 0 and pruned_seen > 0
+
+
+@pytest.mark.parametrize("name", ["constant_limits", "sinusoidal_limits"])
+@pytest.mark.parametrize("gains", ["fixed", "nipid", "nipid-scaled", "adaptive"])
+def test_shipped_limits_experiments_never_cross_a_limit(name, gains):
+    # the reproduction's constrained runs: no clamp, no scaling, every sample inside the
+    # joint ranges and the speed limits (the literal NI-PID drives joints to their bounds)
+    from pinodual.study.experiments import load_experiment, make_arm, run_experiment
+    from pinodual.study.reproduce import default_experiment_dir
+
+    exp = load_experiment(default_experiment_dir() / f"{name}.toml")
+    res, cfg = run_experiment(exp, gains)
+    model = make_arm(cfg).model
+    assert np.all(res.q >= model.lowerPositionLimit) and np.all(res.q <= model.upperPositionLimit)
+    assert np.all(np.abs(res.qdot) <= model.velocityLimit)
+    assert res.velocity_margin.min() > 0.0 and res.position_margin.min() > 0.0
+    assert not res.position_limited.any() and not res.velocity_scaled.any()

@@ -8,7 +8,9 @@ Output folder layout (default ``results/``)::
         the adaptive gain constant-adaptive, sinusoidal-adaptive (docs/adaptive.md);
         the same eight on the real Baxter (``baxter`` preset, frames left_arm_mount,
         left_gripper, right_gripper, right_arm_mount) as constant_baxter-<gains>,
-        sinusoidal_baxter-<gains>
+        sinusoidal_baxter-<gains>; and the paper's two experiments with Rethink's
+        joint limits as constraints inside the hierarchy (docs/constraints.md) as
+        constant_limits-<gains>, sinusoidal_limits-<gains> (no seed study)
     <run>.png                       errors of each run (the paper's Figs. 4-7)
     compare-<experiment>.png        the controllers side by side
     weights-<run>.png               NI-PID normalised weights over time
@@ -59,7 +61,7 @@ from pinodual.study.results import (
     write_json,
 )
 
-__all__ = ["EXPERIMENTS", "REAL_EXPERIMENTS", "RUN_GAINS", "check_duration",
+__all__ = ["EXPERIMENTS", "LIMITS_EXPERIMENTS", "REAL_EXPERIMENTS", "RUN_GAINS", "check_duration",
            "default_experiment_dir", "reproduce", "seed_study_run"]
 
 EXPERIMENTS = ("constant", "sinusoidal")
@@ -67,6 +69,10 @@ EXPERIMENTS = ("constant", "sinusoidal")
 REAL_EXPERIMENTS = ("constant_baxter", "sinusoidal_baxter")
 """The same experiments on the real Baxter (``baxter`` preset): run when their files are in
 the experiment folder (always for the shipped one), every gain variant and the seed study."""
+LIMITS_EXPERIMENTS = ("constant_limits", "sinusoidal_limits")
+"""The paper's experiments with Rethink's joint limits as constraints inside the hierarchy
+(docs/constraints.md) instead of the integrator's scale-and-clamp: run when their files are in
+the experiment folder (always for the shipped one), every gain variant, no seed study."""
 RUN_GAINS = ("fixed", "nipid", "nipid-scaled", "adaptive")
 SEED_STUDY_GAINS = ("nipid", "nipid-scaled", "adaptive")
 _METRIC_KEYS = tuple(f"{k}_{p}" for k in ("final", "iae", "max", "rms")
@@ -201,8 +207,10 @@ def reproduce(
     """
     folder = Path(experiment_dir) if experiment_dir is not None else default_experiment_dir()
     exps: dict[str, Experiment] = {n: load_experiment(folder / f"{n}.toml") for n in EXPERIMENTS}
-    exps.update({n: load_experiment(folder / f"{n}.toml") for n in REAL_EXPERIMENTS
+    exps.update({n: load_experiment(folder / f"{n}.toml")
+                 for n in (*REAL_EXPERIMENTS, *LIMITS_EXPERIMENTS)
                  if (folder / f"{n}.toml").is_file()})
+    seed_exps = {n: e for n, e in exps.items() if n not in LIMITS_EXPERIMENTS}
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ConfigError(f"seeds must be an integer >= 1, got {seeds!r}")
     for exp in exps.values():
@@ -213,7 +221,7 @@ def reproduce(
     check_output_dir(out, flag="results folder")
     n_main = sum(1 for e in exps.values() for g in gains
                  if g != "nipid-scaled" or "nipid_scaled" in e.data)
-    n_seed = seeds * sum(1 for e in exps.values() for g in SEED_STUDY_GAINS
+    n_seed = seeds * sum(1 for e in seed_exps.values() for g in SEED_STUDY_GAINS
                          if g in gains and (g != "nipid-scaled" or "nipid_scaled" in e.data))
     count = {"done": 0}
     total = n_main + n_seed
@@ -256,7 +264,7 @@ def reproduce(
                             tmp / f"compare-{exp_name}.png")
         cases: list[str] = []
         tasks: list[tuple[Experiment, str, int, float | None]] = []
-        for exp_name, exp in exps.items():
+        for exp_name, exp in seed_exps.items():
             for g in SEED_STUDY_GAINS:
                 if g not in gains or (g == "nipid-scaled" and "nipid_scaled" not in exp.data):
                     continue

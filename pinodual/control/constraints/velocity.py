@@ -14,6 +14,10 @@ from pinodual.models.dual_arm import DualArm
 __all__ = ["JointVelocityLimits"]
 
 
+ROUNDING_MARGIN = 1e-9
+"""Relative amount by which the rows lie inside the limits (rounding never crosses them)."""
+
+
 class JointVelocityLimits(Constraint):
     """Bound each joint speed by ``scale`` times the model's ``velocityLimit`` [rad/s].
 
@@ -51,8 +55,14 @@ class JointVelocityLimits(Constraint):
         self._A.setflags(write=False)
 
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
-        """The constant box ``-limits <= qdot <= limits`` (joints with a finite limit)."""
-        return ConstraintRows(self._A, -self.limits, self.limits.copy())
+        """The constant box ``-limits <= qdot <= limits`` (joints with a finite limit).
+
+        The rows hold the limits less ``ROUNDING_MARGIN`` (1e-9) relative.
+        """
+        # 1e-9 relative inside the limits, so that a qdot accepted by the rows' check (to
+        # 1e-12 relative) or by a solver's tolerance never exceeds a limit by rounding
+        bound = self.limits * (1.0 - ROUNDING_MARGIN)
+        return ConstraintRows(self._A, -bound, bound)
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
         """Smallest ``scale v_j - |qdot_j|`` [rad/s] (< 0: too fast)."""
