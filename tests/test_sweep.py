@@ -191,8 +191,8 @@ def test_shipped_sweep_files_expand_to_the_searches_they_replace():
 
 
 BAD = {
-    "unknown top key": ('colour = 1\n' + SMALL, "unknown key; valid keys are"),
-    "unknown grid key": (SMALL.replace('seeds = 2', 'seed = 2'), "'grid[0].seed': unknown key"),
+    "unknown top key": ('colour = 1\n' + SMALL, "unknown key 'colour'; valid keys are"),
+    "unknown grid key": (SMALL.replace('seeds = 2', 'seed = 2'), "unknown key 'grid[0].seed'; did you mean 'seeds'?"),
     "missing experiments": (SMALL.replace('experiments = ["constant", "sinusoidal"]', ''),
                             "'grid[0].experiments': missing key"),
     "unknown gains": (SMALL.replace('"fixed", "nipid"]', '"fixed", "pid"]'),

@@ -176,9 +176,22 @@ def _bool(value: Any, key: str, src: str) -> bool:
     return value
 
 
-def _table(data: Any, key: str, src: str, required: tuple[str, ...],
-           optional: tuple[str, ...] = ()) -> dict[str, Any]:
-    """``data`` as a dict, after checking it is a table with no unknown and no missing key."""
+def check_table(data: Any, key: str, src: str, required: tuple[str, ...],
+                optional: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``data`` as a dict, after checking it is a table with no unknown and no missing key.
+
+    Args:
+        data: The parsed TOML value.
+        key: Its dotted key in the file (``""`` for the top level), for messages.
+        src: The file, for messages.
+        required: Keys that must be present.
+        optional: Keys that may be present.
+
+    Raises:
+        ConfigError: Not a table, an unknown key (with the closest valid one) or a
+            missing key, naming the file and the key.
+
+    """
     if not isinstance(data, Mapping):
         raise ConfigError("must be a table", src, key or None)
     valid = required + optional
@@ -189,6 +202,7 @@ def _table(data: Any, key: str, src: str, required: tuple[str, ...],
         if name not in data:
             raise ConfigError("missing key", src, f"{key}.{name}" if key else name)
     return dict(data)
+
 
 
 def _unknown(name: str, key: str, src: str, valid: tuple[str, ...]) -> None:
@@ -203,7 +217,7 @@ def _unknown(name: str, key: str, src: str, valid: tuple[str, ...]) -> None:
 
 def _target(data: Any, key: str, src: str, dt: float) -> dict[str, Any]:
     """A v1 ``[primary]``/``[secondary]`` target (kept for old files)."""
-    t = _table(data, key, src, ("translation", "rotation"), ("sinusoid",))
+    t = check_table(data, key, src, ("translation", "rotation"), ("sinusoid",))
     out: dict[str, Any] = {"translation": _vec(t["translation"], f"{key}.translation", src,
                                                bound=MAX_POSITION_M)}
     rot = t["rotation"]
@@ -212,7 +226,8 @@ def _target(data: Any, key: str, src: str, dt: float) -> dict[str, Any]:
     else:
         out["rotation"] = _vec(rot, f"{key}.rotation", src, bound=MAX_ANGLE_RAD)
     if "sinusoid" in t:
-        s = _table(t["sinusoid"], f"{key}.sinusoid", src, ("amplitude", "frequency"), ("phase",))
+        s = check_table(t["sinusoid"], f"{key}.sinusoid", src, ("amplitude", "frequency"),
+                        ("phase",))
         f_key = f"{key}.sinusoid.frequency"
         frequency = float(_num(s["frequency"], f_key, src, lo=0.0, hi=MAX_FREQUENCY_HZ))
         if frequency > 0.5 / dt:
@@ -236,7 +251,7 @@ _NIPID_OPTIONAL = ("history", "u_max", "inputs", "initial_weights")
 
 
 def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
-    t = _table(data, key, src, _NIPID_KEYS, _NIPID_OPTIONAL)
+    t = check_table(data, key, src, _NIPID_KEYS, _NIPID_OPTIONAL)
     out: dict[str, Any] = {
         "gain": float(_num(t["gain"], f"{key}.gain", src, lo=0.0, lo_open=True, hi=MAX_GAIN)),
         "eta_i": float(_num(t["eta_i"], f"{key}.eta_i", src, lo=0.0, hi=MAX_GAIN)),
@@ -258,7 +273,7 @@ def _nipid(data: Any, key: str, src: str) -> dict[str, Any]:
 
 def _adaptive(data: Any, key: str, src: str) -> dict[str, Any]:
     """The ``[adaptive]`` section, every key optional (:data:`ADAPTIVE_DEFAULTS`)."""
-    t = {**ADAPTIVE_DEFAULTS, **_table(data, key, src, (), tuple(ADAPTIVE_DEFAULTS))}
+    t = {**ADAPTIVE_DEFAULTS, **check_table(data, key, src, (), tuple(ADAPTIVE_DEFAULTS))}
     out: dict[str, Any] = {
         "gain_max": float(_num(t["gain_max"], f"{key}.gain_max", src, lo=0.0, lo_open=True,
                                hi=MAX_GAIN)),
@@ -290,7 +305,7 @@ def _check_steps(duration: float, dt: float, src: str | None, key: str) -> None:
 
 
 def _model_section(data: Any, src: str) -> dict[str, Any]:
-    m = _table(data, "model", src, ("offset", "rpy", "a_offset", "a_rpy", "q0"))
+    m = check_table(data, "model", src, ("offset", "rpy", "a_offset", "a_rpy", "q0"))
     model = {k: _vec(m[k], f"model.{k}", src, bound=MAX_POSITION_M if "offset" in k
                      else MAX_ANGLE_RAD) for k in ("offset", "rpy", "a_offset", "a_rpy")}
     model["q0"] = _vec(m["q0"], "model.q0", src, sizes=(7, 14))
@@ -299,8 +314,9 @@ def _model_section(data: Any, src: str) -> dict[str, Any]:
 
 def _validate_v1(data: Mapping[str, Any], src: str) -> dict[str, Any]:
     """Validate a file of the first format (``[model]``, ``[primary]``, ``[secondary]``)."""
-    top = _table(data, "", src, ("name", "model", "simulation", "primary", "secondary", "fixed",
-                                 "nipid"), ("description", "nipid_scaled", "adaptive"))
+    top = check_table(data, "", src, ("name", "model", "simulation", "primary", "secondary",
+                                      "fixed", "nipid"),
+                      ("description", "nipid_scaled", "adaptive"))
     if not isinstance(top["name"], str) or not top["name"]:
         raise ConfigError("must be a non-empty string", src, "name")
     desc = top.get("description", "")
@@ -308,7 +324,7 @@ def _validate_v1(data: Mapping[str, Any], src: str) -> dict[str, Any]:
         raise ConfigError("must be a string", src, "description")
     model = _model_section(top["model"], src)
     sim = _simulation(top["simulation"], src)
-    f = _table(top["fixed"], "fixed", src, ("K1", "K2"))
+    f = check_table(top["fixed"], "fixed", src, ("K1", "K2"))
     out: dict[str, Any] = {
         "name": top["name"],
         "description": desc,
@@ -385,7 +401,7 @@ def _robot(data: Any, src: str, base: Path) -> dict[str, Any]:
         raise ConfigError("give exactly one of preset, urdf or dh"
                           + (f", got {', '.join(kinds)}" if kinds else ""), src, "robot")
     kind = kinds[0]
-    r = _table(data, "robot", src, (kind,), _ROBOT_KEYS[kind][1:] + _ROBOT_COMMON)
+    r = check_table(data, "robot", src, (kind,), _ROBOT_KEYS[kind][1:] + _ROBOT_COMMON)
     out: dict[str, Any] = {}
     if kind == "preset":
         from pinodual.models.presets import PRESETS
@@ -444,7 +460,7 @@ def _robot(data: Any, src: str, base: Path) -> dict[str, Any]:
 
 def _target_v2(data: Any, key: str, src: str, dt: float, base: Path) -> dict[str, Any]:
     if isinstance(data, Mapping) and "csv" in data:
-        t = _table(data, key, src, ("csv",))
+        t = check_table(data, key, src, ("csv",))
         path = _path(t["csv"], f"{key}.csv", src, base)
         read_pose_csv(path, f"{key}.csv", MAX_POSITION_M, MAX_ANGLE_RAD)  # refuse early
         return {"csv": path}
@@ -465,7 +481,7 @@ def _task(data: Any, key: str, src: str, dt: float, base: Path, level: int) -> d
     kind = _enum(data["type"], f"{key}.type", src, TASK_TYPES)
     required = {"frame": ("frame", "target"), "joint": ("joints", "target"), "posture": ()}[kind]
     optional = tuple(k for k in _TASK_KEYS[kind] if k not in required)
-    t = _table(data, key, src, ("type", *required), _TASK_COMMON[1:] + optional)
+    t = check_table(data, key, src, ("type", *required), _TASK_COMMON[1:] + optional)
     out: dict[str, Any] = {"type": kind}
     if kind == "frame":
         out["frame"] = _frame_ref(t["frame"], f"{key}.frame", src)
@@ -506,8 +522,9 @@ def _task(data: Any, key: str, src: str, dt: float, base: Path, level: int) -> d
 
 
 def _simulation(data: Any, src: str) -> dict[str, Any]:
-    s = _table(data, "simulation", src,
-               ("dt", "duration", "projection", "damping"), ("position_limits", "velocity_limits"))
+    s = check_table(data, "simulation", src,
+                    ("dt", "duration", "projection", "damping"),
+                    ("position_limits", "velocity_limits"))
     sim: dict[str, Any] = {
         "dt": float(_num(s["dt"], "simulation.dt", src, lo=0.0, lo_open=True)),
         "duration": float(_num(s["duration"], "simulation.duration", src, lo=0.0, lo_open=True)),
@@ -545,7 +562,7 @@ def _constraint(data: Any, key: str, src: str) -> dict[str, Any]:
         raise ConfigError(f"missing key (one of {', '.join(CONSTRAINT_TYPES)})", src,
                           f"{key}.type")
     kind = _enum(data["type"], f"{key}.type", src, CONSTRAINT_TYPES)
-    t = _table(data, key, src, ("type",), ("name", *_CONSTRAINT_KEYS[kind]))
+    t = check_table(data, key, src, ("type",), ("name", *_CONSTRAINT_KEYS[kind]))
     out: dict[str, Any] = {"type": kind, "name": _str(t.get("name", kind), f"{key}.name", src)}
     if kind == "joint-position":
         out["margin"] = float(_num(t.get("margin", 0.05), f"{key}.margin", src, lo=0.0, hi=0.5))
@@ -602,8 +619,8 @@ def _header(top: Mapping[str, Any], src: str) -> tuple[str, str]:
 
 
 def _validate_v2(data: Mapping[str, Any], src: str, base: Path) -> dict[str, Any]:
-    top = _table(data, "", src, ("name", "robot", "simulation", "levels"),
-                 ("description", "nipid", "nipid_scaled", "adaptive",
+    top = check_table(data, "", src, ("name", "robot", "simulation", "levels"),
+                      ("description", "nipid", "nipid_scaled", "adaptive",
                   "constraints"))
     name, desc = _header(top, src)
     robot = _robot(top["robot"], src, base)
@@ -616,7 +633,7 @@ def _validate_v2(data: Mapping[str, Any], src: str, base: Path) -> dict[str, Any
     names: dict[str, str] = {}
     count = 0
     for i, level in enumerate(levels_in):
-        lv = _table(level, f"levels[{i}]", src, ("tasks",))
+        lv = check_table(level, f"levels[{i}]", src, ("tasks",))
         tasks_in = lv["tasks"]
         if not isinstance(tasks_in, list) or not tasks_in:
             raise ConfigError("must be an array of tables [[levels.tasks]] (at least one)",

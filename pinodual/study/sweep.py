@@ -52,7 +52,14 @@ from pinodual.io import (
     read_input_file,
     stale_partials,
 )
-from pinodual.study.experiments import GAINS, Experiment, build_stack, load_experiment, make_arm
+from pinodual.study.experiments import (
+    GAINS,
+    Experiment,
+    build_stack,
+    check_table,
+    load_experiment,
+    make_arm,
+)
 from pinodual.study.parallel import Cluster, connect, run_tasks
 
 __all__ = [
@@ -223,23 +230,6 @@ class Sweep:
         return out
 
 
-def _table(data: Any, key: str, src: str, required: tuple[str, ...],
-           optional: tuple[str, ...] = ()) -> dict[str, Any]:
-    if not isinstance(data, Mapping):
-        raise ConfigError("must be a table", src, key or None)
-    valid = required + optional
-    for name in data:
-        if name not in valid:
-            full = f"{key}.{name}" if key else str(name)
-            close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.5)
-            hint = f"did you mean '{close[0]}'?" if close else f"valid keys are {', '.join(valid)}"
-            raise ConfigError(f"unknown key; {hint}", src, full)
-    for name in required:
-        if name not in data:
-            raise ConfigError("missing key", src, f"{key}.{name}" if key else name)
-    return dict(data)
-
-
 def _str_list(value: Any, key: str, src: str) -> list[str]:
     if not isinstance(value, list) or not value or \
             not all(isinstance(v, str) and v for v in value):
@@ -341,7 +331,7 @@ def _parameters(data: Any, key: str, src: str
             raise ConfigError("is the name of a results column; choose another label", src,
                               where)
         if isinstance(spec, Mapping):
-            t = _table(spec, where, src, ("keys", "values"))
+            t = check_table(spec, where, src, ("keys", "values"))
             keys = tuple(_str_list(t["keys"], f"{where}.keys", src))
             values = t["values"]
         else:
@@ -354,7 +344,7 @@ def _parameters(data: Any, key: str, src: str
 
 
 def _requirement(data: Any, key: str, src: str) -> Requirement:
-    t = _table(data, key, src, ("metric",), ("max", "min", "equals", "experiments"))
+    t = check_table(data, key, src, ("metric",), ("max", "min", "equals", "experiments"))
     metric = t["metric"]
     if not isinstance(metric, str) or not metric:
         raise ConfigError(f"must be a column name, got {shown(metric)}", src, f"{key}.metric")
@@ -379,7 +369,7 @@ def _requirement(data: Any, key: str, src: str) -> Requirement:
 def _objective(data: Any, src: str) -> Objective:
     if data is None:
         return Objective()
-    t = _table(data, "objective", src, (), ("metric", "experiments", "seeds", "require"))
+    t = check_table(data, "objective", src, (), ("metric", "experiments", "seeds", "require"))
     metric = t.get("metric", Objective.metric)
     if not isinstance(metric, str) or not metric:
         raise ConfigError(f"must be a column name, got {shown(metric)}", src, "objective.metric")
@@ -440,7 +430,7 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<dict>",
 
     src = source
     base = Path(folder) if folder is not None else Path(".")
-    top = _table(data, "", src, ("grid",), ("name", "description", "set", "objective"))
+    top = check_table(data, "", src, ("grid",), ("name", "description", "set", "objective"))
     name = top.get("name", Path(source).stem if source != "<dict>" else "sweep")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"must be a non-empty string, got {shown(name)}", src, "name")
@@ -458,8 +448,8 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<dict>",
     total = 0
     for gi, g_in in enumerate(grids_in):
         gkey = f"grid[{gi}]"
-        g = _table(g_in, gkey, src, ("experiments", "gains"),
-                   ("name", "seeds", "set", "parameters"))
+        g = check_table(g_in, gkey, src, ("experiments", "gains"),
+                        ("name", "seeds", "set", "parameters"))
         gname = g.get("name", f"grid{gi}")
         if not isinstance(gname, str) or not _NAME.match(gname):
             raise ConfigError(f"must be a name of letters, digits, '_', '-' and '.' "
