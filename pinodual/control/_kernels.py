@@ -12,20 +12,28 @@ and needs no SciPy.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 __all__ = [
     "COND_LIMIT",
+    "NIPID_PARAMS",
     "all_finite",
     "copy_finite",
+    "copy_target",
     "frame_terms",
+    "frames_into",
     "gain_into",
     "joint_terms",
+    "nipid_prepare",
     "nipid_step",
     "orientation_error_into",
+    "solve_scratch_size",
     "stack_solve",
+    "stack_step",
 ]
 
 COND_LIMIT = 1e6
@@ -73,9 +81,10 @@ def gain_into(K: np.ndarray, e: np.ndarray, xd: np.ndarray, u: np.ndarray,
 
 
 @_jit
-def _vee_skew_part(Rd: np.ndarray, R: np.ndarray, out: np.ndarray, o: int) -> None:
-    # out[o:o+3] = 0.5 * vee(Rd R^T - R Rd^T), which equals eq. (10) (pose_error.py)
-    M = np.zeros((3, 3))
+def _vee_skew_part(Rd: np.ndarray, R: np.ndarray, out: np.ndarray, o: int,
+                   M: np.ndarray) -> None:
+    # out[o:o+3] = 0.5 * vee(Rd R^T - R Rd^T), which equals eq. (10) (pose_error.py);
+    # M is 3x3 scratch
     for i in range(3):
         for j in range(3):
             s = 0.0
@@ -90,41 +99,27 @@ def _vee_skew_part(Rd: np.ndarray, R: np.ndarray, out: np.ndarray, o: int) -> No
 @_jit
 def orientation_error_into(R: np.ndarray, Rd: np.ndarray, out: np.ndarray) -> None:
     """out[0:3] = eq. (10)/(11) for rotations R (actual) and Rd (desired), both 3x3."""
-    _vee_skew_part(Rd, R, out, 0)
+    _vee_skew_part(Rd, R, out, 0, np.zeros((3, 3)))
 
 
 @_jit
-def frame_terms(
+def _frame_terms(
     H_wr: np.ndarray, H_wf: np.ndarray, J_r: np.ndarray, J_f: np.ndarray, ref_moves: bool,
     Hd: np.ndarray, vel: np.ndarray, r0: int, r1: int,
-    e: np.ndarray, J: np.ndarray, xd: np.ndarray, T: np.ndarray,
+    e: np.ndarray, J: np.ndarray, xd: np.ndarray, T: np.ndarray, scratch: np.ndarray,
 ) -> bool:
-    """Rows r0:r1 (0:6, 0:3 or 3:6) of the paper-error terms of frame f's pose in frame r.
-
-    Inputs: world placements H_wr, H_wf (4x4), LOCAL_WORLD_ALIGNED Jacobians
-    J_r, J_f (6 x nv; J_r is ignored unless ``ref_moves``), the desired pose
-    Hd = T*_rf (4x4) and its twist ``vel`` = [d/dt t*_rf; w*_rf] in r axes.
-    Writes, for the rows i in [r0, r1) of the 6-vector ordering [t; r]:
-
-    - e[i - r0]: [t*_rf - t_rf; eq. 10 (R_rf, R*_rf)] [m, rad];
-    - J[i - r0]: rows of J_rf, with J_rf qdot = [d/dt t_rf; w_rf] in r axes:
-      J_rf = blkdiag(R_rw, R_rw) (J_f - J_r) + [S(t_rf) R_rw J_r,w; 0], which is
-      eq. (2) for f = {3}, r = {2} (docs/conventions.md);
-    - xd[i - r0]: vel[i];
-    - T: the 4x4 placement T_rf.
-
-    Returns False, having written nothing, when an array has the wrong shape.
-    """
+    """:func:`frame_terms` with its scratch (>= 27 + 3 nv floats) from the caller."""
     nv = J_f.shape[1]
     m = r1 - r0
     rows_ok = (r0 == 0 and (r1 == 3 or r1 == 6)) or (r0 == 3 and r1 == 6)
     if (not rows_ok or J_f.shape[0] != 6 or J_r.shape[0] != 6 or J_r.shape[1] != nv
             or J.shape[0] != m or J.shape[1] != nv or e.shape[0] != m or xd.shape[0] != m
             or vel.shape[0] != 6 or H_wr.shape != (4, 4) or H_wf.shape != (4, 4)
-            or Hd.shape != (4, 4) or T.shape != (4, 4)):
+            or Hd.shape != (4, 4) or T.shape != (4, 4) or scratch.shape[0] < 27 + 3 * nv):
         return False
-    t = np.zeros(3)
-    R = np.zeros((3, 3))
+    t = scratch[0:3]
+    R = scratch[3:12].reshape((3, 3))
+    M = scratch[12:21].reshape((3, 3))
     for i in range(3):
         s = 0.0
         for k in range(3):
@@ -135,10 +130,10 @@ def frame_terms(
             for k in range(3):
                 s += H_wr[k, i] * H_wf[k, j]
             R[i, j] = s
-    e6 = np.zeros(6)
+    e6 = scratch[21:27]
     for i in range(3):
         e6[i] = Hd[i, 3] - t[i]
-    _vee_skew_part(Hd[:3, :3], R, e6, 3)
+    _vee_skew_part(Hd[:3, :3], R, e6, 3, M)
     for i in range(r0, r1):
         e[i - r0] = e6[i]
         xd[i - r0] = vel[i]
@@ -151,7 +146,7 @@ def frame_terms(
     lin = r0 < 3
     ang = r1 > 3
     if ref_moves:
-        A = np.zeros((3, nv))
+        A = scratch[27:27 + 3 * nv].reshape((3, nv))
         for i in range(3):
             for c in range(nv):
                 s_lin = 0.0
@@ -189,6 +184,32 @@ def frame_terms(
 
 
 @_jit
+def frame_terms(
+    H_wr: np.ndarray, H_wf: np.ndarray, J_r: np.ndarray, J_f: np.ndarray, ref_moves: bool,
+    Hd: np.ndarray, vel: np.ndarray, r0: int, r1: int,
+    e: np.ndarray, J: np.ndarray, xd: np.ndarray, T: np.ndarray,
+) -> bool:
+    """Rows r0:r1 (0:6, 0:3 or 3:6) of the paper-error terms of frame f's pose in frame r.
+
+    Inputs: world placements H_wr, H_wf (4x4), LOCAL_WORLD_ALIGNED Jacobians
+    J_r, J_f (6 x nv; J_r is ignored unless ``ref_moves``), the desired pose
+    Hd = T*_rf (4x4) and its twist ``vel`` = [d/dt t*_rf; w*_rf] in r axes.
+    Writes, for the rows i in [r0, r1) of the 6-vector ordering [t; r]:
+
+    - e[i - r0]: [t*_rf - t_rf; eq. 10 (R_rf, R*_rf)] [m, rad];
+    - J[i - r0]: rows of J_rf, with J_rf qdot = [d/dt t_rf; w_rf] in r axes:
+      J_rf = blkdiag(R_rw, R_rw) (J_f - J_r) + [S(t_rf) R_rw J_r,w; 0], which is
+      eq. (2) for f = {3}, r = {2} (docs/conventions.md);
+    - xd[i - r0]: vel[i];
+    - T: the 4x4 placement T_rf.
+
+    Returns False, having written nothing, when an array has the wrong shape.
+    """
+    return _frame_terms(H_wr, H_wf, J_r, J_f, ref_moves, Hd, vel, r0, r1, e, J, xd, T,
+                        np.empty(27 + 3 * J_f.shape[1]))
+
+
+@_jit
 def joint_terms(q: np.ndarray, idx: np.ndarray, target: np.ndarray, e: np.ndarray) -> bool:
     """e[i] = target[i] - q[idx[i]] (1-DoF joints: the configuration difference) [rad].
 
@@ -206,63 +227,16 @@ def joint_terms(q: np.ndarray, idx: np.ndarray, target: np.ndarray, e: np.ndarra
 
 
 @_jit
-def nipid_step(S: np.ndarray, P: np.ndarray, e: np.ndarray, xd: np.ndarray,
-               r: np.ndarray, u: np.ndarray) -> int:
-    """One step of eqs. (5)-(8) in place (gains.nipid.NIPID), and r = xd + u(t).
-
-    ``S`` (dim x 7) holds per component [w1, w2, w3, e(t-1), e(t-2), u(t-1), K_PID];
-    ``P`` = [eta_i, eta_p, eta_d, u_max (0: none), s1, s3], where ``s1`` and ``s3``
-    scale the inputs y1 and y3 (1 and 1 for the paper's equations). Pass ``xd``
-    of length 0 to skip ``r``, and ``u`` of length 0 not to copy u(t) out.
-    Returns the first component whose weights sum to zero (nothing is changed
-    then), -2 when the lengths do not match (nothing is changed), or -1.
-    """
-    dim = e.shape[0]
-    if (S.shape[0] != dim or (xd.shape[0] != 0 and (xd.shape[0] != dim or r.shape[0] != dim))
-            or (u.shape[0] != 0 and u.shape[0] != dim)):
-        return -2
-    for j in range(dim):
-        if not (abs(S[j, 0]) + abs(S[j, 1]) + abs(S[j, 2]) > 0.0):
-            return j
-    u_max = P[3]
-    for j in range(dim):
-        ej = e[j]
-        e1 = S[j, 3]
-        y0 = P[4] * ej
-        y1 = ej - e1
-        y2 = P[5] * (ej - 2.0 * e1 + S[j, 4])
-        w0, w1, w2 = S[j, 0], S[j, 1], S[j, 2]
-        norm = abs(w0) + abs(w1) + abs(w2)
-        uj = S[j, 5] + S[j, 6] * (w0 * y0 + w1 * y1 + w2 * y2) / norm
-        if u_max > 0.0:
-            if uj > u_max:
-                uj = u_max
-            elif uj < -u_max:
-                uj = -u_max
-        a = ej * uj
-        S[j, 0] = w0 + P[0] * a * y0
-        S[j, 1] = w1 + P[1] * a * y1
-        S[j, 2] = w2 + P[2] * a * y2
-        S[j, 4] = e1
-        S[j, 3] = ej
-        S[j, 5] = uj
-        if xd.shape[0] == dim:
-            r[j] = xd[j] + uj
-        if u.shape[0] == dim:
-            u[j] = uj
-    return -1
-
-
-@_jit
 def _orthonormalise(
     rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
-    cond_limit: float,
+    cond_limit: float, Ci: np.ndarray,
 ) -> bool:
     """Gram-Schmidt (two passes) of ``rows`` against Qa[:ka], then among themselves.
 
     Writes B = rows projected off span(Qa[:ka]) (i.e. rows @ N), and B = C Q with
     C lower triangular (m x m) and Q (m x n) orthonormal rows. Returns False when
     C's infinity-norm condition number exceeds ``cond_limit`` (near rank loss).
+    ``Ci`` (m x m) is scratch.
     """
     m, n = rows.shape
     for i in range(m):
@@ -298,7 +272,6 @@ def _orthonormalise(
         for c in range(n):
             Q[i, c] /= rho
     # infinity-norm condition number of C (lower triangular), via its inverse
-    Ci = np.zeros((m, m))
     for i in range(m):
         Ci[i, i] = 1.0 / C[i, i]
         for j in range(i):
@@ -330,10 +303,10 @@ def _lower_solve(C: np.ndarray, r: np.ndarray, z: np.ndarray) -> None:
 
 
 @_jit
-def _min_norm_solution(Q: np.ndarray, C: np.ndarray, r: np.ndarray, x: np.ndarray) -> None:
-    """Write B^+ r into x, for B = C Q (C lower triangular, Q orthonormal rows)."""
+def _min_norm_solution(Q: np.ndarray, C: np.ndarray, r: np.ndarray, x: np.ndarray,
+                       z: np.ndarray) -> None:
+    """Write B^+ r into x, for B = C Q (C lower triangular, Q orthonormal rows); z: scratch (m)."""
     m, n = Q.shape
-    z = np.zeros(m)
     _lower_solve(C, r, z)
     for c in range(n):
         s = 0.0
@@ -343,10 +316,13 @@ def _min_norm_solution(Q: np.ndarray, C: np.ndarray, r: np.ndarray, x: np.ndarra
 
 
 @_jit
-def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray) -> bool:
-    """X = B^T (B B^T + lam^2 I)^{-1} r by Cholesky; False if not positive definite."""
+def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray, G: np.ndarray,
+         L: np.ndarray, z: np.ndarray, y: np.ndarray) -> bool:
+    """X = B^T (B B^T + lam^2 I)^{-1} r by Cholesky; False if not positive definite.
+
+    G, L (m x m), z, y (m) are scratch.
+    """
     m, n = B.shape
-    G = np.zeros((m, m))
     for i in range(m):
         for j in range(i + 1):
             s = 0.0
@@ -354,7 +330,6 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray) -> bool:
                 s += B[i, c] * B[j, c]
             G[i, j] = s
         G[i, i] += lam * lam
-    L = np.zeros((m, m))
     for i in range(m):
         for j in range(i + 1):
             s = G[i, j]
@@ -366,9 +341,7 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray) -> bool:
                 L[i, i] = math.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
-    z = np.zeros(m)
     _lower_solve(L, r, z)
-    y = np.zeros(m)
     for i in range(m - 1, -1, -1):
         s = z[i]
         for k in range(i + 1, m):
@@ -383,22 +356,42 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray) -> bool:
 
 
 @_jit
-def stack_solve(
-    J_all: np.ndarray, r_all: np.ndarray, offsets: np.ndarray, siciliano: bool,
-    damping: float, qdot: np.ndarray, Qa: np.ndarray, cond_limit: float,
-) -> int:
-    """Strict-priority joint velocity (stack.TaskStack; its SVD path is the robust fallback).
+def solve_scratch_size(n: int, m_max: int) -> int:
+    """Length of the scratch array :func:`stack_solve` needs for nv = n, levels <= m_max rows."""
+    return n + 4 * m_max * n + 5 * m_max * m_max + 3 * m_max
 
-    Levels are rows offsets[k]:offsets[k+1] of J_all / r_all. Returns the number
-    of levels solved: fewer than the number of levels means a (projected)
-    Jacobian was too ill-conditioned here and the caller must use the SVD path.
-    """
+
+@_jit
+def _solve(
+    J_all: np.ndarray, r_all: np.ndarray, offsets: np.ndarray, siciliano: bool,
+    damping: float, qdot: np.ndarray, Qa: np.ndarray, cond_limit: float, ws: np.ndarray,
+) -> int:
+    """:func:`stack_solve` with its scratch ``ws`` from the caller; -1: wrong shapes."""
     n = J_all.shape[1]
     L = offsets.shape[0] - 1
+    m_max = 0
+    for k in range(L):
+        if offsets[k + 1] <= offsets[k]:
+            return -1
+        m_max = max(m_max, offsets[k + 1] - offsets[k])
+    if (L < 1 or offsets[0] != 0 or offsets[L] != J_all.shape[0]
+            or r_all.shape[0] != J_all.shape[0] or qdot.shape[0] != n or Qa.shape[0] != n
+            or Qa.shape[1] != n or ws.shape[0] < solve_scratch_size(n, m_max)):
+        return -1
+    mn = m_max * n
+    mm = m_max * m_max
+    x = ws[0:n]
+    o = n
+    wQ, wB, wQj, wBj = ws[o:o + mn], ws[o + mn:o + 2 * mn], ws[o + 2 * mn:o + 3 * mn], \
+        ws[o + 3 * mn:o + 4 * mn]
+    o += 4 * mn
+    wC, wCj, wCi, wG, wL = ws[o:o + mm], ws[o + mm:o + 2 * mm], ws[o + 2 * mm:o + 3 * mm], \
+        ws[o + 3 * mm:o + 4 * mm], ws[o + 4 * mm:o + 5 * mm]
+    o += 5 * mm
+    wz, wy, wrhs = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
     for c in range(n):
         qdot[c] = 0.0
     ka = 0
-    x = np.zeros(n)
     for k in range(L):
         o0 = offsets[k]
         o1 = offsets[k + 1]
@@ -406,39 +399,46 @@ def stack_solve(
         J = J_all[o0:o1]
         r = r_all[o0:o1]
         last = k == L - 1
-        Q = np.zeros((m, n))
-        C = np.zeros((m, m))
-        B = np.zeros((m, n))
+        Q = wQ[:m * n].reshape((m, n))
+        B = wB[:m * n].reshape((m, n))
+        C = wC[:m * m].reshape((m, m))
+        Ci = wCi[:m * m].reshape((m, m))
+        z = wz[:m]
         if ka + m > n and not last:
             return k
         if siciliano:
-            rhs = np.zeros(m)
+            rhs = wrhs[:m]
             for i in range(m):
                 s = r[i]
                 for c in range(n):
                     s -= J[i, c] * qdot[c]
                 rhs[i] = s
-            ok = _orthonormalise(J, Qa, ka, Q, C, B, cond_limit)
+            ok = _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci)
             if damping > 0.0:
-                if not _dls(B, rhs, damping, x):
+                if not _dls(B, rhs, damping, x, wG[:m * m].reshape((m, m)),
+                            wL[:m * m].reshape((m, m)), z, wy[:m]):
                     return k
                 if not ok and not last:
                     return k
             else:
                 if not ok:
                     return k
-                _min_norm_solution(Q, C, rhs, x)
+                _min_norm_solution(Q, C, rhs, x, z)
         else:
+            reuse = False
             if damping > 0.0:
-                if not _dls(J, r, damping, x):
+                if not _dls(J, r, damping, x, wG[:m * m].reshape((m, m)),
+                            wL[:m * m].reshape((m, m)), z, wy[:m]):
                     return k
             else:
-                Qj = np.zeros((m, n))
-                Cj = np.zeros((m, m))
-                Bj = np.zeros((m, n))
-                if not _orthonormalise(J, Qa, 0, Qj, Cj, Bj, cond_limit):
+                Qj = wQj[:m * n].reshape((m, n))
+                Cj = wCj[:m * m].reshape((m, m))
+                if not _orthonormalise(J, Qa, 0, Qj, Cj, wBj[:m * n].reshape((m, n)),
+                                       cond_limit, Ci):
                     return k
-                _min_norm_solution(Qj, Cj, r, x)
+                _min_norm_solution(Qj, Cj, r, x, z)
+                # against an empty basis the row basis below is this very computation
+                reuse = ka == 0
             # project onto the null space of the levels above: x -= Qa^T Qa x
             for j in range(ka):
                 s = 0.0
@@ -447,7 +447,9 @@ def stack_solve(
                 for c in range(n):
                     x[c] -= s * Qa[j, c]
             if not last:
-                if not _orthonormalise(J, Qa, ka, Q, C, B, cond_limit):
+                if reuse:
+                    Q = wQj[:m * n].reshape((m, n))
+                elif not _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci):
                     return k
         for c in range(n):
             qdot[c] += x[c]
@@ -457,3 +459,369 @@ def stack_solve(
                     Qa[ka + i, c] = Q[i, c]
             ka += m
     return L
+
+
+@_jit
+def stack_solve(
+    J_all: np.ndarray, r_all: np.ndarray, offsets: np.ndarray, siciliano: bool,
+    damping: float, qdot: np.ndarray, Qa: np.ndarray, cond_limit: float,
+) -> int:
+    """Strict-priority joint velocity (stack.TaskStack; its SVD path is the robust fallback).
+
+    Levels are rows offsets[k]:offsets[k+1] of J_all / r_all. Returns the number
+    of levels solved: fewer than the number of levels means a (projected)
+    Jacobian was too ill-conditioned here and the caller must use the SVD path;
+    -1 means the arrays do not fit together (nothing solved).
+    """
+    n = J_all.shape[1]
+    m_max = 1
+    for k in range(offsets.shape[0] - 1):
+        m_max = max(m_max, offsets[k + 1] - offsets[k])
+    return _solve(J_all, r_all, offsets, siciliano, damping, qdot, Qa, cond_limit,
+                  np.empty(solve_scratch_size(n, m_max)))
+
+
+@_jit
+def _nipid_core(S: np.ndarray, P: np.ndarray, e: np.ndarray, xd: np.ndarray,
+                r: np.ndarray, u: np.ndarray) -> int:
+    dim = e.shape[0]
+    if (S.shape[0] != dim or P.shape[0] < 6
+            or (xd.shape[0] != 0 and (xd.shape[0] != dim or r.shape[0] != dim))
+            or (u.shape[0] != 0 and u.shape[0] != dim)):
+        return -2
+    for j in range(dim):
+        if not (abs(S[j, 0]) + abs(S[j, 1]) + abs(S[j, 2]) > 0.0):
+            return j
+    u_max = P[3]
+    for j in range(dim):
+        ej = e[j]
+        e1 = S[j, 3]
+        y0 = P[4] * ej
+        y1 = ej - e1
+        y2 = P[5] * (ej - 2.0 * e1 + S[j, 4])
+        w0, w1, w2 = S[j, 0], S[j, 1], S[j, 2]
+        norm = abs(w0) + abs(w1) + abs(w2)
+        uj = S[j, 5] + S[j, 6] * (w0 * y0 + w1 * y1 + w2 * y2) / norm
+        if u_max > 0.0:
+            if uj > u_max:
+                uj = u_max
+            elif uj < -u_max:
+                uj = -u_max
+        a = ej * uj
+        S[j, 0] = w0 + P[0] * a * y0
+        S[j, 1] = w1 + P[1] * a * y1
+        S[j, 2] = w2 + P[2] * a * y2
+        S[j, 4] = e1
+        S[j, 3] = ej
+        S[j, 5] = uj
+        if xd.shape[0] == dim:
+            r[j] = xd[j] + uj
+        if u.shape[0] == dim:
+            u[j] = uj
+    return -1
+
+
+@_jit
+def nipid_step(S: np.ndarray, P: np.ndarray, e: np.ndarray, xd: np.ndarray,
+               r: np.ndarray, u: np.ndarray) -> int:
+    """One step of eqs. (5)-(8) in place (gains.nipid.NIPID), and r = xd + u(t).
+
+    ``S`` (dim x 7) holds per component [w1, w2, w3, e(t-1), e(t-2), u(t-1), K_PID];
+    ``P`` = [eta_i, eta_p, eta_d, u_max (0: none), s1, s3, ...], where ``s1`` and ``s3``
+    scale the inputs y1 and y3 (1 and 1 for the paper's equations). Pass ``xd``
+    of length 0 to skip ``r``, and ``u`` of length 0 not to copy u(t) out.
+    Returns the first component whose weights sum to zero (nothing is changed
+    then), -2 when the lengths do not match (nothing is changed), or -1.
+    """
+    return _nipid_core(S, P, e, xd, r, u)
+
+
+NIPID_PARAMS = 9
+"""Length of an NI-PID parameter array: [eta_i, eta_p, eta_d, u_max, s1, s3, started,
+history "first" (1/0), time-scaled inputs (1/0)]."""
+
+
+@_jit
+def nipid_prepare(S: np.ndarray, P: np.ndarray, e: np.ndarray, dt: float) -> bool:
+    """Start-of-step bookkeeping of an NI-PID provider (``NIPID_PARAMS`` entries in P).
+
+    At the first step with history "first", e(t-1) = e(t-2) = e; with time-scaled
+    inputs, s1 = dt. Returns False (nothing changed) when the shapes do not fit.
+    """
+    dim = e.shape[0]
+    if S.shape[0] != dim or S.shape[1] != 7 or P.shape[0] != NIPID_PARAMS:
+        return False
+    if P[6] == 0.0:
+        P[6] = 1.0
+        if P[7] != 0.0:
+            for j in range(dim):
+                S[j, 3] = e[j]
+                S[j, 4] = e[j]
+    if P[8] != 0.0:
+        P[4] = dt
+    return True
+
+
+def _as_f64_pointer_impl(typingctx, address):  # type: ignore[no-untyped-def]
+    """An address (int) as a float64 pointer, for :func:`numba.carray`."""
+    if not isinstance(address, types.Integer):
+        return None
+    ptr = types.CPointer(types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(ptr))
+
+    return ptr(address), codegen
+
+
+_as_f64_pointer: Any = intrinsic(_as_f64_pointer_impl)
+
+
+@_jit
+def frames_into(JwT: np.ndarray, oMi: np.ndarray, meta: np.ndarray, placement: np.ndarray,
+                H: np.ndarray, J: np.ndarray) -> bool:
+    """Placements and LOCAL_WORLD_ALIGNED Jacobians of frames, from Pinocchio's joint data.
+
+    After ``computeJointJacobians``: ``JwT`` is the transpose of ``data.J`` (nv x 6,
+    each row a joint's world spatial twist [v; w] at the world origin), ``oMi``
+    (njoints x 12) joint placements as [R (column-major), t]. Per frame i:
+    ``meta[i]`` = [parent joint (-1: fixed to the world, left as it is), number of
+    support columns c, the c velocity indices of the parent's support, ...] and
+    ``placement[i]`` = [R (row-major), t] of the frame in its joint. Writes, for
+    moving frames, H[i] = oMi[parent] * placement (4x4) and J[i] (6 x nv): on the
+    support columns ``[v - t x w; w]`` with t the frame's world origin, zero
+    elsewhere (the same arithmetic as Pinocchio's ``updateFramePlacement`` and
+    ``getFrameJacobian(LOCAL_WORLD_ALIGNED)``). Returns False (nothing written)
+    when the shapes do not fit.
+    """
+    k = meta.shape[0]
+    nv = JwT.shape[0]
+    nj = oMi.shape[0]
+    if (JwT.shape[1] != 6 or oMi.shape[1] != 12 or meta.shape[1] != 2 + nv
+            or placement.shape[0] != k or placement.shape[1] != 12 or H.shape[0] != k
+            or H.shape[1] != 4 or H.shape[2] != 4 or J.shape[0] != k or J.shape[1] != 6
+            or J.shape[2] != nv):
+        return False
+    for i in range(k):
+        p = meta[i, 0]
+        nc = meta[i, 1]
+        if p >= nj or nc < 0 or nc > nv:
+            return False
+        for a in range(nc):
+            c = meta[i, 2 + a]
+            if c < 0 or c >= nv:
+                return False
+    for i in range(k):
+        p = meta[i, 0]
+        if p < 0:
+            continue
+        Mi = oMi[p]
+        Fp = placement[i]
+        for a in range(3):
+            for b in range(3):
+                s = Mi[a] * Fp[b]
+                s += Mi[3 + a] * Fp[3 + b]
+                s += Mi[6 + a] * Fp[6 + b]
+                H[i, a, b] = s
+            s = Mi[a] * Fp[9]
+            s += Mi[3 + a] * Fp[10]
+            s += Mi[6 + a] * Fp[11]
+            H[i, a, 3] = Mi[9 + a] + s
+            H[i, 3, a] = 0.0
+        H[i, 3, 3] = 1.0
+        t0, t1, t2 = H[i, 0, 3], H[i, 1, 3], H[i, 2, 3]
+        Ji = J[i]
+        for r in range(6):
+            for c in range(nv):
+                Ji[r, c] = 0.0
+        for a in range(meta[i, 1]):
+            c = meta[i, 2 + a]
+            w0, w1, w2 = JwT[c, 3], JwT[c, 4], JwT[c, 5]
+            Ji[0, c] = JwT[c, 0] - (t1 * w2 - t2 * w1)
+            Ji[1, c] = JwT[c, 1] - (t2 * w0 - t0 * w2)
+            Ji[2, c] = JwT[c, 2] - (t0 * w1 - t1 * w0)
+            Ji[3, c] = w0
+            Ji[4, c] = w1
+            Ji[5, c] = w2
+    return True
+
+
+# -- the whole step after the kinematics: one compiled call (stack.TaskStack) ---------------
+# The plan is an int64 array: a header, the level offsets, one row of ITEM_INTS per task
+# and the joint indices of joint tasks. Floats live in one float64 workspace W (the
+# stack's e, J, xdot_d, r, u, qdot buffers are views of it). Targets, joint targets,
+# gains and NI-PID states are read where their owners keep them, by address: the stack
+# holds a reference to each of those arrays for as long as the plan exists.
+HDR_ITEMS, HDR_LEVELS, HDR_NV, HDR_M, HDR_OFFSETS, HDR_ITEM0, HDR_WSIZE = 0, 1, 2, 3, 4, 5, 6
+HDR_E, HDR_J, HDR_XD, HDR_R, HDR_U, HDR_QDOT, HDR_QA, HDR_SW, HDR_EYE = 7, 8, 9, 10, 11, 12, \
+    13, 14, 15
+HDR_FSCR, HDR_SSCR, HDR_SSIZE, HDR_ERR_ITEM, HDR_ERR_COMP, HEADER = 16, 17, 18, 19, 20, 21
+IT_TASK, IT_ROW, IT_DIM, IT_F, IT_REF, IT_MOVES, IT_R0, IT_R1, IT_A, IT_B = range(10)
+IT_GAIN, IT_GA, IT_GB, IT_WEIGHTED = 10, 11, 12, 13
+ITEM_INTS = 14
+TASK_EXTERNAL, TASK_FRAME, TASK_JOINT = 0, 1, 2
+GAIN_EXTERNAL, GAIN_FIXED, GAIN_NIPID = 0, 1, 2
+STEP_BAD_PLAN, STEP_GAIN_FAILED = -1, -2
+FRAME_SCRATCH = 16 + 27
+"""Frame scratch is FRAME_SCRATCH + 3 nv floats."""
+
+
+@_jit
+def _region_ok(W: np.ndarray, start: int, size: int) -> bool:
+    return start >= 0 and size >= 0 and start + size <= W.shape[0]
+
+
+@_jit
+def stack_step(Hs: np.ndarray, Js: np.ndarray, q: np.ndarray, plan: np.ndarray,
+               W: np.ndarray, dt: float, siciliano: bool, damping: float,
+               cond_limit: float) -> int:
+    """Terms, gains, weights and the strict-priority solution of a planned stack, in place.
+
+    ``Hs`` (k x 4 x 4), ``Js`` (k x 6 x nv) and ``q`` are the kinematic state's
+    placements, LOCAL_WORLD_ALIGNED Jacobians and configuration. Task rows of
+    kind TASK_FRAME are :func:`frame_terms`, TASK_JOINT :func:`joint_terms` with
+    the selection Jacobian, TASK_EXTERNAL were written by the caller; gains of
+    kind GAIN_FIXED are :func:`gain_into`, GAIN_NIPID :func:`nipid_prepare` then
+    :func:`nipid_step`, GAIN_EXTERNAL were applied by the caller. Weighted rows
+    of J and r are then scaled by sqrt(weight), and :func:`stack_solve` writes
+    qdot. Returns its result (levels solved), STEP_GAIN_FAILED (the item and
+    component whose NI-PID weights sum to zero are in the plan's header; the
+    tasks before it have stepped) or STEP_BAD_PLAN (nothing done) when an array
+    does not fit the plan.
+    """
+    if plan.shape[0] < HEADER:
+        return STEP_BAD_PLAN
+    n_items = plan[HDR_ITEMS]
+    L = plan[HDR_LEVELS]
+    nv = plan[HDR_NV]
+    m = plan[HDR_M]
+    k = Hs.shape[0]
+    o_off = plan[HDR_OFFSETS]
+    o_it = plan[HDR_ITEM0]
+    ssize = plan[HDR_SSIZE]
+    if (W.shape[0] != plan[HDR_WSIZE] or n_items < 1 or L < 1 or m < 1 or nv < 1
+            or o_off < HEADER or o_off + L + 1 > plan.shape[0] or o_it < HEADER
+            or o_it + n_items * ITEM_INTS > plan.shape[0]
+            or Hs.shape[1] != 4 or Hs.shape[2] != 4 or Js.shape[0] != k
+            or Js.shape[1] != 6 or Js.shape[2] != nv
+            or not _region_ok(W, plan[HDR_E], m) or not _region_ok(W, plan[HDR_J], m * nv)
+            or not _region_ok(W, plan[HDR_XD], m) or not _region_ok(W, plan[HDR_R], m)
+            or not _region_ok(W, plan[HDR_U], m) or not _region_ok(W, plan[HDR_QDOT], nv)
+            or not _region_ok(W, plan[HDR_QA], nv * nv)
+            or not _region_ok(W, plan[HDR_SW], n_items)
+            or not _region_ok(W, plan[HDR_EYE], 16)
+            or not _region_ok(W, plan[HDR_FSCR], FRAME_SCRATCH + 3 * nv)
+            or not _region_ok(W, plan[HDR_SSCR], ssize)):
+        return STEP_BAD_PLAN
+    for it in range(n_items):
+        b = o_it + it * ITEM_INTS
+        row = plan[b + IT_ROW]
+        dim = plan[b + IT_DIM]
+        if row < 0 or dim < 1 or row + dim > m:
+            return STEP_BAD_PLAN
+        kind = plan[b + IT_TASK]
+        if kind == TASK_FRAME:
+            f = plan[b + IT_F]
+            ref = plan[b + IT_REF]
+            if f < 0 or f >= k or ref < -1 or ref >= k or plan[b + IT_R1] - plan[b + IT_R0] != dim:
+                return STEP_BAD_PLAN
+        elif kind == TASK_JOINT:
+            o = plan[b + IT_A]
+            if o < HEADER or o + dim > plan.shape[0]:
+                return STEP_BAD_PLAN
+            for i in range(dim):
+                if plan[o + i] < 0 or plan[o + i] >= nv or plan[o + i] >= q.shape[0]:
+                    return STEP_BAD_PLAN
+        elif kind != TASK_EXTERNAL:
+            return STEP_BAD_PLAN
+        g = plan[b + IT_GAIN]
+        if g != GAIN_EXTERNAL and g != GAIN_FIXED and g != GAIN_NIPID:
+            return STEP_BAD_PLAN
+    e = W[plan[HDR_E]:plan[HDR_E] + m]
+    J = W[plan[HDR_J]:plan[HDR_J] + m * nv].reshape((m, nv))
+    xd = W[plan[HDR_XD]:plan[HDR_XD] + m]
+    r = W[plan[HDR_R]:plan[HDR_R] + m]
+    u = W[plan[HDR_U]:plan[HDR_U] + m]
+    qdot = W[plan[HDR_QDOT]:plan[HDR_QDOT] + nv]
+    Qa = W[plan[HDR_QA]:plan[HDR_QA] + nv * nv].reshape((nv, nv))
+    sw = W[plan[HDR_SW]:plan[HDR_SW] + n_items]
+    eye = W[plan[HDR_EYE]:plan[HDR_EYE] + 16].reshape((4, 4))
+    fs = plan[HDR_FSCR]
+    T = W[fs:fs + 16].reshape((4, 4))
+    fscr = W[fs + 16:fs + FRAME_SCRATCH + 3 * nv]
+    sscr = W[plan[HDR_SSCR]:plan[HDR_SSCR] + ssize]
+    for it in range(n_items):
+        b = o_it + it * ITEM_INTS
+        row = plan[b + IT_ROW]
+        dim = plan[b + IT_DIM]
+        e_i = e[row:row + dim]
+        J_i = J[row:row + dim]
+        xd_i = xd[row:row + dim]
+        r_i = r[row:row + dim]
+        u_i = u[row:row + dim]
+        kind = plan[b + IT_TASK]
+        if kind == TASK_FRAME:
+            Hd = carray(_as_f64_pointer(plan[b + IT_A]), (4, 4))
+            vel = carray(_as_f64_pointer(plan[b + IT_B]), (6,))
+            f = plan[b + IT_F]
+            ref = plan[b + IT_REF]
+            if ref < 0:
+                ok = _frame_terms(eye, Hs[f], Js[f], Js[f], False, Hd, vel, plan[b + IT_R0],
+                                  plan[b + IT_R1], e_i, J_i, xd_i, T, fscr)
+            else:
+                ok = _frame_terms(Hs[ref], Hs[f], Js[ref], Js[f], plan[b + IT_MOVES] != 0, Hd,
+                                  vel, plan[b + IT_R0], plan[b + IT_R1], e_i, J_i, xd_i, T,
+                                  fscr)
+            if not ok:
+                return STEP_BAD_PLAN
+        elif kind == TASK_JOINT:
+            o = plan[b + IT_A]
+            target = carray(_as_f64_pointer(plan[b + IT_B]), (dim,))
+            for i in range(dim):
+                e_i[i] = target[i] - q[plan[o + i]]
+                xd_i[i] = 0.0
+                for c in range(nv):
+                    J_i[i, c] = 0.0
+                J_i[i, plan[o + i]] = 1.0
+        g = plan[b + IT_GAIN]
+        if g == GAIN_FIXED:
+            K = carray(_as_f64_pointer(plan[b + IT_GA]), (dim,))
+            for i in range(dim):
+                ui = K[i] * e_i[i]
+                u_i[i] = ui
+                r_i[i] = xd_i[i] + ui
+        elif g == GAIN_NIPID:
+            S = carray(_as_f64_pointer(plan[b + IT_GA]), (dim, 7))
+            P = carray(_as_f64_pointer(plan[b + IT_GB]), (NIPID_PARAMS,))
+            nipid_prepare(S, P, e_i, dt)
+            res = _nipid_core(S, P, e_i, xd_i, r_i, u_i)
+            if res >= 0:
+                plan[HDR_ERR_ITEM] = it
+                plan[HDR_ERR_COMP] = res
+                return STEP_GAIN_FAILED
+            if res == -2:
+                return STEP_BAD_PLAN
+        if plan[b + IT_WEIGHTED] != 0:
+            s = sw[it]
+            for i in range(dim):
+                for c in range(nv):
+                    J_i[i, c] *= s
+                r_i[i] *= s
+    if cond_limit < 0.0:  # the caller solves (the SVD path)
+        return 0
+    return _solve(J, r, plan[o_off:o_off + L + 1], siciliano, damping, qdot, Qa, cond_limit,
+                  sscr)
+
+
+@_jit
+def copy_target(H: np.ndarray, v: np.ndarray, H_out: np.ndarray, v_out: np.ndarray) -> bool:
+    """Copy a target sample (4x4 pose, 6-vector twist); False (nothing copied) on wrong shapes."""
+    if (H.ndim != 2 or H.shape[0] != 4 or H.shape[1] != 4 or v.ndim != 1 or v.shape[0] != 6
+            or H_out.shape != (4, 4) or v_out.shape[0] != 6):
+        return False
+    for i in range(4):
+        for j in range(4):
+            H_out[i, j] = H[i, j]
+    for i in range(6):
+        v_out[i] = v[i]
+    return True

@@ -25,6 +25,15 @@ the level, strict priority between levels). A level of one task is unweighted.
 
 At each step the stack computes one :class:`~pinodual.control.state.KinematicState`
 (the frames its tasks ask for) and hands it to every task.
+
+Built-in tasks with built-in gains (:meth:`Task.kernel_terms`,
+:meth:`GainProvider.kernel_gain`) run in one compiled call per step
+(:func:`pinodual.control._kernels.stack_step`: terms, gains, weights and the
+solution); other tasks and providers are called through :meth:`Task.terms_into`
+and :meth:`GainProvider.command_into` first, writing into the same buffers. A
+provider shared by several tasks keeps them all on that path when one of them is
+on it, so that it steps in task order. The plan is rebuilt when a task's gain or
+target object is replaced (:func:`~pinodual.control.tasks.task.plan_epoch`).
 """
 
 from __future__ import annotations
@@ -37,10 +46,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
-from pinodual.control._kernels import COND_LIMIT, stack_solve
+from pinodual.control import _kernels as K
+from pinodual.control._kernels import COND_LIMIT, copy_target, stack_step
+from pinodual.control.gains.nipid import zero_weights_error
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
 from pinodual.control.state import KinematicState
-from pinodual.control.tasks.task import Task
+from pinodual.control.tasks.targets import Trajectory
+from pinodual.control.tasks.task import Task, plan_epoch
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
@@ -148,12 +160,28 @@ class TaskStack:
         self._cond_limit = COND_LIMIT if self.rcond == 0.0 else min(
             COND_LIMIT, 1.0 / (self.rcond * max(sizes)))
         m = int(self._offsets[-1])
-        self._J = np.zeros((m, nv))
-        self._r = np.zeros(m)
-        self._e = np.zeros(m)
-        self._xd = np.zeros(m)
-        self._qdot = np.zeros(nv)
-        self._Qa = np.zeros((nv, nv))
+        n_items = len(self.tasks)
+        m_max = max(sizes)
+        # One float workspace for the compiled step; the stack's buffers are views of it.
+        regions = [("e", m), ("J", m * nv), ("xd", m), ("r", m), ("u", m), ("qdot", nv),
+                   ("Qa", nv * nv), ("sw", n_items), ("eye", 16),
+                   ("fscr", K.FRAME_SCRATCH + 3 * nv),
+                   ("sscr", int(K.solve_scratch_size(nv, m_max)))]
+        starts: dict[str, int] = {}
+        size = 0
+        for name, n in regions:
+            starts[name], size = size, size + n
+        self._W = np.zeros(size)
+        self._wstart = starts
+        W = self._W
+        self._e = W[starts["e"]:starts["e"] + m]
+        self._J = W[starts["J"]:starts["J"] + m * nv].reshape(m, nv)
+        self._xd = W[starts["xd"]:starts["xd"] + m]
+        self._r = W[starts["r"]:starts["r"] + m]
+        self._u = W[starts["u"]:starts["u"] + m]
+        self._qdot = W[starts["qdot"]:starts["qdot"] + nv]
+        self._Qa = W[starts["Qa"]:starts["Qa"] + nv * nv].reshape(nv, nv)
+        W[starts["eye"]:starts["eye"] + 16] = np.eye(4).reshape(16)
         self._level_slices = [slice(int(a), int(b)) for a, b in
                               zip(self._offsets[:-1], self._offsets[1:], strict=True)]
         # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted
@@ -168,10 +196,116 @@ class TaskStack:
                 sl = slice(row, row + task.dim)
                 sw = float(np.sqrt(task.weight)) if len(level) > 1 else 0.0
                 self._items.append((task, self._e[sl], self._J[sl], self._xd[sl],
-                                    self._r[sl], sw, np.zeros(task.dim)))
+                                    self._r[sl], sw, self._u[sl]))
                 row += task.dim
+        W[starts["sw"]:starts["sw"] + n_items] = [item[5] for item in self._items]
         self.errors: list[NDArray[np.float64]] = [item[1] for item in self._items]
         self.commands: list[NDArray[np.float64]] = [item[6] for item in self._items]
+        self._n_levels = len(self.levels)
+        self._plan_frames: tuple[str, ...] | None = None
+        self._plan_epoch = -1
+        self._plan = np.zeros(K.HEADER, dtype=np.int64)
+        self._pinned: list[object] = []
+        self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
+                                  NDArray[np.float64]]] = []
+        self._external: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]]] = []
+        self._build_plan(self.state)
+
+    def _build_plan(self, state: KinematicState) -> None:
+        """Describe the step to the compiled kernel, for states with ``state.frames``."""
+        nv = int(self.arm.nv)
+        L = self._n_levels
+        n_items = len(self._items)
+        m = int(self._offsets[-1])
+        specs = []
+        for task, *_ in self._items:
+            ts = task.kernel_terms(state)
+            gs = task.gain.kernel_gain(task.dim) if ts is not None else None
+            specs.append((ts, gs))
+        # A provider shared with a task on the Python path keeps all its tasks there.
+        by_gain: dict[int, list[int]] = {}
+        for i, (task, *_) in enumerate(self._items):
+            by_gain.setdefault(id(task.gain), []).append(i)
+        for group in by_gain.values():
+            if any(specs[i][1] is None for i in group):
+                for i in group:
+                    specs[i] = (None, None)
+        header = np.zeros(K.HEADER, dtype=np.int64)
+        ints: list[int] = []
+        extra: list[int] = []
+        pinned: list[object] = []
+        dynamic: list[tuple[str, Trajectory, NDArray[np.float64], NDArray[np.float64]]] = []
+        external = []
+        item0 = K.HEADER + L + 1
+        extra0 = item0 + n_items * K.ITEM_INTS
+
+        def address(arr: NDArray[np.float64], shape: tuple[int, ...]) -> int:
+            if (arr.dtype != np.float64 or arr.shape != shape
+                    or not arr.flags.c_contiguous or not arr.flags.aligned):
+                raise DimensionError(f"compiled step: an array of shape {arr.shape} "
+                                     f"({arr.dtype}) where ({shape}, float64) was expected")
+            pinned.append(arr)
+            return int(arr.ctypes.data)
+
+        for (ts, gs), (task, e, J, xd, r, sw, u) in zip(specs, self._items, strict=True):
+            row = int(e.ctypes.data - self._e.ctypes.data) // 8
+            it = [0] * K.ITEM_INTS
+            it[K.IT_ROW], it[K.IT_DIM], it[K.IT_WEIGHTED] = row, task.dim, int(sw != 0.0)
+            if ts is None or gs is None:
+                external.append((task, e, J, xd, r, u))
+                ints += it
+                continue
+            if ts.kind == "frame":
+                assert ts.target is not None
+                it[K.IT_TASK] = K.TASK_FRAME
+                it[K.IT_F], it[K.IT_REF] = ts.frame, ts.reference
+                it[K.IT_MOVES] = int(ts.reference_moves)
+                it[K.IT_R0], it[K.IT_R1] = ts.rows
+                if ts.target.is_constant:
+                    Hd, vel = ts.target.sample_arrays(0.0)
+                else:
+                    Hd, vel = np.zeros((4, 4)), np.zeros(6)
+                    dynamic.append((task.name, ts.target, Hd, vel))
+                it[K.IT_A], it[K.IT_B] = address(Hd, (4, 4)), address(vel, (6,))
+            else:
+                assert ts.indices is not None and ts.joint_target is not None
+                it[K.IT_TASK] = K.TASK_JOINT
+                it[K.IT_A] = extra0 + len(extra)
+                extra += [int(j) for j in ts.indices]
+                it[K.IT_B] = address(ts.joint_target, (task.dim,))
+            if gs.kind == "fixed":
+                it[K.IT_GAIN] = K.GAIN_FIXED
+                it[K.IT_GA] = address(gs.arrays[0], (task.dim,))
+            else:
+                it[K.IT_GAIN] = K.GAIN_NIPID
+                it[K.IT_GA] = address(gs.arrays[0], (task.dim, 7))
+                it[K.IT_GB] = address(gs.arrays[1], (K.NIPID_PARAMS,))
+            ints += it
+        st = self._wstart
+        header[K.HDR_ITEMS], header[K.HDR_LEVELS], header[K.HDR_NV] = n_items, L, nv
+        header[K.HDR_M], header[K.HDR_OFFSETS], header[K.HDR_ITEM0] = m, K.HEADER, item0
+        header[K.HDR_WSIZE] = self._W.shape[0]
+        for key, name in ((K.HDR_E, "e"), (K.HDR_J, "J"), (K.HDR_XD, "xd"), (K.HDR_R, "r"),
+                          (K.HDR_U, "u"), (K.HDR_QDOT, "qdot"), (K.HDR_QA, "Qa"),
+                          (K.HDR_SW, "sw"), (K.HDR_EYE, "eye"), (K.HDR_FSCR, "fscr"),
+                          (K.HDR_SSCR, "sscr")):
+            header[key] = st[name]
+        header[K.HDR_SSIZE] = self._W.shape[0] - st["sscr"]
+        self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
+                                     np.array(extra, dtype=np.int64)]).astype(np.int64)
+        self._pinned = pinned
+        self._dynamic = dynamic
+        self._external = external
+        self._plan_frames = state.frames
+        self._plan_epoch = plan_epoch()
+
+    @property
+    def compiled(self) -> list[bool]:
+        """Per task, whether the compiled step computes it (else :meth:`Task.terms_into`)."""
+        ext = {id(item[0]) for item in self._external}
+        return [id(task) not in ext for task in self.tasks]
 
     def reset(self) -> None:
         """Reset every task (and its gain provider)."""
@@ -204,17 +338,27 @@ class TaskStack:
         if not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0):
             raise OptionError(f"t must be finite and dt finite and > 0 [s], got t={t!r}, "
                               f"dt={dt!r}")
-        for task, e, J, xd, r, sw, u in self._items:
+        if (state.frames is not self._plan_frames and state.frames != self._plan_frames) \
+                or self._plan_epoch != plan_epoch():
+            self._build_plan(state)
+        for name, trajectory, Hd, vel in self._dynamic:
+            H, v = trajectory.sample_arrays(t)
+            if not copy_target(H, v, Hd, vel):
+                raise DimensionError(f"task '{name}': target arrays have the wrong shape")
+        for task, e, J, xd, r, u in self._external:
             task.terms_into(state, t, e, J, xd)
             task.gain.command_into(e, dt, xd, r, u)
-            if sw:
-                J *= sw
-                r *= sw
+        code = stack_step(state._H, state._J, state._q, self._plan, self._W, dt,
+                          self._siciliano, self.damping,
+                          self._cond_limit if self.solver == "fast" else -1.0)
+        if code == self._n_levels and self.solver == "fast":
+            return self._qdot.copy()
+        if code == K.STEP_GAIN_FAILED:
+            raise zero_weights_error(int(self._plan[K.HDR_ERR_COMP]))
+        if code < 0:
+            raise DimensionError("the stack's compiled step does not fit its buffers "
+                                 f"(state frames {state.frames})")
         if self.solver == "fast":
-            solved = stack_solve(self._J, self._r, self._offsets, self._siciliano,
-                                 self.damping, self._qdot, self._Qa, self._cond_limit)
-            if solved == len(self.levels):
-                return self._qdot.copy()
             self.fallbacks += 1
         return self._solve_svd(self._J, self._r)
 

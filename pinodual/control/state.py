@@ -15,28 +15,65 @@ linear velocity of f's origin and the angular velocity of f, both in world
 axes [m/s, rad/s].
 
 The state is explicit: it changes only when :meth:`KinematicState.update` is
-called with a new q, and its arrays are read-only views. An update replaces the
-per-frame placement and Jacobian arrays instead of writing into them, so one
-read before an update keeps its values; ``q`` is refreshed in place.
+called with a new q. Its accessors hand out read-only copies, so one read
+before an update keeps its values; ``q`` is a read-only view refreshed in place.
+
+An update is one Pinocchio call (``computeJointJacobians``) and one compiled
+call (:func:`pinodual.control._kernels.frames_into`) that forms the frame
+placements and ``LOCAL_WORLD_ALIGNED`` Jacobians from Pinocchio's joint
+placements and joint Jacobian, with the same arithmetic as Pinocchio's
+``updateFramePlacement`` and ``getFrameJacobian`` (the tests check equality to
+the last bit). The joint placements are read in place from the ``Data`` the
+state owns; if Pinocchio's memory layout is not the one expected (checked when
+the state is built), the update calls those two functions per frame instead.
 """
 
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Iterable
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.control._kernels import copy_finite
+from pinodual.control._kernels import copy_finite, frames_into
 from pinodual.exceptions import DimensionError, FrameNotFound
 
 __all__ = ["KinematicState"]
 
 
-def _read_only(arr: NDArray[np.float64]) -> NDArray[np.float64]:
-    view = arr.view()
-    view.setflags(write=False)
+def _read_only_copy(arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    out = arr.copy()
+    out.setflags(write=False)
+    return out
+
+
+_SE3_DOUBLES = 12  # an SE3 in memory: rotation (3x3, column-major), then translation (3)
+
+
+def _joint_placements(model: pin.Model, data: pin.Data) -> NDArray[np.float64] | None:
+    """``data.oMi`` as one (njoints, 12) array over Pinocchio's own memory, or None.
+
+    Each row is [R (column-major), t] of a joint placement. Returned only when
+    every joint's rotation and translation arrays are exactly where that layout
+    puts them (otherwise the caller falls back to Pinocchio's per-frame calls).
+    The array does not keep ``data`` alive: its owner must.
+    """
+    n = int(model.njoints)
+    base = int(data.oMi[0].rotation.ctypes.data)
+    step = _SE3_DOUBLES * 8
+    for j in range(n):
+        R, t = data.oMi[j].rotation, data.oMi[j].translation
+        if (int(R.ctypes.data) != base + j * step or R.strides != (8, 24)
+                or int(t.ctypes.data) != base + j * step + 72 or t.strides != (8,)):
+            return None
+    buf = (ctypes.c_double * (n * _SE3_DOUBLES)).from_address(base)
+    view: NDArray[np.float64] = np.ctypeslib.as_array(buf).reshape(n, _SE3_DOUBLES)
+    for j in range(n):
+        if not (np.array_equal(view[j, :9].reshape(3, 3).T, data.oMi[j].rotation)
+                and np.array_equal(view[j, 9:], data.oMi[j].translation)):
+            return None
     return view
 
 
@@ -83,10 +120,31 @@ class KinematicState:
         self.q = self._q.view()
         self.q.setflags(write=False)
         pin.framesForwardKinematics(model, self._data, self._q)
-        # One array per frame, replaced (never written into) at every update; the
-        # accessors hand out read-only views of them.
-        self._Hs: list[NDArray[np.float64]] = [self._data.oMf[fid].homogeneous for fid in ids]
-        self._Js: list[NDArray[np.float64]] = [np.zeros((6, model.nv)) for _ in ids]
+        nv, k = int(model.nv), len(ids)
+        # Every update writes into these (k x 4 x 4 placements, k x 6 x nv Jacobians);
+        # the accessors copy out of them.
+        self._H = np.zeros((k, 4, 4))
+        self._J = np.zeros((k, 6, nv))
+        self._meta = np.zeros((k, 2 + nv), dtype=np.int64)
+        self._placement = np.zeros((k, _SE3_DOUBLES))
+        for i, fid in enumerate(ids):
+            self._H[i] = self._data.oMf[fid].homogeneous
+            frame = model.frames[fid]
+            self._placement[i, :9] = frame.placement.rotation.reshape(9)
+            self._placement[i, 9:] = frame.placement.translation
+            if not self._moving[i]:
+                self._meta[i, 0] = -1
+                continue
+            cols = [c for j in list(model.supports[frame.parentJoint])[1:]
+                    for c in range(model.joints[j].idx_v,
+                                   model.joints[j].idx_v + model.joints[j].nv)]
+            self._meta[i, 0] = frame.parentJoint
+            self._meta[i, 1] = len(cols)
+            self._meta[i, 2:2 + len(cols)] = cols
+        self._any_moving = any(self._moving)
+        self._JwT = self._data.J.T
+        self._oMi = _joint_placements(model, self._data) if self._JwT.flags.c_contiguous \
+            else None
         self._update_moving = [(i, fid) for i, fid in enumerate(ids) if self._moving[i]]
         self.update(self._q if q is None else q)
 
@@ -113,25 +171,29 @@ class KinematicState:
             raise DimensionError(f"q must have shape {self._q.shape}, got {qa.shape}")
         if not copy_finite(qa, self._q):
             raise DimensionError("q must be finite")
-        if not self._update_moving:
+        if not self._any_moving:
             return self
-        model, data = self.model, self._data
-        pin.computeJointJacobians(model, data, self._q)
-        Hs, Js, lwa = self._Hs, self._Js, pin.LOCAL_WORLD_ALIGNED
+        pin.computeJointJacobians(self.model, self._data, self._q)
+        if self._oMi is not None:
+            if not frames_into(self._JwT, self._oMi, self._meta, self._placement, self._H,
+                               self._J):
+                raise DimensionError("kinematic state: Pinocchio's arrays have changed shape")
+            return self
+        model, data, lwa = self.model, self._data, pin.LOCAL_WORLD_ALIGNED
         for i, fid in self._update_moving:
-            Hs[i] = pin.updateFramePlacement(model, data, fid).homogeneous
-            Js[i] = pin.getFrameJacobian(model, data, fid, lwa)
+            self._H[i] = pin.updateFramePlacement(model, data, fid).homogeneous
+            self._J[i] = pin.getFrameJacobian(model, data, fid, lwa)
         return self
 
     @property
     def H(self) -> NDArray[np.float64]:
         """World placements H_wf of :attr:`frames`, shape (k, 4, 4) (a new array)."""
-        return np.array(self._Hs).reshape(len(self._Hs), 4, 4)
+        return self._H.copy()
 
     @property
     def J(self) -> NDArray[np.float64]:
         """``LOCAL_WORLD_ALIGNED`` Jacobians of :attr:`frames`, shape (k, 6, nv) (a new array)."""
-        return np.array(self._Js).reshape(len(self._Js), 6, self.model.nv)
+        return self._J.copy()
 
     def index(self, frame: str) -> int:
         """Position of ``frame`` in :attr:`frames` (and in :attr:`H`, :attr:`J`).
@@ -146,16 +208,16 @@ class KinematicState:
             raise FrameNotFound(frame, self.frames) from None
 
     def homogeneous(self, frame: str) -> NDArray[np.float64]:
-        """H_wf of ``frame``, 4x4 (read-only; the next update replaces it, never changes it)."""
-        return _read_only(self._Hs[self.index(frame)])
+        """H_wf of ``frame``, 4x4 (a read-only copy: the next update does not change it)."""
+        return _read_only_copy(self._H[self.index(frame)])
 
     def placement(self, frame: str) -> pin.SE3:
         """T_wf of ``frame`` as a new ``pin.SE3``."""
-        return pin.SE3(np.array(self._Hs[self.index(frame)]))
+        return pin.SE3(self._H[self.index(frame)].copy())
 
     def jacobian(self, frame: str) -> NDArray[np.float64]:
-        """J_f, 6 x nv, [v; w] in world axes (read-only; the next update replaces it)."""
-        return _read_only(self._Js[self.index(frame)])
+        """J_f, 6 x nv, [v; w] in world axes (a read-only copy; updates do not change it)."""
+        return _read_only_copy(self._J[self.index(frame)])
 
     def moves(self, frame: str) -> bool:
         """False when ``frame`` is fixed to the world (its Jacobian is zero at every q)."""

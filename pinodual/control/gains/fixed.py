@@ -6,7 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pinodual.control._kernels import gain_into
-from pinodual.control.gains.provider import GainProvider
+from pinodual.control.gains.provider import GainProvider, KernelGain
 from pinodual.exceptions import GainError
 
 __all__ = ["FixedGain"]
@@ -73,6 +73,19 @@ class FixedGain(GainProvider):
             raise GainError(f"FixedGain: error, feed-forward, output and command must have "
                             f"one shape, got {error.shape}, {feedforward.shape}, {out.shape}, "
                             f"{u.shape}")
+
+    def kernel_gain(self, dim: int) -> KernelGain | None:
+        """``("fixed", (K,))``, one gain per row.
+
+        ``None`` for a matrix K or a subclass that overrides :meth:`command_into`.
+        """
+        if self._matrix or type(self).command_into is not FixedGain.command_into:
+            return None
+        if self.dim is not None and self.dim != dim:
+            raise GainError(f"FixedGain of dimension {self.dim} on a task of {dim} rows")
+        K = np.broadcast_to(self.K, (dim,)).astype(float)
+        K.setflags(write=False)
+        return KernelGain("fixed", (K,))
 
     def __repr__(self) -> str:
         return f"FixedGain({self.K.tolist()!r})"

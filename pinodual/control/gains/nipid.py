@@ -41,11 +41,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pinodual._validate import finite_array, finite_float, integer
-from pinodual.control._kernels import nipid_step
-from pinodual.control.gains.provider import GainProvider
+from pinodual.control._kernels import NIPID_PARAMS, nipid_step
+from pinodual.control.gains.provider import GainProvider, KernelGain
 from pinodual.exceptions import GainError
 
-__all__ = ["NIPID"]
+__all__ = ["NIPID", "zero_weights_error"]
+
+
+def zero_weights_error(component: int) -> GainError:
+    """The error of an NI-PID step whose weights sum to zero for ``component``."""
+    return GainError(
+        f"NI-PID weights sum to zero for component(s) [{component}]: eq. (7) cannot normalise"
+    )
 
 
 class NIPID(GainProvider):
@@ -118,9 +125,12 @@ class NIPID(GainProvider):
         self._e2 = self._S[:, 4]
         self._u = self._S[:, 5]
         self._shape = (self.dim,)
-        self._P = np.array([*self.eta, 0.0 if self.u_max is None else self.u_max, 1.0, 1.0])
+        # [eta_i, eta_p, eta_d, u_max (0: none), s1, s3, started, history "first",
+        # time-scaled]: the compiled step reads the last three too (kernels.nipid_prepare).
+        self._P = np.array([*self.eta, 0.0 if self.u_max is None else self.u_max, 1.0, 1.0,
+                            0.0, float(history == "first"), float(inputs != "paper")])
+        assert self._P.shape == (NIPID_PARAMS,)
         self._no_xd = np.zeros(0)
-        self._started = False
 
     @property
     def weights(self) -> NDArray[np.float64]:
@@ -141,8 +151,8 @@ class NIPID(GainProvider):
             np.asarray(error, dtype=float))
         if e.shape != self._shape:
             raise GainError(f"error must have shape ({self.dim},), got {e.shape}")
-        if not self._started:
-            self._started = True
+        if self._P[6] == 0.0:
+            self._P[6] = 1.0
             if self.history == "first":
                 self._e1[:] = e
                 self._e2[:] = e
@@ -153,10 +163,18 @@ class NIPID(GainProvider):
         return e
 
     def _bad(self, component: int) -> GainError:
-        return GainError(
-            f"NI-PID weights sum to zero for component(s) [{component}]: "
-            "eq. (7) cannot normalise"
-        )
+        return zero_weights_error(component)
+
+    def kernel_gain(self, dim: int) -> KernelGain | None:
+        """``("nipid", (S, P))``: the packed state this provider steps, read in place.
+
+        ``None`` for a subclass that overrides :meth:`command_into`.
+        """
+        if type(self).command_into is not NIPID.command_into:
+            return None
+        if dim != self.dim:
+            raise GainError(f"NIPID of dimension {self.dim} on a task of {dim} rows")
+        return KernelGain("nipid", (self._S, self._P))
 
     def command_into(
         self, error: NDArray[np.float64], dt: float, feedforward: NDArray[np.float64],
@@ -180,7 +198,7 @@ class NIPID(GainProvider):
         self._e1[:] = 0.0
         self._e2[:] = 0.0
         self._u[:] = 0.0
-        self._started = False
+        self._P[6] = 0.0
 
     def __call__(self, error: ArrayLike, dt: float) -> NDArray[np.float64]:
         """One NI-PID step: returns u(t) for the error e(t).

@@ -4,13 +4,29 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pinodual.exceptions import GainError
 
-__all__ = ["GainProvider"]
+__all__ = ["GainProvider", "KernelGain"]
+
+
+class KernelGain(NamedTuple):
+    """How the stack's compiled step applies a built-in provider (``kernel_gain``).
+
+    Attributes:
+        kind: ``"fixed"`` (``u = K e``, K one gain per component) or ``"nipid"``.
+        arrays: ``(K,)`` of shape (dim,) for ``"fixed"``; ``(S, P)`` for
+            ``"nipid"``, the provider's own packed state (dim x 7) and parameters
+            (see :func:`pinodual.control._kernels.nipid_step`), stepped in place.
+
+    """
+
+    kind: Literal["fixed", "nipid"]
+    arrays: tuple[NDArray[np.float64], ...]
 
 
 class GainProvider(ABC):
@@ -32,7 +48,9 @@ class GainProvider(ABC):
     - :meth:`command_into`: the stack's fast path, writing u and
       ``feedforward + u`` into the stack's buffers;
     - :meth:`log_state`: internal state to record at every step
-      (:func:`pinodual.simulate` stores it in ``Result.gain_state``).
+      (:func:`pinodual.simulate` stores it in ``Result.gain_state``);
+    - :meth:`kernel_gain`: the description the stack's compiled step uses for
+      built-in providers; ``None`` (the default) keeps :meth:`command_into`.
     """
 
     dim: int | None = None
@@ -70,6 +88,14 @@ class GainProvider(ABC):
                             f"{command.shape} for an error of shape {error.shape}")
         u[:] = command
         np.add(feedforward, command, out=out)
+
+    def kernel_gain(self, dim: int) -> KernelGain | None:
+        """How the stack's compiled step applies this provider to ``dim`` rows, or ``None``.
+
+        ``None`` (the default, and what every user provider inherits) means the
+        stack calls :meth:`command_into` at each step.
+        """
+        return None
 
     def log_state(self) -> Mapping[str, NDArray[np.float64]]:
         """Internal state after the last step, by name (arrays are copied by the logger).

@@ -45,8 +45,8 @@ from pinodual._validate import choice
 from pinodual.control._kernels import frame_terms
 from pinodual.control.gains.provider import GainProvider
 from pinodual.control.state import KinematicState
-from pinodual.control.tasks.targets import TargetLike, as_trajectory
-from pinodual.control.tasks.task import Mode, Task, TaskTerms, mode_rows
+from pinodual.control.tasks.targets import TargetLike, Trajectory, as_trajectory
+from pinodual.control.tasks.task import KernelTerms, Mode, Task, TaskTerms, _touch, mode_rows
 from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound, ModelError
 
 if TYPE_CHECKING:
@@ -134,7 +134,7 @@ class FrameTask(Task):
         self.mode = mode
         self.error_type = error
         self.rows = rows
-        self.target = as_trajectory(target)
+        self._target = as_trajectory(target)
         self._r0, self._r1 = rows.start, rows.stop
         self._log = error == "log" and mode != "position"
         self._e6 = np.zeros(6)
@@ -143,6 +143,16 @@ class FrameTask(Task):
         self._T = np.eye(4)
         self._Jzero = np.zeros((6, arm.nv))
         self._slot: tuple[KinematicState, int, int, bool] | None = None
+
+    @property
+    def target(self) -> Trajectory:
+        """The target trajectory of T*_rf (assign a pose, trajectory or callable to replace it)."""
+        return self._target
+
+    @target.setter
+    def target(self, target: TargetLike) -> None:
+        self._target = as_trajectory(target)
+        _touch()
 
     # -- the state's entries for this task, looked up once per state object ---------
     def _check_buffers(self, *buffers: NDArray[np.float64]) -> None:
@@ -200,7 +210,7 @@ class FrameTask(Task):
             slot = self._slot
         assert slot is not None
         _, f, r, moves = slot
-        Hs, Js = state._Hs, state._Js
+        Hs, Js = state._H, state._J
         H_r, J_r = (_EYE4, self._Jzero) if r < 0 else (Hs[r], Js[r])
         if self._log:
             ok = frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, 0, 6, self._e6,
@@ -214,6 +224,18 @@ class FrameTask(Task):
         if not ok:
             self._check_buffers(error, jacobian, feedforward)
             raise DimensionError(f"task '{self.name}': target arrays have the wrong shape")
+
+    def kernel_terms(self, state: KinematicState) -> KernelTerms | None:
+        """The compiled description for ``"paper"`` errors (``None`` for ``"log"``).
+
+        ``None`` as well for a subclass that overrides :meth:`terms_into`, so that
+        the stack calls its override.
+        """
+        if self._log or type(self).terms_into is not FrameTask.terms_into:
+            return None
+        f, r, moves = self._lookup(state)
+        return KernelTerms("frame", frame=f, reference=r, reference_moves=moves,
+                           rows=(self._r0, self._r1), target=self._target)
 
     def terms(self, state: KinematicState, t: float) -> TaskTerms:
         """Error, Jacobian and feed-forward as new arrays."""

@@ -12,7 +12,7 @@ from pinodual._validate import finite_array
 from pinodual.control._kernels import joint_terms
 from pinodual.control.gains.provider import GainProvider
 from pinodual.control.state import KinematicState
-from pinodual.control.tasks.task import Task, TaskTerms
+from pinodual.control.tasks.task import KernelTerms, Task, TaskTerms, _touch
 from pinodual.exceptions import DimensionError, ModelError
 
 if TYPE_CHECKING:
@@ -75,10 +75,26 @@ class JointTask(Task):
         super().__init__(arm, name, len(idx), gain, (), weight)
         self.indices = np.array(idx, dtype=np.int64)
         self.indices.setflags(write=False)
-        self.target = finite_array(target, "joint target", (len(idx),))
+        self._target = finite_array(target, "joint target", (len(idx),))
         self._J = np.zeros((len(idx), arm.nv))
         self._J[np.arange(len(idx)), self.indices] = 1.0
         self._J.setflags(write=False)
+
+    @property
+    def target(self) -> NDArray[np.float64]:
+        """The target angles [rad], shape (dim,) (read at every step)."""
+        return self._target
+
+    @target.setter
+    def target(self, target: ArrayLike) -> None:
+        self._target = finite_array(target, "joint target", (self.dim,))
+        _touch()
+
+    def kernel_terms(self, state: KinematicState) -> KernelTerms | None:
+        """The compiled description (``None`` for a subclass overriding :meth:`terms_into`)."""
+        if type(self).terms_into is not JointTask.terms_into:
+            return None
+        return KernelTerms("joint", indices=self.indices, joint_target=self._target)
 
     def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
         """q*_j - q_j [rad], shape (dim,)."""

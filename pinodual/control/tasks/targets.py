@@ -63,7 +63,15 @@ class Trajectory(ABC):
     Subclasses implement :meth:`__call__`. The stack reads targets through
     :meth:`sample_arrays`, whose default converts the sample; built-in targets
     override it to fill buffers they own, without allocating.
+
+    Attributes:
+        is_constant: True when :meth:`sample_arrays` returns the same two arrays,
+            with the same values, at every t (:class:`ConstantPose`): the stack's
+            compiled step then reads them in place instead of sampling each step.
+            False by default.
     """
+
+    is_constant: bool = False
 
     @abstractmethod
     def __call__(self, t: float) -> TargetSample:
@@ -88,6 +96,8 @@ class Trajectory(ABC):
 
 class ConstantPose(Trajectory):
     """A fixed target pose with zero velocity."""
+
+    is_constant = True
 
     def __init__(self, pose: pin.SE3) -> None:
         """Hold ``pose`` (copied) in the task frame.

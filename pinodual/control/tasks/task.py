@@ -20,7 +20,12 @@ frames it reads. Everything else has a default built on those:
 - :meth:`Task.terms_into` is the stack's fast path: it writes the three into
   the stack's buffers. Built-in tasks override it with compiled kernels.
 - :meth:`Task.displacement` is what the Jacobian maps ``qdot dt`` to, used by
-  :func:`pinodual.testing.check_task_jacobian`.
+  :func:`pinodual.testing.check_task_jacobian`;
+- :meth:`Task.kernel_terms` describes the task to the stack's compiled step;
+  ``None`` (the default) keeps it on the :meth:`Task.terms_into` path.
+
+A user task is fastest when it overrides :meth:`Task.terms_into` and writes
+straight into the buffers it is given (the stack's own rows, no copy).
 """
 
 from __future__ import annotations
@@ -38,9 +43,24 @@ from pinodual.control.state import KinematicState
 from pinodual.exceptions import DimensionError, GainError
 
 if TYPE_CHECKING:
+    from pinodual.control.tasks.targets import Trajectory
     from pinodual.models.dual_arm import DualArm
 
-__all__ = ["MODES", "Mode", "Task", "TaskTerms", "mode_rows"]
+__all__ = ["MODES", "KernelTerms", "Mode", "Task", "TaskTerms", "mode_rows", "plan_epoch"]
+
+_EPOCH = [0]
+
+
+def plan_epoch() -> int:
+    """A counter that grows whenever a task's gain or target object is replaced.
+
+    A stack compares it with the value it planned at, and plans again when it moved.
+    """
+    return _EPOCH[0]
+
+
+def _touch() -> None:
+    _EPOCH[0] += 1
 
 Mode = Literal["pose", "position", "orientation"]
 MODES: tuple[Mode, ...] = ("pose", "position", "orientation")
@@ -70,6 +90,32 @@ class TaskTerms(NamedTuple):
     error: NDArray[np.float64]
     jacobian: NDArray[np.float64]
     feedforward: NDArray[np.float64]
+
+
+class KernelTerms(NamedTuple):
+    """How the stack's compiled step computes a built-in task's terms (:meth:`Task.kernel_terms`).
+
+    Attributes:
+        kind: ``"frame"`` (:func:`~pinodual.control._kernels.frame_terms`, paper
+            error) or ``"joint"`` (:func:`~pinodual.control._kernels.joint_terms`).
+        frame: Index of the moving frame f in the state (frame tasks; else -1).
+        reference: Index of the reference frame r in the state, -1 for the world.
+        reference_moves: Whether r moves (its Jacobian is used).
+        rows: (r0, r1), the rows of [translation; rotation] the task keeps.
+        target: The trajectory of T*_rf (frame tasks).
+        indices: Velocity indices of the joints (joint tasks), int64.
+        joint_target: The target angles [rad] (joint tasks), read at every step.
+
+    """
+
+    kind: Literal["frame", "joint"]
+    frame: int = -1
+    reference: int = -1
+    reference_moves: bool = False
+    rows: tuple[int, int] = (0, 0)
+    target: Trajectory | None = None
+    indices: NDArray[np.int64] | None = None
+    joint_target: NDArray[np.float64] | None = None
 
 
 class Task(ABC):
@@ -115,12 +161,37 @@ class Task(ABC):
         self.arm = arm
         self.name = str(name)
         self.dim = int(dim)
-        self.gain = gain
+        self._gain = gain
         self.frames: tuple[str, ...] = tuple(frames)
         self.weight = finite_float(weight, f"weight of task '{name}'", lo=0.0, lo_open=True)
         self.nv = int(arm.nv)
         self._zeros = np.zeros(self.dim)
         self._zeros.setflags(write=False)
+
+    @property
+    def gain(self) -> GainProvider:
+        """The gain provider (replacing it is seen by every stack at its next step)."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, gain: GainProvider) -> None:
+        require_type(gain, "gain", GainProvider,
+                     "a pinodual GainProvider (FixedGain, NIPID or a subclass)")
+        if gain.dim is not None and gain.dim != self.dim:
+            raise GainError(f"task '{self.name}' has {self.dim} rows but its gain {gain!r} "
+                            f"has dimension {gain.dim}")
+        self._gain = gain
+        _touch()
+
+    def kernel_terms(self, state: KinematicState) -> KernelTerms | None:
+        """How the stack's compiled step computes this task at ``state``, or ``None``.
+
+        ``None`` (the default, and what every user task inherits) means the stack
+        calls :meth:`terms_into` at each step. Built-in tasks return a
+        :class:`KernelTerms`; a subclass that changes their error or Jacobian must
+        return ``None``.
+        """
+        return None
 
     @abstractmethod
     def error(self, state: KinematicState, t: float) -> NDArray[np.float64]:
