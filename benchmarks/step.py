@@ -1,16 +1,27 @@
-"""Cost of one control step, side by side: Pinocchio's floor, pinodual, pink (and placo).
+"""Cost of one control step, side by side in one process: Pinocchio's floor, pinodual, pink, placo.
 
-One process, one machine. Each variant runs >= 2000 steps after a warm-up,
-repeated >= 5 times; the table gives the median time per step [us].
+One process, one machine. Each variant runs STEPS steps after a warm-up, REPEATS
+times; the table gives the median time per step [us] (``time.perf_counter``).
 
 - pinocchio_floor_us: computeJointJacobians + updateFramePlacements + two
   getFrameJacobian(LOCAL_WORLD_ALIGNED), nothing else.
 - pinodual_fixed_us / pinodual_nipid_us: TaskStack.velocity + pin.integrate
-  through the public API, "paper" projection, FixedGain / NIPID gains.
+  through the public API, "paper" projection, FixedGain / NIPID gains, on the
+  paper's dual Baxter (primary relative pose, secondary arm-A pose).
 - pink_us: pink's RelativeFrameTask + FrameTask solved by its QP (daqp, else
   quadprog) with no configuration limits, then integrated.
+- placo_us: placo's update_kinematics + KinematicsSolver.solve(True) on the same
+  URDF (written to a temporary file), relative frame task hard, frame task soft,
+  regularisation 1e-6, floating base masked, no limits.
+- levels: the step with 1..6 priority levels, each adding one task type.
+- user_task: a task written against the public Task interface (plain numpy error
+  and Jacobian), beside the same task built in.
+- constrained: reserved for the constrained step (benchmarks/constrained.py).
 
-Run:  python benchmarks/step.py [--json FILE] [--scaling] [--plot FILE.png]
+pink and placo are measured when importable (``pip install . placo pin-pink`` in
+one virtual environment gives all three on one Pinocchio, see docs/performance.md).
+
+Run:  python benchmarks/step.py [--json FILE] [--plot FILE.png] [--quick]
 """
 
 from __future__ import annotations
@@ -20,24 +31,26 @@ import json
 import platform
 import statistics
 import sys
+import tempfile
 import time
 from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 import pinodual as pd
-from pinodual.models.loading import load_model_from_string
-from pinodual.models.urdf import ArmPlacement, multi_arm_urdf
 from pinodual.study.results import versions
 
 DT = 0.01
 STEPS = 2000
 REPEATS = 7
 WARMUP = 200
+CONVERGE_STEPS = int(20.0 / DT)  # 20 s simulated
 
 
 def _targets(arm):
+    """T*_23 (frame {3} in {2}) and T*_12 (frame {2} in {1}), as in the constant experiment."""
     T23 = arm.relative_placement(arm.q0)
     T12 = arm.absolute_placement(arm.q0)
     return (pin.SE3(T23.rotation, np.array([0.0, -0.5, 0.2])),
@@ -56,9 +69,17 @@ def _time(step, steps=STEPS, repeats=REPEATS):
     return statistics.median(samples)
 
 
+def _reached(arm, q, t1, t2):
+    """Primary within 1 mm and secondary within 1 cm of their targets at q."""
+    T23 = arm.relative_placement(q)
+    T12 = arm.absolute_placement(q)
+    return bool(np.linalg.norm(T23.translation - t1.translation) < 1e-3
+                and np.linalg.norm(T12.translation - t2.translation) < 1e-2)
+
+
 def bench_floor(arm):
     model, data = arm.model, arm.model.createData()
-    f2, f3 = model.getFrameId("a_ee"), model.getFrameId("b_ee")
+    f2, f3 = model.getFrameId(arm.frames[2]), model.getFrameId(arm.frames[3])
     q = arm.q0.copy()
     lwa = pin.LOCAL_WORLD_ALIGNED
 
@@ -71,16 +92,9 @@ def bench_floor(arm):
     return _time(step)
 
 
-def _pinodual_step(arm, gains):
-    t1, t2 = _targets(arm)
-    if gains == "fixed":
-        g1, g2 = pd.FixedGain(2.0), pd.FixedGain(3.0)
-    else:
-        g1 = pd.NIPID(6, 5.0, 1.0, 1.0, 1.0, seed=0, inputs="time-scaled", u_max=0.5)
-        g2 = pd.NIPID(6, 5.0, 1.0, 1.0, 1.0, seed=1, inputs="time-scaled", u_max=0.5)
-    stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, g1), pd.FramePoseTask(arm, t2, g2)])
-    model = arm.model
-    state = {"q": arm.q0.copy(), "t": 0.0}
+def _run(stack, model, q0):
+    """A step closure: qdot from the stack, then pin.integrate, time advancing by DT."""
+    state = {"q": q0.copy(), "t": 0.0}
 
     def step():
         q = state["q"]
@@ -88,11 +102,27 @@ def _pinodual_step(arm, gains):
         state["q"] = pin.integrate(model, q, qdot * DT)
         state["t"] += DT
 
-    return stack, state, step
+    return state, step
+
+
+def _gains(kind):
+    if kind == "fixed":
+        return pd.FixedGain(2.0), pd.FixedGain(3.0)
+    return (pd.NIPID(6, 5.0, 1.0, 1.0, 1.0, seed=0, inputs="time-scaled", u_max=0.5),
+            pd.NIPID(6, 5.0, 1.0, 1.0, 1.0, seed=1, inputs="time-scaled", u_max=0.5))
 
 
 def bench_pinodual(arm, gains):
-    return _time(_pinodual_step(arm, gains)[2])
+    t1, t2 = _targets(arm)
+    g1, g2 = _gains(gains)
+    stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, g1), pd.FramePoseTask(arm, t2, g2)])
+    us = _time(_run(stack, arm.model, arm.q0)[1])
+    g1, g2 = _gains(gains)
+    stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, g1), pd.FramePoseTask(arm, t2, g2)])
+    state, step = _run(stack, arm.model, arm.q0)
+    for _ in range(CONVERGE_STEPS):
+        step()
+    return us, _reached(arm, state["q"], t1, t2)
 
 
 def bench_pink(arm):
@@ -106,96 +136,150 @@ def bench_pink(arm):
     if solver is None:
         return None, None, None
     t1, t2 = _targets(arm)
-    rel = RelativeFrameTask("b_ee", "a_ee", position_cost=1.0, orientation_cost=1.0, gain=1.0)
+    rel = RelativeFrameTask(arm.frames[3], arm.frames[2], position_cost=1.0,
+                            orientation_cost=1.0, gain=1.0)
     rel.set_target(t1)
-    hand = FrameTask("a_ee", position_cost=1.0, orientation_cost=1.0, gain=1.0)
-    hand.set_target(t2)
+    hand = FrameTask(arm.frames[2], position_cost=1.0, orientation_cost=1.0, gain=1.0)
+    hand.set_target(arm.state(arm.q0, [arm.frames[1]]).placement(arm.frames[1]) * t2)
     tasks = [rel, hand]
-    damping = 1e-8
 
     def make():
         conf = pink.Configuration(arm.model, arm.model.createData(), arm.q0.copy())
 
         def step():
-            v = pink.solve_ik(conf, tasks, DT, solver=solver, damping=damping, limits=[],
+            v = pink.solve_ik(conf, tasks, DT, solver=solver, damping=1e-8, limits=[],
                               safety_break=False)
             conf.integrate_inplace(v, DT)
 
         return conf, step
 
+    us = _time(make()[1])
     conf, step = make()
-    us = _time(step)
-    conf, step = make()
-    for _ in range(int(20.0 / DT)):  # 20 s simulated from q0
+    for _ in range(CONVERGE_STEPS):
         step()
-    T23 = arm.relative_placement(conf.q)
-    T12 = arm.absolute_placement(conf.q)
-    converged = bool(np.linalg.norm(T23.translation - t1.translation) < 1e-3
-                     and np.linalg.norm(T12.translation - t2.translation) < 1e-2)
-    return us, converged, solver
+    return us, _reached(arm, conf.q, t1, t2), solver
 
 
 def bench_placo(arm):
+    """placo on the same URDF and targets; (us, converged) or (None, None) without placo."""
     try:
-        import placo  # noqa: F401
+        import placo
     except ImportError:
-        return None
-    return None  # placo needs its own robot wrapper; not measured when absent
+        return None, None
+    if arm.urdf is None:
+        return None, None
+    t1, t2 = _targets(arm)
+    T_w1 = arm.state(arm.q0, [arm.frames[1]]).placement(arm.frames[1])
+    T_w2 = (T_w1 * t2).homogeneous
+    names = [n for n in arm.model.names[1:]]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "dual_arm.urdf"
+        path.write_bytes(arm.urdf)
+
+        def make():
+            robot = placo.RobotWrapper(str(path), placo.Flags.ignore_collisions)
+            for name, value in zip(names, arm.q0, strict=True):
+                robot.set_joint(name, float(value))
+            robot.update_kinematics()
+            solver = placo.KinematicsSolver(robot)
+            solver.mask_fbase(True)
+            solver.enable_joint_limits(False)
+            solver.enable_velocity_limits(False)
+            solver.dt = DT
+            rel = solver.add_relative_frame_task(arm.frames[2], arm.frames[3], t1.homogeneous)
+            rel.configure("relative", "hard", 1.0, 1.0)
+            hand = solver.add_frame_task(arm.frames[2], T_w2)
+            hand.configure("hand", "soft", 1.0, 1.0)
+            solver.add_regularization_task(1e-6)
+
+            def step():
+                robot.update_kinematics()
+                solver.solve(True)
+
+            return robot, step
+
+        us = _time(make()[1])
+        robot, step = make()
+        for _ in range(CONVERGE_STEPS):
+            step()
+        q = np.array([robot.get_joint(name) for name in names])
+    return us, _reached(arm, q, t1, t2)
 
 
-def _arm_model(n_arms):
-    table = pd.baxter_table()
-    placements = [ArmPlacement(table, f"{chr(ord('a') + i)}_", (0.0, -0.5 * i, 0.0))
-                  for i in range(n_arms)]
-    return load_model_from_string(multi_arm_urdf(placements))
+class UserPosition(pd.Task):
+    """World position of one frame, written as a user would: plain numpy on the public API."""
+
+    def __init__(self, arm, frame, target, gain):
+        super().__init__(arm, "user", 3, gain, frames=(frame,))
+        self.frame = frame
+        self.p = np.array(target, dtype=float)
+
+    def error(self, state, t):
+        return self.p - state.homogeneous(self.frame)[:3, 3]
+
+    def jacobian(self, state, t):
+        return state.jacobian(self.frame)[:3]
 
 
-def scaling(dual):
-    """Time per step against the number of levels (dual arm) and of DoF."""
-    out = {"levels": {}, "dof": {}}
-    t1, t2 = _targets(dual)
-    q_ref = dual.q0.copy()
-    for levels in (1, 2, 3, 4):
-        tasks = [pd.RelativePoseTask(dual, t1, pd.FixedGain(2.0)),
-                 pd.FramePoseTask(dual, t2, pd.FixedGain(3.0), mode="position"),
-                 pd.FramePoseTask(dual, t2, pd.FixedGain(3.0), mode="orientation", name="o"),
-                 pd.PostureTask(dual, q_ref, pd.FixedGain(0.5))][:levels]
-        stack = pd.TaskStack(tasks)
-        state = {"q": dual.q0.copy()}
+class UserPositionInto(UserPosition):
+    """The same task on the documented fast path: terms_into writes into the stack's rows."""
 
-        def step(stack=stack, state=state):
-            qd = stack.velocity(state["q"], 0.0, DT)
-            state["q"] = pin.integrate(dual.model, state["q"], qd * DT)
+    def terms_into(self, state, t, error, jacobian, feedforward):
+        H, J = state.frame_arrays(self.frame)
+        np.subtract(self.p, H[:3, 3], out=error)
+        jacobian[:] = J[:3]
+        feedforward[:] = 0.0
 
-        out["levels"][levels] = _time(step, steps=STEPS, repeats=5)
-    for n_arms in (1, 2, 4):
-        model = _arm_model(n_arms)
-        arm = _Model(model)
-        target = pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.4]))
-        stack = pd.TaskStack([pd.FrameTask(arm, "a_ee", target, pd.FixedGain(2.0), name="p"),
-                              pd.PostureTask(arm, np.zeros(model.nq), pd.FixedGain(0.5))])
-        state = {"q": np.full(model.nq, 0.3)}
 
-        def step(stack=stack, state=state, model=model):
-            qd = stack.velocity(state["q"], 0.0, DT)
-            state["q"] = pin.integrate(model, state["q"], qd * DT)
+def _level_tasks(arm):
+    """Level k adds: pose, position, orientation, posture, joint subset, weighted level."""
+    t1, t2 = _targets(arm)
+    a_joints = [int(i) for i in arm.a_idx[:2]]
+    return [
+        pd.RelativePoseTask(arm, t1, pd.FixedGain(2.0)),
+        pd.FramePoseTask(arm, t2, pd.FixedGain(3.0), mode="position"),
+        pd.FramePoseTask(arm, t2, pd.FixedGain(3.0), mode="orientation", name="o"),
+        pd.PostureTask(arm, arm.q0, pd.FixedGain(0.5)),
+        pd.JointTask(arm, a_joints, arm.q0[arm.a_idx[:2]], pd.FixedGain(0.5), name="j"),
+        [pd.FrameTask(arm, arm.frames[3], pin.SE3(np.eye(3), np.array([0.6, -0.4, 0.4])),
+                      pd.FixedGain(1.0), mode="position", name="w1", weight=2.0),
+         pd.PostureTask(arm, arm.q0, pd.FixedGain(0.2), name="w2", weight=0.5)],
+    ]
 
-        out["dof"][model.nv] = _time(step, steps=STEPS, repeats=5)
+
+def bench_levels(arm, steps):
+    out = {}
+    tasks = _level_tasks(arm)
+    for k in range(1, 7):
+        stack = pd.TaskStack(tasks[:k])
+        out[str(k)] = _time(_run(stack, arm.model, arm.q0)[1], steps=steps, repeats=5)
+        out[f"{k}_fallbacks"] = stack.fallbacks
     return out
 
 
-class _Model:
-    """What tasks need of an arm (model, nq, nv), for generated models of any size."""
-
-    def __init__(self, model):
-        self.model, self.nq, self.nv = model, model.nq, model.nv
+def bench_user(arm, steps):
+    t1, _ = _targets(arm)
+    p = arm.state(arm.q0, [arm.frames[2]]).homogeneous(arm.frames[2])[:3, 3] + [0.05, 0, 0]
+    out = {}
+    cases = {
+        "builtin_us": pd.FrameTask(arm, arm.frames[2], pin.SE3(np.eye(3), p), pd.FixedGain(2.0),
+                                   mode="position", name="user"),
+        "user_numpy_us": UserPosition(arm, arm.frames[2], p, pd.FixedGain(2.0)),
+        "user_terms_into_us": UserPositionInto(arm, arm.frames[2], p, pd.FixedGain(2.0)),
+    }
+    for key, task in cases.items():
+        stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, pd.FixedGain(2.0)), task])
+        out[key] = _time(_run(stack, arm.model, arm.q0)[1], steps=steps, repeats=5)
+    out["user_numpy_over_builtin"] = out["user_numpy_us"] / out["builtin_us"]
+    out["user_terms_into_over_builtin"] = out["user_terms_into_us"] / out["builtin_us"]
+    return out
 
 
 def _versions():
     out = versions()
     out["machine"] = platform.machine()
     out["cpu"] = _cpu_name()
-    for dist in ("pin-pink", "daqp", "quadprog"):
+    for dist in ("pin", "pin-pink", "daqp", "quadprog", "placo", "numba"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
@@ -218,39 +302,44 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", default=None, metavar="FILE", help="write the numbers")
-    parser.add_argument("--scaling", action="store_true", help="also levels/DoF growth")
     parser.add_argument("--plot", default=None, metavar="FILE.png", help="bar chart")
+    parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     args = parser.parse_args()
+    steps = 300 if args.quick else STEPS
 
     arm = pd.DualArm.baxter(offset=(0.0, -0.5, 0.0))
-    res = {"pinocchio_floor_us": bench_floor(arm),
-           "pinodual_fixed_us": bench_pinodual(arm, "fixed"),
-           "pinodual_nipid_us": bench_pinodual(arm, "nipid")}
-    pink_us, pink_converged, solver = bench_pink(arm)
-    res["pink_us"] = pink_us
-    res["pink_converged"] = pink_converged
-    res["pink_solver"] = solver
-    res["placo_us"] = bench_placo(arm)
-    res["pink_over_nipid"] = None if pink_us is None else pink_us / res["pinodual_nipid_us"]
-    res["nipid_over_floor"] = res["pinodual_nipid_us"] / res["pinocchio_floor_us"]
+    res: dict[str, object] = {"pinocchio_floor_us": bench_floor(arm)}
+    res["pinodual_fixed_us"], res["pinodual_fixed_converged"] = bench_pinodual(arm, "fixed")
+    res["pinodual_nipid_us"], res["pinodual_nipid_converged"] = bench_pinodual(arm, "nipid")
+    res["placo_us"], res["placo_converged"] = bench_placo(arm)
+    res["pink_us"], res["pink_converged"], res["pink_solver"] = bench_pink(arm)
+    res["levels"] = bench_levels(arm, steps)
+    res["user_task"] = bench_user(arm, steps)
+    res["constrained"] = None  # the constrained step: benchmarks/constrained.py
+    floor = float(res["pinocchio_floor_us"])
+    fixed, nipid = float(res["pinodual_fixed_us"]), float(res["pinodual_nipid_us"])
+    res["fixed_over_floor"] = fixed / floor
+    res["nipid_over_floor"] = nipid / floor
+    placo_us = res["placo_us"]
+    res["fixed_over_placo"] = None if placo_us is None else fixed / float(placo_us)
+    res["nipid_over_placo"] = None if placo_us is None else nipid / float(placo_us)
+    res["pink_over_nipid"] = None if res["pink_us"] is None else float(res["pink_us"]) / nipid
+    lv = res["levels"]
+    res["level_increments_over_floor"] = [
+        (lv[str(k)] - lv[str(k - 1)]) / floor for k in range(2, 7)]  # type: ignore[index]
     res["versions"] = _versions()
-    if args.scaling:
-        res["scaling"] = scaling(arm)
 
-    print(f"{'variant':24s} {'us/step':>10s} {'x floor':>8s}")
-    for key in ("pinocchio_floor_us", "pinodual_fixed_us", "pinodual_nipid_us", "pink_us"):
-        v = res[key]
+    print(f"{'variant':28s} {'us/step':>9s} {'x floor':>8s}")
+    rows = [(k, res[k]) for k in ("pinocchio_floor_us", "pinodual_fixed_us",
+                                  "pinodual_nipid_us", "placo_us", "pink_us")]
+    rows += [(f"levels {k}", lv[str(k)]) for k in range(1, 7)]  # type: ignore[index]
+    rows += [(k, v) for k, v in res["user_task"].items() if k.endswith("_us")]  # type: ignore[union-attr]
+    for key, v in rows:
         if v is None:
-            print(f"{key:24s} {'n/a':>10s}")
+            print(f"{key:28s} {'n/a':>9s}")
         else:
-            print(f"{key:24s} {v:10.1f} {v / res['pinocchio_floor_us']:8.1f}")
-    if pink_us is not None:
-        print(f"pink / pinodual_nipid = {res['pink_over_nipid']:.1f} "
-              f"(pink converged: {pink_converged}, solver {solver})")
-    print(f"pinodual_nipid / floor = {res['nipid_over_floor']:.1f}")
-    if args.scaling:
-        print("levels:", {k: round(v, 1) for k, v in res["scaling"]["levels"].items()})
-        print("dof:   ", {k: round(v, 1) for k, v in res["scaling"]["dof"].items()})
+            print(f"{key:28s} {v:9.2f} {float(v) / floor:8.2f}")
+    print(f"placo converged: {res['placo_converged']}, pink converged: {res['pink_converged']}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=2)
@@ -266,27 +355,34 @@ def _plot(res, path):
     import matplotlib.pyplot as plt
 
     keys = [k for k in ("pinocchio_floor_us", "pinodual_fixed_us", "pinodual_nipid_us",
-                        "pink_us") if res[k] is not None]
-    ncols = 3 if "scaling" in res else 1
-    fig, axes = plt.subplots(1, ncols, figsize=(5 * ncols, 4), squeeze=False)
-    ax = axes[0, 0]
+                        "placo_us", "pink_us") if res[k] is not None]
+    colours = {"pinocchio_floor_us": "0.5", "pinodual_fixed_us": "tab:blue",
+               "pinodual_nipid_us": "tab:cyan", "placo_us": "tab:green", "pink_us": "tab:red"}
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    ax = axes[0]
     ax.bar([k.replace("_us", "") for k in keys], [res[k] for k in keys],
-           color=["0.5", "tab:blue", "tab:orange", "tab:red"][: len(keys)])
+           color=[colours[k] for k in keys])
     ax.set_ylabel("time per control step [us]")
     ax.set_yscale("log")
     ax.tick_params(axis="x", rotation=20)
-    ax.set_title("dual Baxter, 14 DoF, 2 tasks")
-    if "scaling" in res:
-        lv = res["scaling"]["levels"]
-        axes[0, 1].plot(list(map(int, lv)), list(lv.values()), "o-")
-        axes[0, 1].set_xlabel("number of priority levels")
-        axes[0, 1].set_ylabel("time per step [us]")
-        axes[0, 1].set_title("levels (dual arm)")
-        dof = res["scaling"]["dof"]
-        axes[0, 2].plot(list(map(int, dof)), list(dof.values()), "o-")
-        axes[0, 2].set_xlabel("number of DoF (1, 2, 4 arms)")
-        axes[0, 2].set_ylabel("time per step [us]")
-        axes[0, 2].set_title("DoF (pose + posture)")
+    ax.set_title("dual Baxter, 14 DoF, 2 levels")
+    lv = res["levels"]
+    ks = list(range(1, 7))
+    axes[1].plot(ks, [lv[str(k)] for k in ks], "o-", label="pinodual")
+    floor = res["pinocchio_floor_us"]
+    axes[1].plot(ks, [lv["1"] + 3 * floor * (k - 1) for k in ks], "--", color="0.5",
+                 label="+3 x floor per level")
+    axes[1].set_xticks(ks, ["pose", "+position", "+orient.", "+posture", "+joints",
+                            "+weighted"], rotation=20)
+    axes[1].set_ylabel("time per step [us]")
+    axes[1].set_title("priority levels (dual arm)")
+    axes[1].legend()
+    ut = res["user_task"]
+    names = ["builtin_us", "user_numpy_us", "user_terms_into_us"]
+    axes[2].bar(["built in", "user (numpy)", "user (terms_into)"], [ut[k] for k in names],
+                color=["tab:blue", "tab:orange", "tab:purple"])
+    axes[2].set_ylabel("time per step [us]")
+    axes[2].set_title("relative pose + a position task")
     for a in axes.flat:
         a.grid(alpha=0.3)
     fig.tight_layout()

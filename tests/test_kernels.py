@@ -10,6 +10,7 @@ from pinodual import (
     DualArm,
     FixedGain,
     FramePoseTask,
+    JointTask,
     KinematicState,
     PostureTask,
     RelativePoseTask,
@@ -110,15 +111,48 @@ def test_stack_matches_textbook_pseudo_inverses(arm, rng, projection):
         np.testing.assert_allclose(v, ref, atol=1e-9 * (1 + np.abs(ref).max()))
 
 
-def test_fast_solver_falls_back_at_singularity():
+def test_fast_solver_at_and_near_a_singularity():
+    """At q = 0 J_R loses rank exactly: the fast solver drops the dependent direction and
+    equals the SVD; just off it (a tiny but non-zero singular value) it hands over to the SVD."""
     arm = DualArm.baxter(offset=(0, -0.5, 0))
-    q = np.zeros(14)  # both arms stretched: J_R loses rank
-    T23, T12 = arm.relative_placement(q), arm.absolute_placement(q)
-    stack = TaskStack([RelativePoseTask(arm, T23, FixedGain(1.0)),
-                       FramePoseTask(arm, T12, FixedGain(1.0))])
-    v = stack.velocity(q, 0.0, 0.01)
-    assert stack.fallbacks == 1
-    assert np.all(np.isfinite(v))
+    T23, T12 = arm.relative_placement(np.zeros(14)), arm.absolute_placement(np.zeros(14))
+    T23 = T23 * pin.SE3(np.eye(3), np.array([0.01, 0.02, -0.01]))
+    for eps, fallbacks in ((0.0, 0), (1e-9, 1)):
+        q = np.full(14, eps)
+        stacks = [TaskStack([RelativePoseTask(arm, T23, FixedGain(1.0)),
+                             FramePoseTask(arm, T12, FixedGain(1.0))], solver=solver)
+                  for solver in ("fast", "svd")]
+        v, v_ref = (stack.velocity(q, 0.0, 0.01) for stack in stacks)
+        assert stacks[0].fallbacks == fallbacks
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * np.abs(v_ref).max())
+
+
+@pytest.mark.parametrize("projection, damping", [("paper", 0.0), ("siciliano", 0.0),
+                                                 ("paper", 0.05)])
+def test_rank_deficient_levels_stay_on_the_fast_path(arm, rng, projection, damping):
+    """Six levels on 14 joints (a 14-row posture under 12 task rows, joints and a weighted
+    level below it): dependent rows are dropped, and qdot equals the SVD path's."""
+    T23, T12 = arm.relative_placement(arm.q0), arm.absolute_placement(arm.q0)
+    fast_steps = 0
+    for _ in range(15):
+        q = rng.uniform(arm.model.lowerPositionLimit, arm.model.upperPositionLimit)
+
+        def levels(q=q):
+            return [RelativePoseTask(arm, T23, FixedGain(1.3)),
+                    FramePoseTask(arm, T12, FixedGain(0.7), mode="position"),
+                    FramePoseTask(arm, T12, FixedGain(0.7), mode="orientation", name="o"),
+                    PostureTask(arm, arm.q0, FixedGain(0.2)),
+                    JointTask(arm, [0, 8], [0.1, -0.2], FixedGain(0.5)),
+                    [FramePoseTask(arm, T12, FixedGain(1.0), mode="position", name="w",
+                                   weight=2.0),
+                     PostureTask(arm, q, FixedGain(0.3), name="p2", weight=0.5)]]
+
+        fast = TaskStack(levels(), projection, damping)
+        ref = TaskStack(levels(), projection, damping, solver="svd")
+        v, v_ref = fast.velocity(q, 0.0, 0.01), ref.velocity(q, 0.0, 0.01)
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * (1 + np.abs(v_ref).max()))
+        fast_steps += fast.fallbacks == 0
+    assert fast_steps >= 12
 
 
 @pytest.mark.parametrize("u_max, history, inputs", [(None, "zero", "paper"),

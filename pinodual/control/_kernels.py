@@ -226,6 +226,12 @@ def joint_terms(q: np.ndarray, idx: np.ndarray, target: np.ndarray, e: np.ndarra
     return True
 
 
+DROP_TOL = 1e-13
+"""A row whose residual after Gram-Schmidt is at most this (absolute) depends on the
+rows above it: the rank-revealing path drops it (the SVD path drops such directions
+too: their singular values are below its absolute threshold 1e-12)."""
+
+
 @_jit
 def _orthonormalise(
     rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
@@ -267,7 +273,7 @@ def _orthonormalise(
             rho += Q[i, c] * Q[i, c]
         rho = math.sqrt(rho)
         C[i, i] = rho
-        if rho == 0.0:
+        if rho <= DROP_TOL:  # a dependent row: see _orthonormalise_rr
             return False
         for c in range(n):
             Q[i, c] /= rho
@@ -356,9 +362,154 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray, G: np.ndarray,
 
 
 @_jit
+def _orthonormalise_rr(
+    rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
+    cond_limit: float, Ci: np.ndarray, kept: np.ndarray,
+) -> int:
+    """Rank-revealing :func:`_orthonormalise`: dependent rows are dropped, not fatal.
+
+    Writes B = rows projected off span(Qa[:ka]); Q[:kr] orthonormal rows spanning
+    B's rows; C (m x m) with B = C[:, :kr] Q[:kr] up to residuals of at most
+    DROP_TOL per dropped row; kept[p] the row of B that gave Q[p]. Returns kr, or
+    -1 when the kept part is ill-conditioned (its infinity-norm condition number,
+    counted with every row's coefficients, above ``cond_limit``; or its smallest
+    singular value possibly below 1e-9), or when more than 100 rows make the
+    dropped residuals' norm bound too loose. The caller then uses the SVD.
+    """
+    m, n = rows.shape
+    if m > 100:
+        return -1
+    for i in range(m):
+        for c in range(n):
+            B[i, c] = rows[i, c]
+        for _ in range(2):
+            for j in range(ka):
+                s = 0.0
+                for c in range(n):
+                    s += B[i, c] * Qa[j, c]
+                for c in range(n):
+                    B[i, c] -= s * Qa[j, c]
+    kr = 0
+    for i in range(m):
+        for j in range(m):
+            C[i, j] = 0.0
+        for c in range(n):
+            Q[kr, c] = B[i, c]
+        for _ in range(2):
+            for j in range(kr):
+                s = 0.0
+                for c in range(n):
+                    s += Q[kr, c] * Q[j, c]
+                C[i, j] += s
+                for c in range(n):
+                    Q[kr, c] -= s * Q[j, c]
+        rho = 0.0
+        for c in range(n):
+            rho += Q[kr, c] * Q[kr, c]
+        rho = math.sqrt(rho)
+        if rho <= DROP_TOL:
+            continue
+        C[i, kr] = rho
+        for c in range(n):
+            Q[kr, c] /= rho
+        kept[kr] = i
+        kr += 1
+        if kr == n and i < m - 1:
+            # the space is full: every later row is dependent
+            for i2 in range(i + 1, m):
+                for j in range(m):
+                    C[i2, j] = 0.0
+                for j in range(kr):
+                    s = 0.0
+                    for c in range(n):
+                        s += B[i2, c] * Q[j, c]
+                    C[i2, j] = s
+            break
+    if kr == 0:
+        return 0
+    # T[p, q] = C[kept[p], q] is lower triangular: its inverse into Ci
+    for p in range(kr):
+        ip = int(kept[p])
+        Ci[p, p] = 1.0 / C[ip, p]
+        for q in range(p):
+            s = 0.0
+            for k in range(q, p):
+                s += C[ip, k] * Ci[k, q]
+            Ci[p, q] = -s / C[ip, p]
+    nC = 0.0
+    for i in range(m):
+        a = 0.0
+        for j in range(kr):
+            a += abs(C[i, j])
+        nC = max(nC, a)
+    nCi = 0.0
+    for p in range(kr):
+        b = 0.0
+        for q in range(p + 1):
+            b += abs(Ci[p, q])
+        nCi = max(nCi, b)
+    if nC * nCi > cond_limit or 1.0 / (math.sqrt(kr) * nCi) < 1e-9:
+        return -1
+    return kr
+
+
+@_jit
+def _lstsq_solution(Q: np.ndarray, C: np.ndarray, kr: int, r: np.ndarray, x: np.ndarray,
+                    A: np.ndarray, b: np.ndarray, d: np.ndarray) -> bool:
+    """X = Q[:kr]^T z, z = argmin |C[:, :kr] z - r| (Householder QR), i.e. x = B^+ r.
+
+    A (m x m), b, d (m) are scratch. False when C[:, :kr] is rank-deficient.
+    """
+    m = r.shape[0]
+    n = Q.shape[1]
+    for i in range(m):
+        b[i] = r[i]
+        for j in range(kr):
+            A[i, j] = C[i, j]
+    for j in range(kr):
+        s = 0.0
+        for i in range(j, m):
+            s += A[i, j] * A[i, j]
+        norm = math.sqrt(s)
+        if norm == 0.0:
+            return False
+        alpha = -norm if A[j, j] > 0.0 else norm
+        A[j, j] -= alpha
+        vn = 0.0
+        for i in range(j, m):
+            vn += A[i, j] * A[i, j]
+        d[j] = alpha
+        if vn > 0.0:
+            for c in range(j + 1, kr):
+                s = 0.0
+                for i in range(j, m):
+                    s += A[i, j] * A[i, c]
+                f = 2.0 * s / vn
+                for i in range(j, m):
+                    A[i, c] -= f * A[i, j]
+            s = 0.0
+            for i in range(j, m):
+                s += A[i, j] * b[i]
+            f = 2.0 * s / vn
+            for i in range(j, m):
+                b[i] -= f * A[i, j]
+    for j in range(kr - 1, -1, -1):
+        s = b[j]
+        for c in range(j + 1, kr):
+            s -= A[j, c] * b[c]
+        b[j] = s / d[j]
+    for c in range(n):
+        s = 0.0
+        for p in range(kr):
+            s += Q[p, c] * b[p]
+        x[c] = s
+    return True
+
+
+@_jit
 def solve_scratch_size(n: int, m_max: int) -> int:
     """Length of the scratch array :func:`stack_solve` needs for nv = n, levels <= m_max rows."""
-    return n + 4 * m_max * n + 5 * m_max * m_max + 3 * m_max
+    return n + 4 * m_max * n + 6 * m_max * m_max + 6 * m_max
 
 
 @_jit
@@ -389,6 +540,10 @@ def _solve(
         ws[o + 3 * mm:o + 4 * mm], ws[o + 4 * mm:o + 5 * mm]
     o += 5 * mm
     wz, wy, wrhs = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
+    o += 3 * m_max
+    wA = ws[o:o + mm]
+    o += mm
+    wb, wd, wkept = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
     for c in range(n):
         qdot[c] = 0.0
     ka = 0
@@ -403,9 +558,9 @@ def _solve(
         B = wB[:m * n].reshape((m, n))
         C = wC[:m * m].reshape((m, m))
         Ci = wCi[:m * m].reshape((m, m))
+        A = wA[:m * m].reshape((m, m))
         z = wz[:m]
-        if ka + m > n and not last:
-            return k
+        kq = m  # rows of Q spanning this level's projected rows
         if siciliano:
             rhs = wrhs[:m]
             for i in range(m):
@@ -419,13 +574,18 @@ def _solve(
                             wL[:m * m].reshape((m, m)), z, wy[:m]):
                     return k
                 if not ok and not last:
-                    return k
-            else:
-                if not ok:
-                    return k
+                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept)
+                    if kq < 0 or kq == m:
+                        return k
+            elif ok:
                 _min_norm_solution(Q, C, rhs, x, z)
+            else:
+                kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept)
+                if kq < 0 or kq == m or not _lstsq_solution(Q, C, kq, rhs, x, A, wb, wd):
+                    return k
         else:
             reuse = False
+            kj = m
             if damping > 0.0:
                 if not _dls(J, r, damping, x, wG[:m * m].reshape((m, m)),
                             wL[:m * m].reshape((m, m)), z, wy[:m]):
@@ -433,10 +593,13 @@ def _solve(
             else:
                 Qj = wQj[:m * n].reshape((m, n))
                 Cj = wCj[:m * m].reshape((m, m))
-                if not _orthonormalise(J, Qa, 0, Qj, Cj, wBj[:m * n].reshape((m, n)),
-                                       cond_limit, Ci):
-                    return k
-                _min_norm_solution(Qj, Cj, r, x, z)
+                Bj = wBj[:m * n].reshape((m, n))
+                if _orthonormalise(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci):
+                    _min_norm_solution(Qj, Cj, r, x, z)
+                else:
+                    kj = _orthonormalise_rr(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci, wkept)
+                    if kj < 0 or kj == m or not _lstsq_solution(Qj, Cj, kj, r, x, A, wb, wd):
+                        return k
                 # against an empty basis the row basis below is this very computation
                 reuse = ka == 0
             # project onto the null space of the levels above: x -= Qa^T Qa x
@@ -449,15 +612,20 @@ def _solve(
             if not last:
                 if reuse:
                     Q = wQj[:m * n].reshape((m, n))
+                    kq = kj
                 elif not _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci):
-                    return k
+                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept)
+                    if kq < 0 or kq == m:
+                        return k
+        if not last and ka + kq > n:
+            return k
         for c in range(n):
             qdot[c] += x[c]
         if not last:
-            for i in range(m):
+            for i in range(kq):
                 for c in range(n):
                     Qa[ka + i, c] = Q[i, c]
-            ka += m
+            ka += kq
     return L
 
 

@@ -49,6 +49,12 @@ def _read_only_copy(arr: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def _read_only_view(arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    view = arr.view()
+    view.setflags(write=False)
+    return view
+
+
 _SE3_DOUBLES = 12  # an SE3 in memory: rotation (3x3, column-major), then translation (3)
 
 
@@ -146,6 +152,8 @@ class KinematicState:
         self._oMi = _joint_placements(model, self._data) if self._JwT.flags.c_contiguous \
             else None
         self._update_moving = [(i, fid) for i, fid in enumerate(ids) if self._moving[i]]
+        self._views = [(_read_only_view(self._H[i]), _read_only_view(self._J[i]))
+                       for i in range(k)]
         self.update(self._q if q is None else q)
 
     def _moves(self, fid: int) -> bool:
@@ -218,6 +226,20 @@ class KinematicState:
     def jacobian(self, frame: str) -> NDArray[np.float64]:
         """J_f, 6 x nv, [v; w] in world axes (a read-only copy; updates do not change it)."""
         return _read_only_copy(self._J[self.index(frame)])
+
+    def frame_arrays(self, frame: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(H_wf, J_f) of ``frame`` as read-only views of the state's own buffers (no copy).
+
+        The fast path for a task's :meth:`~pinodual.control.tasks.task.Task.terms_into`:
+        the views hold this step's values and the next :meth:`update` writes into
+        them, so read them during the step and copy what must outlive it
+        (:meth:`homogeneous` and :meth:`jacobian` return copies).
+
+        Raises:
+            FrameNotFound: The state does not hold this frame.
+
+        """
+        return self._views[self.index(frame)]
 
     def moves(self, frame: str) -> bool:
         """False when ``frame`` is fixed to the world (its Jacobian is zero at every q)."""
