@@ -1,7 +1,7 @@
 """Cost of one control step, side by side in one process: Pinocchio's floor, pinodual, pink, placo.
 
 One process, one machine. Each variant runs STEPS steps after a warm-up, REPEATS
-times; the table gives the median time per step [us] (``time.perf_counter``).
+times; the table gives the median CPU time per step [us] (``time.thread_time``).
 
 - pinocchio_floor_us: computeJointJacobians + updateFramePlacements + two
   getFrameJacobian(LOCAL_WORLD_ALIGNED), nothing else.
@@ -58,14 +58,19 @@ def _targets(arm):
 
 
 def _time(step, steps=STEPS, repeats=REPEATS):
+    """Median over ``repeats`` of the CPU time of this thread per step [us].
+
+    Thread CPU time (``time.thread_time``) rather than wall time, so that other
+    jobs on a shared machine do not count; every variant runs in this one thread.
+    """
     for _ in range(WARMUP):
         step()
     samples = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(steps):
             step()
-        samples.append((time.perf_counter() - t0) / steps * 1e6)
+        samples.append((time.thread_time() - t0) / steps * 1e6)
     return statistics.median(samples)
 
 

@@ -41,6 +41,10 @@ COND_LIMIT = 1e6
 stack falls back to the rank-revealing SVD (pinodual.control.linalg)."""
 
 _jit = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+# The rank-revealing path (only for levels the exact-arithmetic path cannot take) may
+# reorder sums: its results are compared with the SVD's, not with earlier versions.
+_jit_reassoc = njit(cache=True, nogil=True, fastmath={"reassoc", "contract"},
+                    error_model="numpy")
 
 
 @_jit
@@ -361,10 +365,10 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray, G: np.ndarray,
     return True
 
 
-@_jit
+@_jit_reassoc
 def _orthonormalise_rr(
     rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
-    cond_limit: float, Ci: np.ndarray, kept: np.ndarray,
+    cond_limit: float, Ci: np.ndarray, kept: np.ndarray, b_ready: bool,
 ) -> int:
     """Rank-revealing :func:`_orthonormalise`: dependent rows are dropped, not fatal.
 
@@ -375,11 +379,11 @@ def _orthonormalise_rr(
     counted with every row's coefficients, above ``cond_limit``; or its smallest
     singular value possibly below 1e-9), or when more than 100 rows make the
     dropped residuals' norm bound too loose. The caller then uses the SVD.
+    ``b_ready``: B already holds the projected rows (a failed :func:`_orthonormalise`
+    of the same rows wrote them).
     """
     m, n = rows.shape
-    if m > 100:
-        return -1
-    for i in range(m):
+    for i in range(0 if b_ready else m):
         for c in range(n):
             B[i, c] = rows[i, c]
         for _ in range(2):
@@ -389,6 +393,8 @@ def _orthonormalise_rr(
                     s += B[i, c] * Qa[j, c]
                 for c in range(n):
                     B[i, c] -= s * Qa[j, c]
+    if m > 100:
+        return -1
     kr = 0
     for i in range(m):
         for j in range(m):
@@ -414,8 +420,8 @@ def _orthonormalise_rr(
             Q[kr, c] /= rho
         kept[kr] = i
         kr += 1
-        if kr == n and i < m - 1:
-            # the space is full: every later row is dependent
+        if ka + kr == n and i < m - 1:
+            # with Qa[:ka], the space is full: every later row is dependent
             for i2 in range(i + 1, m):
                 for j in range(m):
                     C[i2, j] = 0.0
@@ -453,7 +459,7 @@ def _orthonormalise_rr(
     return kr
 
 
-@_jit
+@_jit_reassoc
 def _lstsq_solution(Q: np.ndarray, C: np.ndarray, kr: int, r: np.ndarray, x: np.ndarray,
                     A: np.ndarray, b: np.ndarray, d: np.ndarray) -> bool:
     """X = Q[:kr]^T z, z = argmin |C[:, :kr] z - r| (Householder QR), i.e. x = B^+ r.
@@ -568,19 +574,27 @@ def _solve(
                 for c in range(n):
                     s -= J[i, c] * qdot[c]
                 rhs[i] = s
-            ok = _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci)
+            rr_done = ka + m > n  # more rows than free directions: rank loss is certain
+            ok = False
+            if rr_done:
+                kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept, False)
+            else:
+                ok = _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci)
             if damping > 0.0:
                 if not _dls(B, rhs, damping, x, wG[:m * m].reshape((m, m)),
                             wL[:m * m].reshape((m, m)), z, wy[:m]):
                     return k
                 if not ok and not last:
-                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept)
+                    if not rr_done:
+                        kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept,
+                                                True)
                     if kq < 0 or kq == m:
                         return k
             elif ok:
                 _min_norm_solution(Q, C, rhs, x, z)
             else:
-                kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept)
+                if not rr_done:
+                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept, True)
                 if kq < 0 or kq == m or not _lstsq_solution(Q, C, kq, rhs, x, A, wb, wd):
                     return k
         else:
@@ -594,10 +608,10 @@ def _solve(
                 Qj = wQj[:m * n].reshape((m, n))
                 Cj = wCj[:m * m].reshape((m, m))
                 Bj = wBj[:m * n].reshape((m, n))
-                if _orthonormalise(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci):
+                if m <= n and _orthonormalise(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci):
                     _min_norm_solution(Qj, Cj, r, x, z)
                 else:
-                    kj = _orthonormalise_rr(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci, wkept)
+                    kj = _orthonormalise_rr(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci, wkept, m <= n)
                     if kj < 0 or kj == m or not _lstsq_solution(Qj, Cj, kj, r, x, A, wb, wd):
                         return k
                 # against an empty basis the row basis below is this very computation
@@ -613,8 +627,9 @@ def _solve(
                 if reuse:
                     Q = wQj[:m * n].reshape((m, n))
                     kq = kj
-                elif not _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci):
-                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept)
+                elif ka + m > n or not _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci):
+                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept,
+                                            ka + m <= n)
                     if kq < 0 or kq == m:
                         return k
         if not last and ka + kq > n:
