@@ -1,5 +1,8 @@
 """The compiled kernels against independent plain-numpy statements of the same equations."""
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -176,3 +179,58 @@ def test_nipid_fast_path_equals_call(rng):
         a.command_into(e, 0.01, xd, out, u)
         np.testing.assert_array_equal(u, b(e, 0.01))
         np.testing.assert_array_equal(out, xd + u)
+
+
+def _read_only_copy_of_the_package(tmp_path):
+    """A copy of pinodual on a read-only file system (a tmpfs as root), or None."""
+    import shutil
+    import subprocess
+
+    import pinodual
+
+    src = Path(pinodual.__file__).parent
+    root = tmp_path / "ro"
+    root.mkdir()
+    ignore = shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc")
+    if os.geteuid() != 0:
+        shutil.copytree(src, root / "pinodual", ignore=ignore)
+        for path in [root, *root.rglob("*")]:
+            path.chmod(path.stat().st_mode & ~0o222)
+        return root, None
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(root)],
+                             capture_output=True)
+    if mounted.returncode != 0:
+        return None, None
+    shutil.copytree(src, root / "pinodual", ignore=ignore)
+    subprocess.run(["mount", "-o", "remount,ro", str(root)], check=True)
+    return root, lambda: subprocess.run(["umount", str(root)], check=False)
+
+
+def test_kernel_cache_falls_back_to_the_user_cache_directory(tmp_path):
+    """Installed read-only, the compiled kernels are cached in the user's cache directory
+    (numba's fallback when the package folder is not writable), and reused from there."""
+    import subprocess
+    import sys
+
+    root, cleanup = _read_only_copy_of_the_package(tmp_path)
+    if root is None:
+        pytest.skip("cannot make a read-only file system here")
+    try:
+        with pytest.raises(OSError):
+            (root / "pinodual" / "probe").write_text("x")
+        cache = tmp_path / "user-cache"
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        env.update(PYTHONPATH=str(root), XDG_CACHE_HOME=str(cache))
+        code = ("import numpy as np, pinodual.control._kernels as k; "
+                "print(k.__file__); print(k.all_finite(np.zeros(3)))")
+        for _ in range(2):
+            out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
+                                 capture_output=True,
+                                 text=True, check=True).stdout.split()
+            assert out == [str(root / "pinodual" / "control" / "_kernels.py"), "True"]
+        cached = sorted(p.name for p in cache.rglob("*.nbi"))
+        assert any(name.startswith("_kernels.all_finite") for name in cached)
+        assert not list((root / "pinodual").rglob("*.nbi"))
+    finally:
+        if cleanup is not None:
+            cleanup()

@@ -513,6 +513,32 @@ def _lstsq_solution(Q: np.ndarray, C: np.ndarray, kr: int, r: np.ndarray, x: np.
 
 
 @_jit
+def _span(J: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
+          cond_limit: float, Ci: np.ndarray, kept: np.ndarray, exact_first: bool) -> int:
+    """Orthonormal rows Q spanning J projected off Qa[:ka]: how many, or -1.
+
+    m (all rows) when :func:`_orthonormalise` succeeds (``exact_first``: worth
+    trying, rank loss is not certain), else what :func:`_orthonormalise_rr`
+    keeps; -1 when neither applies (the caller hands over to the SVD).
+    """
+    m = J.shape[0]
+    if exact_first and _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci):
+        return m
+    kr = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, kept, exact_first)
+    return -1 if kr == m else kr
+
+
+@_jit
+def _apply_pinv(Q: np.ndarray, C: np.ndarray, kq: int, r: np.ndarray, x: np.ndarray,
+                z: np.ndarray, A: np.ndarray, b: np.ndarray, d: np.ndarray) -> bool:
+    """Write B^+ r into x, for B = C[:, :kq] Q[:kq] as :func:`_span` left it."""
+    if kq == r.shape[0]:
+        _min_norm_solution(Q, C, r, x, z)
+        return True
+    return _lstsq_solution(Q, C, kq, r, x, A, b, d)
+
+
+@_jit
 def solve_scratch_size(n: int, m_max: int) -> int:
     """Length of the scratch array :func:`stack_solve` needs for nv = n, levels <= m_max rows."""
     return n + 4 * m_max * n + 6 * m_max * m_max + 6 * m_max
@@ -552,86 +578,77 @@ def _solve(
     wb, wd, wkept = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
     for c in range(n):
         qdot[c] = 0.0
+    J_flat = J_all.reshape(J_all.shape[0] * n)
     ka = 0
     for k in range(L):
         o0 = offsets[k]
         o1 = offsets[k + 1]
         m = o1 - o0
-        J = J_all[o0:o1]
+        J = J_flat[o0 * n:o1 * n].reshape((m, n))
         r = r_all[o0:o1]
         last = k == L - 1
         Q = wQ[:m * n].reshape((m, n))
-        B = wB[:m * n].reshape((m, n))
         C = wC[:m * m].reshape((m, m))
-        Ci = wCi[:m * m].reshape((m, m))
-        A = wA[:m * m].reshape((m, m))
+        Qj = wQj[:m * n].reshape((m, n))
+        Cj = wCj[:m * m].reshape((m, m))
         z = wz[:m]
-        kq = m  # rows of Q spanning this level's projected rows
+        rhs = wrhs[:m]
         if siciliano:
-            rhs = wrhs[:m]
             for i in range(m):
                 s = r[i]
                 for c in range(n):
                     s -= J[i, c] * qdot[c]
                 rhs[i] = s
-            rr_done = ka + m > n  # more rows than free directions: rank loss is certain
-            ok = False
-            if rr_done:
-                kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept, False)
-            else:
-                ok = _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci)
-            if damping > 0.0:
-                if not _dls(B, rhs, damping, x, wG[:m * m].reshape((m, m)),
-                            wL[:m * m].reshape((m, m)), z, wy[:m]):
-                    return k
-                if not ok and not last:
-                    if not rr_done:
-                        kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept,
-                                                True)
-                    if kq < 0 or kq == m:
-                        return k
-            elif ok:
-                _min_norm_solution(Q, C, rhs, x, z)
-            else:
-                if not rr_done:
-                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept, True)
-                if kq < 0 or kq == m or not _lstsq_solution(Q, C, kq, rhs, x, A, wb, wd):
-                    return k
         else:
-            reuse = False
-            kj = m
-            if damping > 0.0:
-                if not _dls(J, r, damping, x, wG[:m * m].reshape((m, m)),
-                            wL[:m * m].reshape((m, m)), z, wy[:m]):
+            for i in range(m):
+                rhs[i] = r[i]
+        kq = m  # rows of Q spanning this level's projected rows
+        reuse = False
+        # Phase 0: this level's step x (siciliano: of J N, paper: of J); phase 1 (paper,
+        # above the last level): the rows spanning J N. One call site per helper.
+        for phase in range(2):
+            if phase == 1 and (siciliano or last or reuse):
+                break
+            basis = siciliano or phase == 1
+            kb = ka if basis else 0
+            Qx = Q if basis else Qj
+            Cx = C if basis else Cj
+            Bx = wB[:m * n].reshape((m, n)) if basis else wBj[:m * n].reshape((m, n))
+            cnt = m
+            if phase == 1 or siciliano or damping == 0.0:
+                cnt = _span(J, Qa, kb, Qx, Cx, Bx, cond_limit,
+                            wCi[:m * m].reshape((m, m)), wkept, kb + m <= n)
+            if phase == 1:
+                if cnt < 0:
                     return k
+                kq = cnt
+                continue
+            if damping > 0.0:
+                if not _dls(Bx if siciliano else J, rhs, damping, x,
+                            wG[:m * m].reshape((m, m)), wL[:m * m].reshape((m, m)), z,
+                            wy[:m]):
+                    return k
+                if siciliano and cnt < 0 and not last:
+                    return k
+            elif cnt < 0 or not _apply_pinv(Qx, Cx, cnt, rhs, x, z,
+                                            wA[:m * m].reshape((m, m)), wb, wd):
+                return k
+            if siciliano:
+                kq = cnt
             else:
-                Qj = wQj[:m * n].reshape((m, n))
-                Cj = wCj[:m * m].reshape((m, m))
-                Bj = wBj[:m * n].reshape((m, n))
-                if m <= n and _orthonormalise(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci):
-                    _min_norm_solution(Qj, Cj, r, x, z)
-                else:
-                    kj = _orthonormalise_rr(J, Qa, 0, Qj, Cj, Bj, cond_limit, Ci, wkept, m <= n)
-                    if kj < 0 or kj == m or not _lstsq_solution(Qj, Cj, kj, r, x, A, wb, wd):
-                        return k
-                # against an empty basis the row basis below is this very computation
-                reuse = ka == 0
-            # project onto the null space of the levels above: x -= Qa^T Qa x
-            for j in range(ka):
-                s = 0.0
-                for c in range(n):
-                    s += Qa[j, c] * x[c]
-                for c in range(n):
-                    x[c] -= s * Qa[j, c]
-            if not last:
+                # project onto the null space of the levels above: x -= Qa^T Qa x
+                for j in range(ka):
+                    s = 0.0
+                    for c in range(n):
+                        s += Qa[j, c] * x[c]
+                    for c in range(n):
+                        x[c] -= s * Qa[j, c]
+                # against an empty basis the row basis is this very computation
+                reuse = ka == 0 and damping == 0.0
                 if reuse:
-                    Q = wQj[:m * n].reshape((m, n))
-                    kq = kj
-                elif ka + m > n or not _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci):
-                    kq = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, wkept,
-                                            ka + m <= n)
-                    if kq < 0 or kq == m:
-                        return k
+                    kq = cnt
+        if reuse:
+            Q = Qj
         if not last and ka + kq > n:
             return k
         for c in range(n):
