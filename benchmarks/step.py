@@ -274,9 +274,13 @@ def bench_user(arm, steps):
     }
     for key, task in cases.items():
         stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, pd.FixedGain(2.0)), task])
-        out[key] = _time(_run(stack, arm.model, arm.q0)[1], steps=steps, repeats=5)
-    out["user_numpy_over_builtin"] = out["user_numpy_us"] / out["builtin_us"]
-    out["user_terms_into_over_builtin"] = out["user_terms_into_us"] / out["builtin_us"]
+        try:
+            out[key] = _time(_run(stack, arm.model, arm.q0)[1], steps=steps, repeats=5)
+        except AttributeError:  # an older pinodual without KinematicState.frame_arrays
+            out[key] = None
+    for key in ("user_numpy", "user_terms_into"):
+        us = out[f"{key}_us"]
+        out[f"{key}_over_builtin"] = None if us is None else us / out["builtin_us"]
     return out
 
 
@@ -340,7 +344,7 @@ def main() -> int:
     rows += [(f"levels {k}", lv[str(k)]) for k in range(1, 7)]  # type: ignore[index]
     rows += [(k, v) for k, v in res["user_task"].items() if k.endswith("_us")]  # type: ignore[union-attr]
     for key, v in rows:
-        if v is None:
+        if v is None or isinstance(v, bool):
             print(f"{key:28s} {'n/a':>9s}")
         else:
             print(f"{key:28s} {v:9.2f} {float(v) / floor:8.2f}")
@@ -383,9 +387,11 @@ def _plot(res, path):
     axes[1].set_title("priority levels (dual arm)")
     axes[1].legend()
     ut = res["user_task"]
-    names = ["builtin_us", "user_numpy_us", "user_terms_into_us"]
-    axes[2].bar(["built in", "user (numpy)", "user (terms_into)"], [ut[k] for k in names],
-                color=["tab:blue", "tab:orange", "tab:purple"])
+    names = [k for k in ("builtin_us", "user_numpy_us", "user_terms_into_us") if ut[k]]
+    labels = {"builtin_us": "built in", "user_numpy_us": "user (numpy)",
+              "user_terms_into_us": "user (terms_into)"}
+    axes[2].bar([labels[k] for k in names], [ut[k] for k in names],
+                color=["tab:blue", "tab:orange", "tab:purple"][: len(names)])
     axes[2].set_ylabel("time per step [us]")
     axes[2].set_title("relative pose + a position task")
     for a in axes.flat:

@@ -34,6 +34,7 @@ __all__ = [
     "solve_scratch_size",
     "stack_solve",
     "stack_step",
+    "step_from_q",
 ]
 
 COND_LIMIT = 1e6
@@ -237,21 +238,54 @@ too: their singular values are below its absolute threshold 1e-12)."""
 
 
 @_jit
+def _selection_rows(rows: np.ndarray, r0: int, m: int, mark: np.ndarray) -> bool:
+    """Whether rows r0:r0+m are distinct rows of the identity (mark[:, 0]: scratch)."""
+    n = rows.shape[1]
+    for i in range(m):
+        col = -1
+        for c in range(n):
+            v = rows[r0 + i, c]
+            if v == 1.0 and col < 0:
+                col = c
+            elif v != 0.0:
+                return False
+        if col < 0:
+            return False
+        for j in range(i):
+            if mark[j, 0] == col:
+                return False
+        mark[i, 0] = col
+    return True
+
+
+@_jit
 def _orthonormalise(
-    rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
-    cond_limit: float, Ci: np.ndarray,
+    rows: np.ndarray, r0: int, m: int, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray,
+    B: np.ndarray, cond_limit: float, Ci: np.ndarray,
 ) -> bool:
     """Gram-Schmidt (two passes) of ``rows`` against Qa[:ka], then among themselves.
 
     Writes B = rows projected off span(Qa[:ka]) (i.e. rows @ N), and B = C Q with
     C lower triangular (m x m) and Q (m x n) orthonormal rows. Returns False when
     C's infinity-norm condition number exceeds ``cond_limit`` (near rank loss).
-    ``Ci`` (m x m) is scratch.
+    ``rows`` are rows r0:r0+m of the first argument; Q, C, B and the scratch ``Ci``
+    may be larger than m rows (only their first m rows and columns are used).
     """
-    m, n = rows.shape
+    n = rows.shape[1]
+    if ka == 0 and _selection_rows(rows, r0, m, C):
+        # distinct rows of the identity (joint and posture tasks): the passes below
+        # subtract exact zeros, so B = Q = rows and C = I, with cond(C) = 1
+        for i in range(m):
+            for c in range(n):
+                B[i, c] = rows[r0 + i, c]
+                Q[i, c] = rows[r0 + i, c]
+            for j in range(m):
+                C[i, j] = 0.0
+            C[i, i] = 1.0
+        return 1.0 <= cond_limit
     for i in range(m):
         for c in range(n):
-            B[i, c] = rows[i, c]
+            B[i, c] = rows[r0 + i, c]
         for _ in range(2):
             for j in range(ka):
                 s = 0.0
@@ -303,8 +337,7 @@ def _orthonormalise(
 
 
 @_jit
-def _lower_solve(C: np.ndarray, r: np.ndarray, z: np.ndarray) -> None:
-    m = r.shape[0]
+def _lower_solve(C: np.ndarray, r: np.ndarray, z: np.ndarray, m: int) -> None:
     for i in range(m):
         s = r[i]
         for j in range(i):
@@ -314,10 +347,10 @@ def _lower_solve(C: np.ndarray, r: np.ndarray, z: np.ndarray) -> None:
 
 @_jit
 def _min_norm_solution(Q: np.ndarray, C: np.ndarray, r: np.ndarray, x: np.ndarray,
-                       z: np.ndarray) -> None:
-    """Write B^+ r into x, for B = C Q (C lower triangular, Q orthonormal rows); z: scratch (m)."""
-    m, n = Q.shape
-    _lower_solve(C, r, z)
+                       z: np.ndarray, m: int) -> None:
+    """Write B^+ r into x, for B = C Q (C lower triangular m x m, Q m orthonormal rows)."""
+    n = Q.shape[1]
+    _lower_solve(C, r, z, m)
     for c in range(n):
         s = 0.0
         for i in range(m):
@@ -326,18 +359,18 @@ def _min_norm_solution(Q: np.ndarray, C: np.ndarray, r: np.ndarray, x: np.ndarra
 
 
 @_jit
-def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray, G: np.ndarray,
-         L: np.ndarray, z: np.ndarray, y: np.ndarray) -> bool:
-    """X = B^T (B B^T + lam^2 I)^{-1} r by Cholesky; False if not positive definite.
+def _dls(B: np.ndarray, b0: int, m: int, r: np.ndarray, lam: float, x: np.ndarray,
+         G: np.ndarray, L: np.ndarray, z: np.ndarray, y: np.ndarray) -> bool:
+    """X = B^T (B B^T + lam^2 I)^{-1} r by Cholesky, B rows b0:b0+m; False if not definite.
 
-    G, L (m x m), z, y (m) are scratch.
+    G, L (>= m x m), z, y (>= m) are scratch.
     """
-    m, n = B.shape
+    n = B.shape[1]
     for i in range(m):
         for j in range(i + 1):
             s = 0.0
             for c in range(n):
-                s += B[i, c] * B[j, c]
+                s += B[b0 + i, c] * B[b0 + j, c]
             G[i, j] = s
         G[i, i] += lam * lam
     for i in range(m):
@@ -351,7 +384,7 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray, G: np.ndarray,
                 L[i, i] = math.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
-    _lower_solve(L, r, z)
+    _lower_solve(L, r, z, m)
     for i in range(m - 1, -1, -1):
         s = z[i]
         for k in range(i + 1, m):
@@ -360,15 +393,15 @@ def _dls(B: np.ndarray, r: np.ndarray, lam: float, x: np.ndarray, G: np.ndarray,
     for c in range(n):
         s = 0.0
         for i in range(m):
-            s += B[i, c] * y[i]
+            s += B[b0 + i, c] * y[i]
         x[c] = s
     return True
 
 
 @_jit_reassoc
 def _orthonormalise_rr(
-    rows: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
-    cond_limit: float, Ci: np.ndarray, kept: np.ndarray, b_ready: bool,
+    rows: np.ndarray, r0: int, m: int, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray,
+    B: np.ndarray, cond_limit: float, Ci: np.ndarray, kept: np.ndarray, b_ready: bool,
 ) -> int:
     """Rank-revealing :func:`_orthonormalise`: dependent rows are dropped, not fatal.
 
@@ -380,12 +413,12 @@ def _orthonormalise_rr(
     singular value possibly below 1e-9), or when more than 100 rows make the
     dropped residuals' norm bound too loose. The caller then uses the SVD.
     ``b_ready``: B already holds the projected rows (a failed :func:`_orthonormalise`
-    of the same rows wrote them).
+    of the same rows wrote them). Rows and buffers as in :func:`_orthonormalise`.
     """
-    m, n = rows.shape
+    n = rows.shape[1]
     for i in range(0 if b_ready else m):
         for c in range(n):
-            B[i, c] = rows[i, c]
+            B[i, c] = rows[r0 + i, c]
         for _ in range(2):
             for j in range(ka):
                 s = 0.0
@@ -460,13 +493,12 @@ def _orthonormalise_rr(
 
 
 @_jit_reassoc
-def _lstsq_solution(Q: np.ndarray, C: np.ndarray, kr: int, r: np.ndarray, x: np.ndarray,
-                    A: np.ndarray, b: np.ndarray, d: np.ndarray) -> bool:
+def _lstsq_solution(Q: np.ndarray, C: np.ndarray, kr: int, m: int, r: np.ndarray,
+                    x: np.ndarray, A: np.ndarray, b: np.ndarray, d: np.ndarray) -> bool:
     """X = Q[:kr]^T z, z = argmin |C[:, :kr] z - r| (Householder QR), i.e. x = B^+ r.
 
-    A (m x m), b, d (m) are scratch. False when C[:, :kr] is rank-deficient.
+    A (>= m x m), b, d (>= m) are scratch. False when C[:m, :kr] is rank-deficient.
     """
-    m = r.shape[0]
     n = Q.shape[1]
     for i in range(m):
         b[i] = r[i]
@@ -513,29 +545,29 @@ def _lstsq_solution(Q: np.ndarray, C: np.ndarray, kr: int, r: np.ndarray, x: np.
 
 
 @_jit
-def _span(J: np.ndarray, Qa: np.ndarray, ka: int, Q: np.ndarray, C: np.ndarray, B: np.ndarray,
-          cond_limit: float, Ci: np.ndarray, kept: np.ndarray, exact_first: bool) -> int:
+def _span(J: np.ndarray, r0: int, m: int, Qa: np.ndarray, ka: int, Q: np.ndarray,
+          C: np.ndarray, B: np.ndarray, cond_limit: float, Ci: np.ndarray, kept: np.ndarray,
+          exact_first: bool) -> int:
     """Orthonormal rows Q spanning J projected off Qa[:ka]: how many, or -1.
 
     m (all rows) when :func:`_orthonormalise` succeeds (``exact_first``: worth
     trying, rank loss is not certain), else what :func:`_orthonormalise_rr`
     keeps; -1 when neither applies (the caller hands over to the SVD).
     """
-    m = J.shape[0]
-    if exact_first and _orthonormalise(J, Qa, ka, Q, C, B, cond_limit, Ci):
+    if exact_first and _orthonormalise(J, r0, m, Qa, ka, Q, C, B, cond_limit, Ci):
         return m
-    kr = _orthonormalise_rr(J, Qa, ka, Q, C, B, cond_limit, Ci, kept, exact_first)
+    kr = _orthonormalise_rr(J, r0, m, Qa, ka, Q, C, B, cond_limit, Ci, kept, exact_first)
     return -1 if kr == m else kr
 
 
 @_jit
-def _apply_pinv(Q: np.ndarray, C: np.ndarray, kq: int, r: np.ndarray, x: np.ndarray,
+def _apply_pinv(Q: np.ndarray, C: np.ndarray, kq: int, m: int, r: np.ndarray, x: np.ndarray,
                 z: np.ndarray, A: np.ndarray, b: np.ndarray, d: np.ndarray) -> bool:
-    """Write B^+ r into x, for B = C[:, :kq] Q[:kq] as :func:`_span` left it."""
-    if kq == r.shape[0]:
-        _min_norm_solution(Q, C, r, x, z)
+    """Write B^+ r into x, for B = C[:m, :kq] Q[:kq] as :func:`_span` left it."""
+    if kq == m:
+        _min_norm_solution(Q, C, r, x, z, m)
         return True
-    return _lstsq_solution(Q, C, kq, r, x, A, b, d)
+    return _lstsq_solution(Q, C, kq, m, r, x, A, b, d)
 
 
 @_jit
@@ -565,45 +597,42 @@ def _solve(
     mm = m_max * m_max
     x = ws[0:n]
     o = n
-    wQ, wB, wQj, wBj = ws[o:o + mn], ws[o + mn:o + 2 * mn], ws[o + 2 * mn:o + 3 * mn], \
-        ws[o + 3 * mn:o + 4 * mn]
+    # every scratch matrix once, at its largest size (views cost; levels use their corner)
+    Qm = ws[o:o + mn].reshape((m_max, n))
+    Bm = ws[o + mn:o + 2 * mn].reshape((m_max, n))
+    Qjm = ws[o + 2 * mn:o + 3 * mn].reshape((m_max, n))
+    Bjm = ws[o + 3 * mn:o + 4 * mn].reshape((m_max, n))
     o += 4 * mn
-    wC, wCj, wCi, wG, wL = ws[o:o + mm], ws[o + mm:o + 2 * mm], ws[o + 2 * mm:o + 3 * mm], \
-        ws[o + 3 * mm:o + 4 * mm], ws[o + 4 * mm:o + 5 * mm]
+    Cm = ws[o:o + mm].reshape((m_max, m_max))
+    Cjm = ws[o + mm:o + 2 * mm].reshape((m_max, m_max))
+    Cim = ws[o + 2 * mm:o + 3 * mm].reshape((m_max, m_max))
+    Gm = ws[o + 3 * mm:o + 4 * mm].reshape((m_max, m_max))
+    Lm = ws[o + 4 * mm:o + 5 * mm].reshape((m_max, m_max))
     o += 5 * mm
-    wz, wy, wrhs = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
+    z, wy, rhs = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
     o += 3 * m_max
-    wA = ws[o:o + mm]
+    Am = ws[o:o + mm].reshape((m_max, m_max))
     o += mm
     wb, wd, wkept = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
     for c in range(n):
         qdot[c] = 0.0
-    J_flat = J_all.reshape(J_all.shape[0] * n)
     ka = 0
     for k in range(L):
         o0 = offsets[k]
-        o1 = offsets[k + 1]
-        m = o1 - o0
-        J = J_flat[o0 * n:o1 * n].reshape((m, n))
-        r = r_all[o0:o1]
+        m = offsets[k + 1] - o0
         last = k == L - 1
-        Q = wQ[:m * n].reshape((m, n))
-        C = wC[:m * m].reshape((m, m))
-        Qj = wQj[:m * n].reshape((m, n))
-        Cj = wCj[:m * m].reshape((m, m))
-        z = wz[:m]
-        rhs = wrhs[:m]
         if siciliano:
             for i in range(m):
-                s = r[i]
+                s = r_all[o0 + i]
                 for c in range(n):
-                    s -= J[i, c] * qdot[c]
+                    s -= J_all[o0 + i, c] * qdot[c]
                 rhs[i] = s
         else:
             for i in range(m):
-                rhs[i] = r[i]
+                rhs[i] = r_all[o0 + i]
         kq = m  # rows of Q spanning this level's projected rows
         reuse = False
+        Q = Qm
         # Phase 0: this level's step x (siciliano: of J N, paper: of J); phase 1 (paper,
         # above the last level): the rows spanning J N. One call site per helper.
         for phase in range(2):
@@ -611,27 +640,28 @@ def _solve(
                 break
             basis = siciliano or phase == 1
             kb = ka if basis else 0
-            Qx = Q if basis else Qj
-            Cx = C if basis else Cj
-            Bx = wB[:m * n].reshape((m, n)) if basis else wBj[:m * n].reshape((m, n))
+            Qx = Qm if basis else Qjm
+            Cx = Cm if basis else Cjm
+            Bx = Bm if basis else Bjm
             cnt = m
             if phase == 1 or siciliano or damping == 0.0:
-                cnt = _span(J, Qa, kb, Qx, Cx, Bx, cond_limit,
-                            wCi[:m * m].reshape((m, m)), wkept, kb + m <= n)
+                cnt = _span(J_all, o0, m, Qa, kb, Qx, Cx, Bx, cond_limit, Cim, wkept,
+                            kb + m <= n)
             if phase == 1:
                 if cnt < 0:
                     return k
                 kq = cnt
                 continue
             if damping > 0.0:
-                if not _dls(Bx if siciliano else J, rhs, damping, x,
-                            wG[:m * m].reshape((m, m)), wL[:m * m].reshape((m, m)), z,
-                            wy[:m]):
+                if siciliano:
+                    ok = _dls(Bx, 0, m, rhs, damping, x, Gm, Lm, z, wy)
+                else:
+                    ok = _dls(J_all, o0, m, rhs, damping, x, Gm, Lm, z, wy)
+                if not ok:
                     return k
                 if siciliano and cnt < 0 and not last:
                     return k
-            elif cnt < 0 or not _apply_pinv(Qx, Cx, cnt, rhs, x, z,
-                                            wA[:m * m].reshape((m, m)), wb, wd):
+            elif cnt < 0 or not _apply_pinv(Qx, Cx, cnt, m, rhs, x, z, Am, wb, wd):
                 return k
             if siciliano:
                 kq = cnt
@@ -648,7 +678,7 @@ def _solve(
                 if reuse:
                     kq = cnt
         if reuse:
-            Q = Qj
+            Q = Qjm
         if not last and ka + kq > n:
             return k
         for c in range(n):
@@ -1025,3 +1055,26 @@ def copy_target(H: np.ndarray, v: np.ndarray, H_out: np.ndarray, v_out: np.ndarr
     for i in range(6):
         v_out[i] = v[i]
     return True
+
+
+STEP_BAD_Q = -3
+
+
+@_jit
+def step_from_q(q_in: np.ndarray, q_state: np.ndarray, JwT: np.ndarray, oMi: np.ndarray,
+                meta: np.ndarray, placement: np.ndarray, Hs: np.ndarray, Js: np.ndarray,
+                plan: np.ndarray, W: np.ndarray, dt: float, siciliano: bool, damping: float,
+                cond_limit: float) -> int:
+    """A state's update after ``computeJointJacobians`` at ``q_in``, then :func:`stack_step`.
+
+    Returns STEP_BAD_Q, having changed nothing, when ``q_in`` has the wrong length
+    or is not finite; else copies it into ``q_state``, forms the frames
+    (:func:`frames_into`) and returns what :func:`stack_step` returns.
+    """
+    if q_in.shape[0] != q_state.shape[0] or not all_finite(q_in):
+        return STEP_BAD_Q
+    for i in range(q_in.shape[0]):
+        q_state[i] = q_in[i]
+    if not frames_into(JwT, oMi, meta, placement, Hs, Js):
+        return STEP_BAD_PLAN
+    return stack_step(Hs, Js, q_state, plan, W, dt, siciliano, damping, cond_limit)

@@ -47,12 +47,12 @@ from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
 from pinodual.control import _kernels as K
-from pinodual.control._kernels import COND_LIMIT, copy_target, stack_step
+from pinodual.control._kernels import COND_LIMIT, copy_target, stack_step, step_from_q
 from pinodual.control.gains.nipid import zero_weights_error
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.targets import Trajectory
-from pinodual.control.tasks.task import Task, plan_epoch
+from pinodual.control.tasks.task import _EPOCH, Task, plan_epoch
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
@@ -159,6 +159,9 @@ class TaskStack:
         self._offsets = np.cumsum([0, *sizes]).astype(np.int64)
         self._cond_limit = COND_LIMIT if self.rcond == 0.0 else min(
             COND_LIMIT, 1.0 / (self.rcond * max(sizes)))
+        self._fast = self.solver == "fast"
+        # the compiled step's condition limit; -1 leaves the solution to the SVD path
+        self._step_cond = self._cond_limit if self._fast else -1.0
         m = int(self._offsets[-1])
         n_items = len(self.tasks)
         m_max = max(sizes)
@@ -324,7 +327,25 @@ class TaskStack:
                 returns terms of the wrong shape.
 
         """
-        return self.velocity_at(self.state.update(q), t, dt)
+        state = self.state
+        # One Pinocchio call and one compiled call when every task is compiled; the
+        # same steps, one by one, otherwise (and for every error message).
+        if (self._external or self._plan_epoch != _EPOCH[0] or self._plan_frames is not
+                state.frames or not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0)):
+            return self.velocity_at(state.update(q), t, dt)
+        qa = state._joints_at(q)
+        if qa is None:
+            return self.velocity_at(state.update(q), t, dt)
+        if self._dynamic:
+            self._sample_targets(t)
+        code = step_from_q(qa, state._q, state._JwT, state._oMi, state._meta,
+                           state._placement, state._H, state._J, self._plan, self._W, dt,
+                           self._siciliano, self.damping, self._step_cond)
+        if code == self._n_levels and self._fast:
+            return self._qdot.copy()
+        if code == K.STEP_BAD_Q:
+            raise DimensionError("q must be finite")  # the state is left as it was
+        return self._finish(code, state)
 
     def velocity_at(self, state: KinematicState, t: float, dt: float) -> NDArray[np.float64]:
         """Joint velocity qdot [rad/s] from a kinematic state computed by the caller.
@@ -341,16 +362,22 @@ class TaskStack:
         if (state.frames is not self._plan_frames and state.frames != self._plan_frames) \
                 or self._plan_epoch != plan_epoch():
             self._build_plan(state)
-        for name, trajectory, Hd, vel in self._dynamic:
-            H, v = trajectory.sample_arrays(t)
-            if not copy_target(H, v, Hd, vel):
-                raise DimensionError(f"task '{name}': target arrays have the wrong shape")
+        self._sample_targets(t)
         for task, e, J, xd, r, u in self._external:
             task.terms_into(state, t, e, J, xd)
             task.gain.command_into(e, dt, xd, r, u)
         code = stack_step(state._H, state._J, state._q, self._plan, self._W, dt,
-                          self._siciliano, self.damping,
-                          self._cond_limit if self.solver == "fast" else -1.0)
+                          self._siciliano, self.damping, self._step_cond)
+        return self._finish(code, state)
+
+    def _sample_targets(self, t: float) -> None:
+        for name, trajectory, Hd, vel in self._dynamic:
+            H, v = trajectory.sample_arrays(t)
+            if not copy_target(H, v, Hd, vel):
+                raise DimensionError(f"task '{name}': target arrays have the wrong shape")
+
+    def _finish(self, code: int, state: KinematicState) -> NDArray[np.float64]:
+        """Joint velocity for the compiled step's result code (SVD path if it handed over)."""
         if code == self._n_levels and self.solver == "fast":
             return self._qdot.copy()
         if code == K.STEP_GAIN_FAILED:

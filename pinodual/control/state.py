@@ -160,13 +160,8 @@ class KinematicState:
         joint = self.model.frames[fid].parentJoint
         return bool(joint != 0)
 
-    def update(self, q: NDArray[np.float64]) -> KinematicState:
-        """Recompute every placement and Jacobian at ``q`` [rad]; returns ``self``.
-
-        Raises:
-            DimensionError: q has the wrong shape or is not finite.
-
-        """
+    def _checked(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``q`` as a float64 array of the state's shape (not yet checked finite)."""
         if type(q) is np.ndarray and q.dtype == np.float64:
             qa = q
         else:
@@ -177,6 +172,31 @@ class KinematicState:
                                      f"{type(q).__name__}") from None
         if qa.shape != self._q.shape:
             raise DimensionError(f"q must have shape {self._q.shape}, got {qa.shape}")
+        return qa
+
+    def _joints_at(self, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """Pinocchio's joint pass at ``q`` without touching the state; the array used.
+
+        For :func:`pinodual.control._kernels.step_from_q`, which checks that q is
+        finite and then completes the update; ``None`` when the state cannot be
+        completed that way (no moving frame, or Pinocchio's layout not the expected one).
+        """
+        if self._oMi is None or not self._any_moving:
+            return None
+        qa = self._checked(q)
+        if not qa.flags.c_contiguous:
+            qa = qa.copy()
+        pin.computeJointJacobians(self.model, self._data, qa)
+        return qa
+
+    def update(self, q: NDArray[np.float64]) -> KinematicState:
+        """Recompute every placement and Jacobian at ``q`` [rad]; returns ``self``.
+
+        Raises:
+            DimensionError: q has the wrong shape or is not finite.
+
+        """
+        qa = self._checked(q)
         if not copy_finite(qa, self._q):
             raise DimensionError("q must be finite")
         if not self._any_moving:
