@@ -334,7 +334,7 @@ class TaskStack:
                 state.frames or not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0)):
             return self.velocity_at(state.update(q), t, dt)
         qa = state._joints_at(q)
-        if qa is None:
+        if qa is None or state._oMi is None:
             return self.velocity_at(state.update(q), t, dt)
         if self._dynamic:
             self._sample_targets(t)
