@@ -97,17 +97,20 @@ def bench_floor(arm):
     return _time(step)
 
 
+class _Run:
+    """A step: qdot from the stack, then pin.integrate, time advancing by DT."""
+
+    def __init__(self, stack, model, q0):
+        self.stack, self.model, self.q, self.t = stack, model, q0.copy(), 0.0
+
+    def __call__(self):
+        self.q = pin.integrate(self.model, self.q, self.stack.velocity(self.q, self.t, DT) * DT)
+        self.t += DT
+
+
 def _run(stack, model, q0):
-    """A step closure: qdot from the stack, then pin.integrate, time advancing by DT."""
-    state = {"q": q0.copy(), "t": 0.0}
-
-    def step():
-        q = state["q"]
-        qdot = stack.velocity(q, state["t"], DT)
-        state["q"] = pin.integrate(model, q, qdot * DT)
-        state["t"] += DT
-
-    return state, step
+    run = _Run(stack, model, q0)
+    return run, run
 
 
 def _gains(kind):
@@ -124,10 +127,10 @@ def bench_pinodual(arm, gains):
     us = _time(_run(stack, arm.model, arm.q0)[1])
     g1, g2 = _gains(gains)
     stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, g1), pd.FramePoseTask(arm, t2, g2)])
-    state, step = _run(stack, arm.model, arm.q0)
+    run, _ = _run(stack, arm.model, arm.q0)
     for _ in range(CONVERGE_STEPS):
-        step()
-    return us, _reached(arm, state["q"], t1, t2)
+        run()
+    return us, _reached(arm, run.q, t1, t2)
 
 
 def bench_pink(arm):

@@ -43,6 +43,7 @@ from collections.abc import Iterable, Sequence
 from typing import Literal
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
@@ -328,17 +329,21 @@ class TaskStack:
 
         """
         state = self.state
-        # One Pinocchio call and one compiled call when every task is compiled; the
-        # same steps, one by one, otherwise (and for every error message).
-        if (self._external or self._plan_epoch != _EPOCH[0] or self._plan_frames is not
-                state.frames or not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0)):
+        oMi = state._oMi  # Pinocchio's joint placements in place (None: not available)
+        # One Pinocchio call and one compiled call when every task is compiled and q is
+        # a contiguous float64 array of the right shape (step_from_q checks it finite);
+        # the same steps one by one otherwise, and for every error message.
+        if (self._external or oMi is None or not state._any_moving
+                or self._plan_epoch != _EPOCH[0]
+                or self._plan_frames is not state.frames or type(q) is not np.ndarray
+                or q.dtype != np.float64 or q.shape != state._q.shape
+                or not q.flags.c_contiguous
+                or not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0)):
             return self.velocity_at(state.update(q), t, dt)
-        qa = state._joints_at(q)
-        if qa is None or state._oMi is None:
-            return self.velocity_at(state.update(q), t, dt)
+        pin.computeJointJacobians(self.arm.model, state._data, q)
         if self._dynamic:
             self._sample_targets(t)
-        code = step_from_q(qa, state._q, state._JwT, state._oMi, state._meta,
+        code = step_from_q(q, state._q, state._JwT, oMi, state._meta,
                            state._placement, state._H, state._J, self._plan, self._W, dt,
                            self._siciliano, self.damping, self._step_cond)
         if code == self._n_levels and self._fast:
