@@ -234,3 +234,23 @@ def test_kernel_cache_falls_back_to_the_user_cache_directory(tmp_path):
     finally:
         if cleanup is not None:
             cleanup()
+
+
+def test_siciliano_level_inside_the_span_above_is_not_amplified(arm, rng):
+    """12 + 2 rows fill the 14 joints, so the posture below adds nothing: its projected rows
+    are rounding noise, which must be recognised as dependent rather than inverted."""
+    T23, T12 = arm.relative_placement(arm.q0), arm.absolute_placement(arm.q0)
+    for _ in range(5):
+        q = arm.q0 + rng.uniform(-0.3, 0.3, 14)
+
+        def levels():
+            return [RelativePoseTask(arm, T23, FixedGain(1.0)),
+                    FramePoseTask(arm, T12, FixedGain(1.0)),
+                    JointTask(arm, [0, 8], [0.1, 0.2], FixedGain(1.0)),
+                    PostureTask(arm, arm.q0 + 0.2, FixedGain(1.0))]
+
+        fast = TaskStack(levels(), "siciliano")
+        v, v_ref = fast.velocity(q, 0.0, 0.01), TaskStack(levels(), "siciliano",
+                                                          solver="svd").velocity(q, 0.0, 0.01)
+        assert fast.fallbacks == 0
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * (1 + np.abs(v_ref).max()))
