@@ -571,6 +571,27 @@ def _apply_pinv(Q: np.ndarray, C: np.ndarray, kq: int, m: int, r: np.ndarray, x:
 
 
 @_jit
+def _bare1(w: np.ndarray) -> np.ndarray:
+    """The C-contiguous 1-D ``w`` as an array without reference counting (its views are free).
+
+    Only for use while ``w`` itself is alive (inside the call that received it).
+    """
+    return carray(_as_f64_pointer(w.ctypes.data), (w.shape[0],))
+
+
+@_jit
+def _bare2(w: np.ndarray) -> np.ndarray:
+    """:func:`_bare1` for a C-contiguous 2-D array."""
+    return carray(_as_f64_pointer(w.ctypes.data), (w.shape[0], w.shape[1]))
+
+
+@_jit
+def _bare3(w: np.ndarray) -> np.ndarray:
+    """:func:`_bare1` for a C-contiguous 3-D array."""
+    return carray(_as_f64_pointer(w.ctypes.data), (w.shape[0], w.shape[1], w.shape[2]))
+
+
+@_jit
 def solve_scratch_size(n: int, m_max: int) -> int:
     """Length of the scratch array :func:`stack_solve` needs for nv = n, levels <= m_max rows."""
     return n + 4 * m_max * n + 6 * m_max * m_max + 6 * m_max
@@ -591,8 +612,15 @@ def _solve(
         m_max = max(m_max, offsets[k + 1] - offsets[k])
     if (L < 1 or offsets[0] != 0 or offsets[L] != J_all.shape[0]
             or r_all.shape[0] != J_all.shape[0] or qdot.shape[0] != n or Qa.shape[0] != n
-            or Qa.shape[1] != n or ws.shape[0] < solve_scratch_size(n, m_max)):
+            or Qa.shape[1] != n or ws.shape[0] < solve_scratch_size(n, m_max)
+            or not (J_all.flags.c_contiguous and r_all.flags.c_contiguous
+                    and qdot.flags.c_contiguous and Qa.flags.c_contiguous
+                    and ws.flags.c_contiguous)):
         return -1
+    # views of bare (not reference-counted) arrays cost nothing; the checks above keep
+    # every view below inside its array
+    J_all, r_all, qdot, Qa, ws = _bare2(J_all), _bare1(r_all), _bare1(qdot), _bare2(Qa), \
+        _bare1(ws)
     mn = m_max * n
     mm = m_max * m_max
     x = ws[0:n]
@@ -941,8 +969,11 @@ def stack_step(Hs: np.ndarray, Js: np.ndarray, q: np.ndarray, plan: np.ndarray,
             or not _region_ok(W, plan[HDR_SW], n_items)
             or not _region_ok(W, plan[HDR_EYE], 16)
             or not _region_ok(W, plan[HDR_FSCR], FRAME_SCRATCH + 3 * nv)
-            or not _region_ok(W, plan[HDR_SSCR], ssize)):
+            or not _region_ok(W, plan[HDR_SSCR], ssize)
+            or not (W.flags.c_contiguous and Hs.flags.c_contiguous and Js.flags.c_contiguous
+                    and q.flags.c_contiguous)):
         return STEP_BAD_PLAN
+    W, Hs, Js, q = _bare1(W), _bare3(Hs), _bare3(Js), _bare1(q)  # cheap views below
     for it in range(n_items):
         b = o_it + it * ITEM_INTS
         row = plan[b + IT_ROW]
