@@ -58,6 +58,9 @@ from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, O
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
 
+_F64 = np.dtype(np.float64)
+_INF = math.inf
+
 Projection = Literal["paper", "siciliano"]
 PROJECTIONS: tuple[Projection, ...] = ("paper", "siciliano")
 Solver = Literal["fast", "svd"]
@@ -336,9 +339,9 @@ class TaskStack:
         if (self._external or oMi is None or not state._any_moving
                 or self._plan_epoch != _EPOCH[0]
                 or self._plan_frames is not state.frames or type(q) is not np.ndarray
-                or q.dtype != np.float64 or q.shape != state._q.shape
+                or q.dtype is not _F64 or q.shape != state._q.shape
                 or not q.flags.c_contiguous
-                or not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0)):
+                or not (0.0 < dt < _INF and -_INF < t < _INF)):
             return self.velocity_at(state.update(q), t, dt)
         pin.computeJointJacobians(self.arm.model, state._data, q)
         if self._dynamic:

@@ -35,7 +35,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from pinodual._validate import choice, finite_float, require_type
 from pinodual.control.gains.provider import GainProvider
@@ -49,6 +49,10 @@ if TYPE_CHECKING:
 __all__ = ["MODES", "KernelTerms", "Mode", "Task", "TaskTerms", "mode_rows", "plan_epoch"]
 
 _EPOCH = [0]
+
+
+def _shape(value: ArrayLike) -> tuple[int, ...]:
+    return value.shape if type(value) is np.ndarray else np.shape(value)
 
 
 def plan_epoch() -> int:
@@ -233,13 +237,15 @@ class Task(ABC):
 
         """
         e, J, xd = self.terms(state, t)
-        for what, value, buf in (("error", e, error), ("jacobian", J, jacobian),
-                                 ("feedforward", xd, feedforward)):
-            shape = np.shape(value)
-            if shape != buf.shape:
-                raise DimensionError(
-                    f"task '{self.name}': {what} has shape {shape}, expected {buf.shape}"
-                )
+        if (_shape(e) != error.shape or _shape(J) != jacobian.shape
+                or _shape(xd) != feedforward.shape):
+            for what, value, buf in (("error", e, error), ("jacobian", J, jacobian),
+                                     ("feedforward", xd, feedforward)):
+                shape = np.shape(value)
+                if shape != buf.shape:
+                    raise DimensionError(
+                        f"task '{self.name}': {what} has shape {shape}, expected {buf.shape}"
+                    )
         error[:] = e
         jacobian[:] = J
         feedforward[:] = xd
