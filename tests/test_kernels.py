@@ -1,5 +1,8 @@
 """The compiled kernels against independent plain-numpy statements of the same equations."""
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -10,6 +13,7 @@ from pinodual import (
     DualArm,
     FixedGain,
     FramePoseTask,
+    JointTask,
     KinematicState,
     PostureTask,
     RelativePoseTask,
@@ -110,15 +114,48 @@ def test_stack_matches_textbook_pseudo_inverses(arm, rng, projection):
         np.testing.assert_allclose(v, ref, atol=1e-9 * (1 + np.abs(ref).max()))
 
 
-def test_fast_solver_falls_back_at_singularity():
+def test_fast_solver_at_and_near_a_singularity():
+    """At q = 0 J_R loses rank exactly: the fast solver drops the dependent direction and
+    equals the SVD; just off it (a tiny but non-zero singular value) it hands over to the SVD."""
     arm = DualArm.baxter(offset=(0, -0.5, 0))
-    q = np.zeros(14)  # both arms stretched: J_R loses rank
-    T23, T12 = arm.relative_placement(q), arm.absolute_placement(q)
-    stack = TaskStack([RelativePoseTask(arm, T23, FixedGain(1.0)),
-                       FramePoseTask(arm, T12, FixedGain(1.0))])
-    v = stack.velocity(q, 0.0, 0.01)
-    assert stack.fallbacks == 1
-    assert np.all(np.isfinite(v))
+    T23, T12 = arm.relative_placement(np.zeros(14)), arm.absolute_placement(np.zeros(14))
+    T23 = T23 * pin.SE3(np.eye(3), np.array([0.01, 0.02, -0.01]))
+    for eps, fallbacks in ((0.0, 0), (1e-9, 1)):
+        q = np.full(14, eps)
+        stacks = [TaskStack([RelativePoseTask(arm, T23, FixedGain(1.0)),
+                             FramePoseTask(arm, T12, FixedGain(1.0))], solver=solver)
+                  for solver in ("fast", "svd")]
+        v, v_ref = (stack.velocity(q, 0.0, 0.01) for stack in stacks)
+        assert stacks[0].fallbacks == fallbacks
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * np.abs(v_ref).max())
+
+
+@pytest.mark.parametrize("projection, damping", [("paper", 0.0), ("siciliano", 0.0),
+                                                 ("paper", 0.05)])
+def test_rank_deficient_levels_stay_on_the_fast_path(arm, rng, projection, damping):
+    """Six levels on 14 joints (a 14-row posture under 12 task rows, joints and a weighted
+    level below it): dependent rows are dropped, and qdot equals the SVD path's."""
+    T23, T12 = arm.relative_placement(arm.q0), arm.absolute_placement(arm.q0)
+    fast_steps = 0
+    for _ in range(15):
+        q = rng.uniform(arm.model.lowerPositionLimit, arm.model.upperPositionLimit)
+
+        def levels(q=q):
+            return [RelativePoseTask(arm, T23, FixedGain(1.3)),
+                    FramePoseTask(arm, T12, FixedGain(0.7), mode="position"),
+                    FramePoseTask(arm, T12, FixedGain(0.7), mode="orientation", name="o"),
+                    PostureTask(arm, arm.q0, FixedGain(0.2)),
+                    JointTask(arm, [0, 8], [0.1, -0.2], FixedGain(0.5)),
+                    [FramePoseTask(arm, T12, FixedGain(1.0), mode="position", name="w",
+                                   weight=2.0),
+                     PostureTask(arm, q, FixedGain(0.3), name="p2", weight=0.5)]]
+
+        fast = TaskStack(levels(), projection, damping)
+        ref = TaskStack(levels(), projection, damping, solver="svd")
+        v, v_ref = fast.velocity(q, 0.0, 0.01), ref.velocity(q, 0.0, 0.01)
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * (1 + np.abs(v_ref).max()))
+        fast_steps += fast.fallbacks == 0
+    assert fast_steps >= 12
 
 
 @pytest.mark.parametrize("u_max, history, inputs", [(None, "zero", "paper"),
@@ -142,3 +179,78 @@ def test_nipid_fast_path_equals_call(rng):
         a.command_into(e, 0.01, xd, out, u)
         np.testing.assert_array_equal(u, b(e, 0.01))
         np.testing.assert_array_equal(out, xd + u)
+
+
+def _read_only_copy_of_the_package(tmp_path):
+    """A copy of pinodual on a read-only file system (a tmpfs as root), or None."""
+    import shutil
+    import subprocess
+
+    import pinodual
+
+    src = Path(pinodual.__file__).parent
+    root = tmp_path / "ro"
+    root.mkdir()
+    ignore = shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc")
+    if os.geteuid() != 0:
+        shutil.copytree(src, root / "pinodual", ignore=ignore)
+        for path in [root, *root.rglob("*")]:
+            path.chmod(path.stat().st_mode & ~0o222)
+        return root, None
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(root)],
+                             capture_output=True)
+    if mounted.returncode != 0:
+        return None, None
+    shutil.copytree(src, root / "pinodual", ignore=ignore)
+    subprocess.run(["mount", "-o", "remount,ro", str(root)], check=True)
+    return root, lambda: subprocess.run(["umount", str(root)], check=False)
+
+
+def test_kernel_cache_falls_back_to_the_user_cache_directory(tmp_path):
+    """Installed read-only, the compiled kernels are cached in the user's cache directory
+    (numba's fallback when the package folder is not writable), and reused from there."""
+    import subprocess
+    import sys
+
+    root, cleanup = _read_only_copy_of_the_package(tmp_path)
+    if root is None:
+        pytest.skip("cannot make a read-only file system here")
+    try:
+        with pytest.raises(OSError):
+            (root / "pinodual" / "probe").write_text("x")
+        cache = tmp_path / "user-cache"
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        env.update(PYTHONPATH=str(root), XDG_CACHE_HOME=str(cache))
+        code = ("import numpy as np, pinodual.control._kernels as k; "
+                "print(k.__file__); print(k.all_finite(np.zeros(3)))")
+        for _ in range(2):
+            out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
+                                 capture_output=True,
+                                 text=True, check=True).stdout.split()
+            assert out == [str(root / "pinodual" / "control" / "_kernels.py"), "True"]
+        cached = sorted(p.name for p in cache.rglob("*.nbi"))
+        assert any(name.startswith("_kernels.all_finite") for name in cached)
+        assert not list((root / "pinodual").rglob("*.nbi"))
+    finally:
+        if cleanup is not None:
+            cleanup()
+
+
+def test_siciliano_level_inside_the_span_above_is_not_amplified(arm, rng):
+    """12 + 2 rows fill the 14 joints, so the posture below adds nothing: its projected rows
+    are rounding noise, which must be recognised as dependent rather than inverted."""
+    T23, T12 = arm.relative_placement(arm.q0), arm.absolute_placement(arm.q0)
+    for _ in range(5):
+        q = arm.q0 + rng.uniform(-0.3, 0.3, 14)
+
+        def levels():
+            return [RelativePoseTask(arm, T23, FixedGain(1.0)),
+                    FramePoseTask(arm, T12, FixedGain(1.0)),
+                    JointTask(arm, [0, 8], [0.1, 0.2], FixedGain(1.0)),
+                    PostureTask(arm, arm.q0 + 0.2, FixedGain(1.0))]
+
+        fast = TaskStack(levels(), "siciliano")
+        v, v_ref = fast.velocity(q, 0.0, 0.01), TaskStack(levels(), "siciliano",
+                                                          solver="svd").velocity(q, 0.0, 0.01)
+        assert fast.fallbacks == 0
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * (1 + np.abs(v_ref).max()))

@@ -14,16 +14,20 @@ the null space of the stacked Jacobians [J_1; ...; J_k] (N_0 = I):
     qdot_k = qdot_{k-1} + (J_k N_{k-1})^+ (r_k - J_k qdot_{k-1})
 
 Both keep strict priority: with damping 0, a lower level never changes
-``J_i qdot`` of a level i above it.
+``J_i qdot`` of a level i above it. The Siciliano-Slotine form subtracts what the
+higher levels already do to task k, so a lower task compatible with the
+higher ones is achieved exactly; the paper's form does not.
 
 Joint speed limits: when a task's gain provider sets
 :attr:`~pinodual.GainProvider.limits_joint_speed`, the stack keeps every joint
 speed within the model's velocity limits by scaling each level's feed-forward
 and commands, highest priority first, and tells the providers through
 :meth:`~pinodual.GainProvider.command_scaled` (see ``TaskStack._limit_speed``
-and docs/adaptive.md); the priorities still hold. The Siciliano-Slotine form subtracts what the
-higher levels already do to task k, so a lower task compatible with the
-higher ones is achieved exactly; the paper's form does not.
+and docs/adaptive.md); the priorities still hold.
+
+Constraints (``constraints=[...]``) hold above every level: when the solution
+above meets every constraint row it is returned unchanged, otherwise the
+lexicographic optimum under the constraints (docs/constraints.md).
 
 A level may hold several tasks: their rows are stacked, each scaled by the
 square root of its task's ``weight``, so the level is solved in the weighted
@@ -32,6 +36,15 @@ the level, strict priority between levels). A level of one task is unweighted.
 
 At each step the stack computes one :class:`~pinodual.control.state.KinematicState`
 (the frames its tasks ask for) and hands it to every task.
+
+Built-in tasks with built-in gains (:meth:`Task.kernel_terms`,
+:meth:`GainProvider.kernel_gain`) run in one compiled call per step
+(:func:`pinodual.control._kernels.stack_step`: terms, gains, weights and the
+solution); other tasks and providers are called through :meth:`Task.terms_into`
+and :meth:`GainProvider.command_into` first, writing into the same buffers. A
+provider shared by several tasks keeps them all on that path when one of them is
+on it, so that it steps in task order. The plan is rebuilt when a task's gain or
+target object is replaced (:func:`~pinodual.control.tasks.task.plan_epoch`).
 """
 
 from __future__ import annotations
@@ -41,19 +54,26 @@ from collections.abc import Iterable, Sequence
 from typing import Literal
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
+from pinodual.control import _kernels as K
 from pinodual.control._hierarchy_kernels import rows_hold
-from pinodual.control._kernels import COND_LIMIT, stack_solve
+from pinodual.control._kernels import COND_LIMIT, copy_target, stack_solve, stack_step, step_from_q
 from pinodual.control.constraints.constraint import Constraint
+from pinodual.control.gains.nipid import zero_weights_error
 from pinodual.control.hierarchy import HIERARCHY_METHODS, HierarchyMethod, solve_hierarchy
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
 from pinodual.control.state import KinematicState
-from pinodual.control.tasks.task import Task
+from pinodual.control.tasks.targets import Trajectory
+from pinodual.control.tasks.task import _EPOCH, Task, plan_epoch
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
+
+_F64 = np.dtype(np.float64)
+_INF = math.inf
 
 Projection = Literal["paper", "siciliano"]
 PROJECTIONS: tuple[Projection, ...] = ("paper", "siciliano")
@@ -116,6 +136,7 @@ class TaskStack:
             configurations; a few 1e-10 close to the condition limit). A larger
             ``rcond`` lowers the fast solver's condition limit, so both drop the
             same directions.
+
         constraints: Hard constraints on qdot held above every level
             (:mod:`pinodual.control.constraints`). When the equality-only
             solution above satisfies all their rows it is returned unchanged;
@@ -193,13 +214,32 @@ class TaskStack:
         self._offsets = np.cumsum([0, *sizes]).astype(np.int64)
         self._cond_limit = COND_LIMIT if self.rcond == 0.0 else min(
             COND_LIMIT, 1.0 / (self.rcond * max(sizes)))
+        self._fast = self.solver == "fast"
+        # the compiled step's condition limit; -1 leaves the solution to the SVD path
+        self._step_cond = self._cond_limit if self._fast else -1.0
         m = int(self._offsets[-1])
-        self._J = np.zeros((m, nv))
-        self._r = np.zeros(m)
-        self._e = np.zeros(m)
-        self._xd = np.zeros(m)
-        self._qdot = np.zeros(nv)
-        self._Qa = np.zeros((nv, nv))
+        n_items = len(self.tasks)
+        m_max = max(sizes)
+        # One float workspace for the compiled step; the stack's buffers are views of it.
+        regions = [("e", m), ("J", m * nv), ("xd", m), ("r", m), ("u", m), ("qdot", nv),
+                   ("Qa", nv * nv), ("sw", n_items), ("eye", 16),
+                   ("fscr", K.FRAME_SCRATCH + 3 * nv),
+                   ("sscr", int(K.solve_scratch_size(nv, m_max)))]
+        starts: dict[str, int] = {}
+        size = 0
+        for name, n in regions:
+            starts[name], size = size, size + n
+        self._W = np.zeros(size)
+        self._wstart = starts
+        W = self._W
+        self._e = W[starts["e"]:starts["e"] + m]
+        self._J = W[starts["J"]:starts["J"] + m * nv].reshape(m, nv)
+        self._xd = W[starts["xd"]:starts["xd"] + m]
+        self._r = W[starts["r"]:starts["r"] + m]
+        self._u = W[starts["u"]:starts["u"] + m]
+        self._qdot = W[starts["qdot"]:starts["qdot"] + nv]
+        self._Qa = W[starts["Qa"]:starts["Qa"] + nv * nv].reshape(nv, nv)
+        W[starts["eye"]:starts["eye"] + 16] = np.eye(4).reshape(16)
         self._level_slices = [slice(int(a), int(b)) for a, b in
                               zip(self._offsets[:-1], self._offsets[1:], strict=True)]
         # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted
@@ -215,10 +255,119 @@ class TaskStack:
                 sl = slice(row, row + task.dim)
                 sw = float(np.sqrt(task.weight)) if len(level) > 1 else 0.0
                 self._items.append((task, self._e[sl], self._J[sl], self._xd[sl],
-                                    self._r[sl], sw, np.zeros(task.dim)))
+                                    self._r[sl], sw, self._u[sl]))
                 row += task.dim
+        W[starts["sw"]:starts["sw"] + n_items] = [item[5] for item in self._items]
         self.errors: list[NDArray[np.float64]] = [item[1] for item in self._items]
         self.commands: list[NDArray[np.float64]] = [item[6] for item in self._items]
+        self._n_levels = len(self.levels)
+        self._plan_frames: tuple[str, ...] | None = None
+        self._plan_epoch = -1
+        self._plan = np.zeros(K.HEADER, dtype=np.int64)
+        self._pinned: list[object] = []
+        self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
+                                  NDArray[np.float64]]] = []
+        self._external: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]]] = []
+        self._build_plan(self.state)
+
+    def _build_plan(self, state: KinematicState) -> None:
+        """Describe the step to the compiled kernel, for states with ``state.frames``."""
+        nv = int(self.arm.nv)
+        L = self._n_levels
+        n_items = len(self._items)
+        m = int(self._offsets[-1])
+        specs = []
+        for task, *_ in self._items:
+            ts = task.kernel_terms(state)
+            gs = task.gain.kernel_gain(task.dim) if ts is not None else None
+            specs.append((ts, gs))
+        # A provider shared with a task on the Python path keeps all its tasks there.
+        by_gain: dict[int, list[int]] = {}
+        for i, (task, *_) in enumerate(self._items):
+            by_gain.setdefault(id(task.gain), []).append(i)
+        for group in by_gain.values():
+            if any(specs[i][1] is None for i in group):
+                for i in group:
+                    specs[i] = (None, None)
+        header = np.zeros(K.HEADER, dtype=np.int64)
+        ints: list[int] = []
+        extra: list[int] = []
+        pinned: list[object] = []
+        dynamic: list[tuple[str, Trajectory, NDArray[np.float64], NDArray[np.float64]]] = []
+        external = []
+        item0 = K.HEADER + L + 1
+        extra0 = item0 + n_items * K.ITEM_INTS
+
+        def address(arr: NDArray[np.float64], shape: tuple[int, ...]) -> int:
+            if (arr.dtype != np.float64 or arr.shape != shape
+                    or not arr.flags.c_contiguous or not arr.flags.aligned):
+                raise DimensionError(f"compiled step: an array of shape {arr.shape} "
+                                     f"({arr.dtype}) where ({shape}, float64) was expected")
+            pinned.append(arr)
+            return int(arr.ctypes.data)
+
+        for (ts, gs), (task, e, J, xd, r, sw, u) in zip(specs, self._items, strict=True):
+            row = int(e.ctypes.data - self._e.ctypes.data) // 8
+            it = [0] * K.ITEM_INTS
+            it[K.IT_ROW], it[K.IT_DIM], it[K.IT_WEIGHTED] = row, task.dim, int(sw != 0.0)
+            if ts is None or gs is None:
+                external.append((task, e, J, xd, r, u))
+                ints += it
+                continue
+            if ts.kind == "frame":
+                assert ts.target is not None
+                it[K.IT_TASK] = K.TASK_FRAME
+                it[K.IT_F], it[K.IT_REF] = ts.frame, ts.reference
+                it[K.IT_MOVES] = int(ts.reference_moves)
+                it[K.IT_R0], it[K.IT_R1] = ts.rows
+                if ts.target.is_constant:
+                    Hd, vel = ts.target.sample_arrays(0.0)
+                else:
+                    Hd, vel = np.zeros((4, 4)), np.zeros(6)
+                    dynamic.append((task.name, ts.target, Hd, vel))
+                it[K.IT_A], it[K.IT_B] = address(Hd, (4, 4)), address(vel, (6,))
+            else:
+                assert ts.indices is not None and ts.joint_target is not None
+                it[K.IT_TASK] = K.TASK_JOINT
+                it[K.IT_A] = extra0 + len(extra)
+                extra += [int(j) for j in ts.indices]
+                it[K.IT_B] = address(ts.joint_target, (task.dim,))
+            if gs.kind == "fixed":
+                it[K.IT_GAIN] = K.GAIN_FIXED
+                it[K.IT_GA] = address(gs.arrays[0], (task.dim,))
+            else:
+                it[K.IT_GAIN] = K.GAIN_NIPID
+                it[K.IT_GA] = address(gs.arrays[0], (task.dim, 7))
+                it[K.IT_GB] = address(gs.arrays[1], (K.NIPID_PARAMS,))
+            ints += it
+        st = self._wstart
+        header[K.HDR_ITEMS], header[K.HDR_LEVELS], header[K.HDR_NV] = n_items, L, nv
+        header[K.HDR_M], header[K.HDR_OFFSETS], header[K.HDR_ITEM0] = m, K.HEADER, item0
+        header[K.HDR_WSIZE] = self._W.shape[0]
+        for key, name in ((K.HDR_E, "e"), (K.HDR_J, "J"), (K.HDR_XD, "xd"), (K.HDR_R, "r"),
+                          (K.HDR_U, "u"), (K.HDR_QDOT, "qdot"), (K.HDR_QA, "Qa"),
+                          (K.HDR_SW, "sw"), (K.HDR_EYE, "eye"), (K.HDR_FSCR, "fscr"),
+                          (K.HDR_SSCR, "sscr")):
+            header[key] = st[name]
+        header[K.HDR_SSIZE] = self._W.shape[0] - st["sscr"]
+        self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
+                                     np.array(extra, dtype=np.int64)]).astype(np.int64)
+        self._pinned = pinned
+        self._dynamic = dynamic
+        self._external = external
+        self._plan_frames = state.frames
+        self._plan_epoch = plan_epoch()
+        # after the solution: the speed limits some providers ask for, then the constraints
+        self._limits_speed = any(task.gain.limits_joint_speed for task in self.tasks)
+        self._post = self._limits_speed or bool(self.constraints)
+
+    @property
+    def compiled(self) -> list[bool]:
+        """Per task, whether the compiled step computes it (else :meth:`Task.terms_into`)."""
+        ext = {id(item[0]) for item in self._external}
+        return [id(task) not in ext for task in self.tasks]
 
     def reset(self) -> None:
         """Reset every task (and its gain provider)."""
@@ -237,7 +386,29 @@ class TaskStack:
                 returns terms of the wrong shape.
 
         """
-        return self.velocity_at(self.state.update(q), t, dt)
+        state = self.state
+        oMi = state._oMi  # Pinocchio's joint placements in place (None: not available)
+        # One Pinocchio call and one compiled call when every task is compiled and q is
+        # a contiguous float64 array of the right shape (step_from_q checks it finite);
+        # the same steps one by one otherwise, and for every error message.
+        if (self._external or oMi is None or not state._any_moving
+                or self._plan_epoch != _EPOCH[0]
+                or self._plan_frames is not state.frames or type(q) is not np.ndarray
+                or q.dtype is not _F64 or q.shape != state._q.shape
+                or not q.flags.c_contiguous
+                or not (0.0 < dt < _INF and -_INF < t < _INF)):
+            return self.velocity_at(state.update(q), t, dt)
+        pin.computeJointJacobians(self.arm.model, state._data, q)
+        if self._dynamic:
+            self._sample_targets(t)
+        code = step_from_q(q, state._q, state._JwT, oMi, state._meta,
+                           state._placement, state._H, state._J, self._plan, self._W, dt,
+                           self._siciliano, self.damping, self._step_cond)
+        if code == self._n_levels and self._fast and not self._post:
+            return self._qdot.copy()
+        if code == K.STEP_BAD_Q:
+            raise DimensionError("q must be finite")  # the state is left as it was
+        return self._after(state, self._finish(code, state), dt)
 
     def velocity_at(self, state: KinematicState, t: float, dt: float) -> NDArray[np.float64]:
         """Joint velocity qdot [rad/s] from a kinematic state computed by the caller.
@@ -251,16 +422,44 @@ class TaskStack:
         if not (math.isfinite(t) and math.isfinite(dt) and dt > 0.0):
             raise OptionError(f"t must be finite and dt finite and > 0 [s], got t={t!r}, "
                               f"dt={dt!r}")
-        for task, e, J, xd, r, sw, u in self._items:
+        if (state.frames is not self._plan_frames and state.frames != self._plan_frames) \
+                or self._plan_epoch != plan_epoch():
+            self._build_plan(state)
+        self._sample_targets(t)
+        for task, e, J, xd, r, u in self._external:
             task.terms_into(state, t, e, J, xd)
             task.gain.command_into(e, dt, xd, r, u)
-            if sw:
-                J *= sw
-                r *= sw
-        qdot = self._solve(self._r)
-        if any(task.gain.limits_joint_speed for task in self.tasks):
+        code = stack_step(state._H, state._J, state._q, self._plan, self._W, dt,
+                          self._siciliano, self.damping, self._step_cond)
+        return self._after(state, self._finish(code, state), dt)
+
+    def _after(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
+               ) -> NDArray[np.float64]:
+        """The speed limits some providers ask for, then the constraints."""
+        if self._limits_speed:
             qdot = self._limit_speed(qdot)
-        return self._constrain(state, qdot, dt)
+        if self.constraints:
+            qdot = self._constrain(state, qdot, dt)
+        return qdot
+
+    def _sample_targets(self, t: float) -> None:
+        for name, trajectory, Hd, vel in self._dynamic:
+            H, v = trajectory.sample_arrays(t)
+            if not copy_target(H, v, Hd, vel):
+                raise DimensionError(f"task '{name}': target arrays have the wrong shape")
+
+    def _finish(self, code: int, state: KinematicState) -> NDArray[np.float64]:
+        """Joint velocity for the compiled step's result code (SVD path if it handed over)."""
+        if code == self._n_levels and self.solver == "fast":
+            return self._qdot.copy()
+        if code == K.STEP_GAIN_FAILED:
+            raise zero_weights_error(int(self._plan[K.HDR_ERR_COMP]))
+        if code < 0:
+            raise DimensionError("the stack's compiled step does not fit its buffers "
+                                 f"(state frames {state.frames})")
+        if self.solver == "fast":
+            self.fallbacks += 1
+        return self._solve_svd(self._J, self._r)
 
     def _solve(self, r: NDArray[np.float64], levels: int | None = None, count: bool = True
                ) -> NDArray[np.float64]:
@@ -343,8 +542,6 @@ class TaskStack:
     def _constrain(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                    ) -> NDArray[np.float64]:
         """The equality-only qdot if it meets every constraint row, else the constrained one."""
-        if not self.constraints:
-            return qdot
         rows = [c.rows(state, dt) for c in self.constraints]
         if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # to 1e-12 relative
             return qdot
@@ -412,7 +609,5 @@ class TaskStack:
         return (
             f"TaskStack({[[t.name for t in level] for level in self.levels]}, "
             f"projection={self.projection!r}, "
-            f"damping={self.damping}"
-            + (f", constraints={[c.name for c in self.constraints]})" if self.constraints
-               else ")")
+            f"damping={self.damping})"
         )

@@ -4,13 +4,29 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pinodual.exceptions import GainError
 
-__all__ = ["GainProvider"]
+__all__ = ["GainProvider", "KernelGain"]
+
+
+class KernelGain(NamedTuple):
+    """How the stack's compiled step applies a built-in provider (``kernel_gain``).
+
+    Attributes:
+        kind: ``"fixed"`` (``u = K e``, K one gain per component) or ``"nipid"``.
+        arrays: ``(K,)`` of shape (dim,) for ``"fixed"``; ``(S, P)`` for
+            ``"nipid"``, the provider's own packed state (dim x 7) and parameters
+            (see :func:`pinodual.control._kernels.nipid_step`), stepped in place.
+
+    """
+
+    kind: Literal["fixed", "nipid"]
+    arrays: tuple[NDArray[np.float64], ...]
 
 
 class GainProvider(ABC):
@@ -36,7 +52,11 @@ class GainProvider(ABC):
     - :attr:`limits_joint_speed` and :meth:`command_scaled`: a provider that
       sets the flag asks the :class:`~pinodual.TaskStack` holding it to keep
       the joint speeds within the model's velocity limits by scaling the
-      feedback commands, and is told the factor of each step that was scaled.
+      feedback commands, and is told the factor of each step that was scaled
+      (the stack reads the flag when it builds its step: at construction and
+      after a task's gain or target is replaced);
+    - :meth:`kernel_gain`: the description the stack's compiled step uses for
+      built-in providers; ``None`` (the default) keeps :meth:`command_into`.
     """
 
     dim: int | None = None
@@ -82,6 +102,13 @@ class GainProvider(ABC):
         Called by a :class:`~pinodual.TaskStack` after :meth:`command_into`, in
         the same step, when it scaled the task's command; nothing by default.
         """
+    def kernel_gain(self, dim: int) -> KernelGain | None:
+        """How the stack's compiled step applies this provider to ``dim`` rows, or ``None``.
+
+        ``None`` (the default, and what every user provider inherits) means the
+        stack calls :meth:`command_into` at each step.
+        """
+        return None
 
     def log_state(self) -> Mapping[str, NDArray[np.float64]]:
         """Internal state after the last step, by name (arrays are copied by the logger).
