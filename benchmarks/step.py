@@ -16,12 +16,15 @@ times; the table gives the median CPU time per step [us] (``time.thread_time``).
 - levels: the step with 1..6 priority levels, each adding one task type.
 - user_task: a task written against the public Task interface (plain numpy error
   and Jacobian), beside the same task built in.
-- constrained: reserved for the constrained step (benchmarks/constrained.py).
+- dof (``--scaling``): a pose task over a posture on 1, 2 and 4 generated arms (7, 14, 28 DoF).
+- constrained (``--constrained``): the constrained step (joint position and velocity
+  limits) beside pink and placo with their limits on, from benchmarks/constrained.py.
 
 pink and placo are measured when importable (``pip install . placo pin-pink`` in
 one virtual environment gives all three on one Pinocchio, see docs/performance.md).
 
-Run:  python benchmarks/step.py [--json FILE] [--plot FILE.png] [--quick]
+Run:  python benchmarks/step.py [--json FILE] [--plot FILE.png] [--quick] [--scaling]
+      [--constrained]
 """
 
 from __future__ import annotations
@@ -287,6 +290,31 @@ def bench_user(arm, steps):
     return out
 
 
+class _Arms:
+    """What tasks read of an arm (model, nq, nv, frames), for generated models of any size."""
+
+    def __init__(self, model):
+        self.model, self.nq, self.nv, self.frames = model, model.nq, model.nv, {}
+
+
+def bench_dof(steps):
+    """us/step of a pose task of arm a's hand over a posture, on 1, 2 and 4 generated arms."""
+    from pinodual.models.loading import load_model_from_string
+    from pinodual.models.urdf import ArmPlacement, multi_arm_urdf
+
+    out = {}
+    for n_arms in (1, 2, 4):
+        placements = [ArmPlacement(pd.baxter_table(), f"{chr(ord('a') + i)}_",
+                                   (0.0, -0.5 * i, 0.0)) for i in range(n_arms)]
+        arm = _Arms(load_model_from_string(multi_arm_urdf(placements)))
+        q0 = np.full(arm.nq, 0.3)
+        target = pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.4]))
+        stack = pd.TaskStack([pd.FrameTask(arm, "a_ee", target, pd.FixedGain(2.0), name="p"),
+                              pd.PostureTask(arm, np.zeros(arm.nq), pd.FixedGain(0.5))])
+        out[str(arm.nv)] = _time(_run(stack, arm.model, q0)[1], steps=steps, repeats=5)
+    return out
+
+
 def _versions():
     out = versions()
     out["machine"] = platform.machine()
@@ -316,6 +344,11 @@ def main() -> int:
     parser.add_argument("--json", default=None, metavar="FILE", help="write the numbers")
     parser.add_argument("--plot", default=None, metavar="FILE.png", help="bar chart")
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    parser.add_argument("--scaling", action="store_true",
+                        help="also the cost against the DoF (1, 2 and 4 generated arms)")
+    parser.add_argument("--constrained", action="store_true",
+                        help="also the constrained step beside pink and placo with their "
+                             "limits on (benchmarks/constrained.py)")
     args = parser.parse_args()
     steps = 300 if args.quick else STEPS
 
@@ -327,7 +360,14 @@ def main() -> int:
     res["pink_us"], res["pink_converged"], res["pink_solver"] = bench_pink(arm)
     res["levels"] = bench_levels(arm, steps)
     res["user_task"] = bench_user(arm, steps)
-    res["constrained"] = None  # the constrained step: benchmarks/constrained.py
+    res["dof"] = bench_dof(steps) if args.scaling else None
+    if args.constrained:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from constrained import bench_constrained
+
+        res["constrained"] = bench_constrained()
+    else:
+        res["constrained"] = None
     floor = float(res["pinocchio_floor_us"])
     fixed, nipid = float(res["pinodual_fixed_us"]), float(res["pinodual_nipid_us"])
     res["fixed_over_floor"] = fixed / floor
@@ -351,6 +391,11 @@ def main() -> int:
             print(f"{key:28s} {'n/a':>9s}")
         else:
             print(f"{key:28s} {v:9.2f} {float(v) / floor:8.2f}")
+    if res["dof"]:
+        rows_dof = res["dof"]
+        print("DoF:", {k: round(v, 2) for k, v in rows_dof.items()})  # type: ignore[union-attr]
+    if res["constrained"]:
+        print("constrained:", json.dumps(res["constrained"], indent=1))
     print(f"placo converged: {res['placo_converged']}, pink converged: {res['pink_converged']}")
     if args.json:
         with open(args.json, "w") as fh:
