@@ -21,6 +21,16 @@ Variants:
 - ``pinodual_daqp_hierarchical_us``: the same with DAQP's hierarchical mode.
 - ``pink_us``: pink's RelativeFrameTask + FrameTask with ConfigurationLimit and
   VelocityLimit, one weighted QP per step (DAQP through qpsolvers).
+- ``placo_us`` (when ``import placo`` works): placo's ``update_kinematics`` +
+  ``KinematicsSolver.solve(True)`` on the arm's URDF (written to a temporary file),
+  relative frame task hard, frame task soft, regularisation 1e-6, floating base
+  masked, joint position and velocity limits enabled (``dt`` = DT). placo's tasks
+  ask for their whole error in one step, which the velocity limits make infeasible
+  for the hard task, so each step sets the tasks' targets to GAIN dt of the way
+  (``T exp(GAIN dt log(T^-1 T*))``, pinodual's fixed-gain law); that costs placo's
+  step a few microseconds of Python.
+  ``placo_converged``: both tasks' final translation errors at most ``CONVERGED``
+  (1e-3 m) after the run.
 
 Run:  python benchmarks/constrained.py [--json FILE]
 ``benchmarks/step.py`` can call :func:`bench_constrained` for its table.
@@ -31,8 +41,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -41,6 +53,7 @@ import pinocchio as pin
 import pinodual as pd
 
 DT = 0.01
+GAIN = 2.0  # [1/s], every task's fixed gain
 STEPS = 600
 REPEATS = 7
 
@@ -145,25 +158,102 @@ def _pink(arm: pd.DualArm, problem: str
     return make, info
 
 
+CONVERGED = 1e-3
+"""Largest final translation error [m] of both tasks for a run to count as converged."""
+
+
+def _placo(arm: pd.DualArm, problem: str, urdf_path: Path
+           ) -> tuple[Callable[[], Callable[[], None]] | None, dict[str, Any]]:
+    """placo's KinematicsSolver with its joint position and velocity limits on."""
+    try:
+        import placo
+    except ImportError:
+        return None, {}
+    T23, T12 = targets(arm, problem)
+    T_w1 = arm.state(arm.q0, [arm.frames[1]]).placement(arm.frames[1])
+    T_w2 = (T_w1 * T12).homogeneous
+    names = [str(n) for n in arm.model.names[1:]]
+    info: dict[str, Any] = {}
+
+    def make() -> Callable[[], None]:
+        robot = placo.RobotWrapper(str(urdf_path), placo.Flags.ignore_collisions)
+        for name, value in zip(names, arm.q0, strict=True):
+            robot.set_joint(name, float(value))
+        robot.update_kinematics()
+        solver = placo.KinematicsSolver(robot)
+        solver.mask_fbase(True)
+        solver.enable_joint_limits(True)
+        solver.enable_velocity_limits(True)
+        solver.dt = DT
+        rel = solver.add_relative_frame_task(arm.frames[2], arm.frames[3], T23.homogeneous)
+        rel.configure("relative", "hard", 1.0, 1.0)
+        hand = solver.add_frame_task(arm.frames[2], T_w2)
+        hand.configure("hand", "soft", 1.0, 1.0)
+        solver.add_regularization_task(1e-6)
+        count = {"k": 0}
+
+        a_ee, b_ee = arm.frames[2], arm.frames[3]
+        T23_goal, Tw2_goal = T23, pin.SE3(T_w2)
+
+        def step() -> None:
+            robot.update_kinematics()
+            # placo's tasks ask for the whole error in one step, which the velocity limits
+            # make infeasible for the hard task: each step asks for GAIN dt of it instead
+            # (the first-order law of pinodual's FixedGain(GAIN))
+            T_ab = pin.SE3(robot.get_T_a_b(a_ee, b_ee))
+            rel.T_a_b = (T_ab * pin.exp6(GAIN * DT * pin.log6(T_ab.inverse() * T23_goal))
+                         ).homogeneous
+            T_w = pin.SE3(robot.get_T_world_frame(a_ee))
+            hand.T_world_frame = (T_w * pin.exp6(GAIN * DT * pin.log6(T_w.inverse() * Tw2_goal))
+                                  ).homogeneous
+            solver.solve(True)
+            count["k"] += 1
+            if count["k"] == STEPS:
+                q = np.array([robot.get_joint(name) for name in names])
+                eR = float(np.linalg.norm(arm.relative_placement(q).translation
+                                          - T23.translation))
+                ek = float(np.linalg.norm(arm.absolute_placement(q).translation
+                                          - T12.translation))
+                lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
+                info.update(eR_translation_final=eR, ek_translation_final=ek,
+                            converged=bool(max(eR, ek) <= CONVERGED),
+                            inside_limits=bool(np.all(q >= lo) and np.all(q <= hi)))
+
+        return step
+
+    return make, info
+
+
 def bench_constrained(arm: pd.DualArm | None = None) -> dict[str, Any]:
     """Time per step [us] of every variant on both problems, and what the runs reached."""
     arm = arm if arm is not None else pd.DualArm.preset("baxter-dh")
     out: dict[str, Any] = {"steps": STEPS, "repeats": REPEATS, "dt": DT}
-    for problem in ("paper", "stall"):
-        row: dict[str, Any] = {}
-        makers: dict[str, Callable[[], Callable[[], None]]] = {}
-        for key, method in (("pinodual_cascade", "cascade"),
-                            ("pinodual_daqp_hierarchical", "daqp-hierarchical")):
-            makers[key], row[key] = _pinodual(arm, problem, method)
-        pink_make, row["pink"] = _pink(arm, problem)
-        if pink_make is not None:
-            makers["pink"] = pink_make
-        times = _time(makers)
-        for key in ("pinodual_cascade", "pinodual_daqp_hierarchical", "pink"):
-            row[f"{key}_us"] = times.get(key)
-        if row["pink_us"] is not None:
-            row["pink_over_pinodual"] = row["pink_us"] / row["pinodual_daqp_hierarchical_us"]
-        out[problem] = row
+    with tempfile.TemporaryDirectory() as tmp:
+        urdf_path = Path(tmp) / "dual_arm.urdf"
+        if arm.urdf is not None:
+            urdf_path.write_bytes(arm.urdf)
+        for problem in ("paper", "stall"):
+            row: dict[str, Any] = {}
+            makers: dict[str, Callable[[], Callable[[], None]]] = {}
+            for key, method in (("pinodual_cascade", "cascade"),
+                                ("pinodual_daqp_hierarchical", "daqp-hierarchical")):
+                makers[key], row[key] = _pinodual(arm, problem, method)
+            pink_make, row["pink"] = _pink(arm, problem)
+            if pink_make is not None:
+                makers["pink"] = pink_make
+            placo_make, row["placo"] = (_placo(arm, problem, urdf_path) if arm.urdf is not None
+                                        else (None, {}))
+            if placo_make is not None:
+                makers["placo"] = placo_make
+            times = _time(makers)
+            for key in ("pinodual_cascade", "pinodual_daqp_hierarchical", "pink", "placo"):
+                row[f"{key}_us"] = times.get(key)
+            for key in ("pink", "placo"):
+                if row[f"{key}_us"] is not None:
+                    row[f"{key}_over_pinodual"] = (row[f"{key}_us"]
+                                                   / row["pinodual_daqp_hierarchical_us"])
+            row["placo_converged"] = row["placo"].get("converged")
+            out[problem] = row
     return out
 
 
@@ -261,14 +351,16 @@ def main() -> int:
     for problem in ("paper", "stall"):
         row = res[problem]
         print(f"{problem}:")
-        for key in ("pinodual_cascade_us", "pinodual_daqp_hierarchical_us", "pink_us"):
+        for key in ("pinodual_cascade_us", "pinodual_daqp_hierarchical_us", "pink_us",
+                    "placo_us"):
             value = row[key]
             print(f"  {key:32s} {'n/a' if value is None else f'{value:9.1f}'}")
-        for key in ("pinodual_cascade", "pinodual_daqp_hierarchical", "pink"):
+        for key in ("pinodual_cascade", "pinodual_daqp_hierarchical", "pink", "placo"):
             print(f"  {key:32s} {row[key]}")
-        if "pink_over_pinodual" in row:
-            print(f"  pink / pinodual (default daqp-hierarchical) = "
-                  f"{row['pink_over_pinodual']:.1f}")
+        for key in ("pink", "placo"):
+            if f"{key}_over_pinodual" in row:
+                print(f"  {key} / pinodual (default daqp-hierarchical) = "
+                      f"{row[f'{key}_over_pinodual']:.1f}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(res, fh, indent=2)
