@@ -50,6 +50,7 @@ least squares on that active set is solved by SVD and kept if it is feasible.
 from __future__ import annotations
 
 import functools
+import itertools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -266,11 +267,51 @@ def _as_rows(lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.flo
             np.concatenate([ub[bounded], ghi]))
 
 
+def _solve_box(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+               lb: NDArray[np.float64], ub: NDArray[np.float64], rcond: float,
+               try_equalities: bool) -> HierarchyResult:
+    """``"daqp-hierarchical"`` when every row is a bound on one joint (no general rows).
+
+    The same steps as :func:`_solve` (equality-only try, DAQP's hierarchical mode,
+    exact re-solve on its active set, the cascade when that leaves the box), with
+    the levels stacked once and no general rows to carry.
+    """
+    nv = lb.shape[0]
+    sizes = [Jk.shape[0] for Jk, _ in levels]
+    J = np.concatenate([Jk for Jk, _ in levels])
+    r = np.concatenate([rk for _, rk in levels])
+    offsets = np.array([0, *itertools.accumulate(sizes)], dtype=np.int64)
+    G = np.zeros((0, nv))
+    g = np.zeros(0)
+    if try_equalities:
+        free, ok = kernels.on_active_set(J, r, offsets, G, g, g, lb, ub, np.full(nv, np.nan),
+                                         rcond)
+        if ok:
+            return HierarchyResult(free, 0, False, [])
+    A, lo, hi, breaks = kernels.daqp_inputs(J, r, offsets, G, g, g, lb, ub,
+                                            _hadamard(max(sizes)))
+    x, _, flag, _ = daqp.solve(None, None, A, hi, lo, np.zeros(lo.shape[0], dtype=np.int32),
+                               break_points=breaks, primal_tol=1e-12, dual_tol=1e-12)
+    flag = int(flag)
+    if flag >= 1:
+        x = np.asarray(x, dtype=float)
+        exact, ok = kernels.on_active_set(J, r, offsets, G, g, g, lb, ub, x, rcond)
+        if ok:
+            return HierarchyResult(exact, 1, False, [flag])
+    C, clo, chi = _as_rows(lb, ub, G, g, g)
+    fallback = _cascade(levels, C, clo, chi, rcond, nv)
+    fallback.qp_solves += 1
+    fallback.status.insert(0, flag)
+    return fallback
+
+
 def _solve(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
            lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.float64],
            glo: NDArray[np.float64], ghi: NDArray[np.float64], rcond: float,
            method: HierarchyMethod, try_equalities: bool) -> HierarchyResult:
     nv = lb.shape[0]
+    if method == "daqp-hierarchical" and G.shape[0] == 0 and levels and np.all(lb <= ub):
+        return _solve_box(levels, lb, ub, float(rcond), try_equalities)
     if method == "daqp-hierarchical" and np.all(lb <= ub):
         stacked = _stacked(levels, nv)
         if try_equalities:
