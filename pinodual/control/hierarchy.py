@@ -377,7 +377,10 @@ def solve_hierarchy(
         np.asarray(upper, dtype=float), _BIG)
     if not ordered:
         raise DimensionError("a lower bound is above its upper bound")
-    G, glo, ghi = C[keep], lo[keep], hi[keep]
+    if keep.any():
+        G, glo, ghi = C[keep], lo[keep], hi[keep]
+    else:  # bounds only
+        G, glo, ghi = np.zeros((0, nv)), lo[:0], hi[:0]
     result = _solve(levels, lb, ub, G, glo, ghi, rcond, method, try_equalities)
     x = result.qdot
     if not (_feasible(x, lb, ub) and (G.shape[0] == 0 or _feasible(G @ x, glo, ghi))):

@@ -21,6 +21,7 @@ infinite range get no row.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from pinodual._validate import finite_float
@@ -29,6 +30,27 @@ from pinodual.control.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["JointPositionLimits"]
+
+
+@njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def _damper_bounds(q: NDArray[np.float64], idx: NDArray[np.int64], lower: NDArray[np.float64],
+                   upper: NDArray[np.float64], margins: NDArray[np.float64], g: float
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per joint idx[k]: ``min(0, g (lower + margin - q))`` and ``max(0, g (upper - margin - q))``.
+
+    The operations of NumPy's ``np.minimum(0.0, g * (lower + margins - q))`` in its
+    order, joint by joint (one compiled call instead of eight array operations).
+    """
+    n = idx.shape[0]
+    lo = np.empty(n)
+    hi = np.empty(n)
+    for k in range(n):
+        i = idx[k]
+        a = g * ((lower[i] + margins[k]) - q[i])
+        b = g * ((upper[i] - margins[k]) - q[i])
+        lo[k] = np.minimum(0.0, a)
+        hi[k] = np.maximum(0.0, b)
+    return lo, hi
 
 
 class JointPositionLimits(Constraint):
@@ -73,10 +95,8 @@ class JointPositionLimits(Constraint):
 
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
         """Box rows on the joints with a finite range at ``state.q``."""
-        q = state.q[self._idx]
-        g = self.gain / dt
-        lo = np.minimum(0.0, g * (self.lower[self._idx] + self.margins - q))
-        hi = np.maximum(0.0, g * (self.upper[self._idx] - self.margins - q))
+        lo, hi = _damper_bounds(state.q, self._idx, self.lower, self.upper, self.margins,
+                                self.gain / dt)
         return ConstraintRows(self._A, lo, hi)
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
