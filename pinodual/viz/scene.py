@@ -243,25 +243,11 @@ def _merged_visual_model(arm: DualArm) -> pin.GeometryModel:
     arm's prefix and appended at the same placement, so the geometry's parent
     joints and frames are those of ``arm.model``.
     """
-    from pinodual.models.dual_arm import _prefixed
-    from pinodual.models.loading import load_urdf_file
+    from pinodual.models.geometry import merged_geometry
 
-    model = pin.Model()
-    geometry = pin.GeometryModel()
-    for part in arm.parts:
-        single, raw = load_urdf_file(part.urdf_path, allow_mimic=True,
-                                     extra_packages=arm.package_dirs)
-        geom = _visual_model(single, raw, part.urdf_path, arm.package_dirs)
-        if part.locked_ids:
-            single, geom = pin.buildReducedModel(single, geom, list(part.locked_ids),
-                                                 part.q_ref)
-        for obj in geom.geometryObjects:
-            obj.name = part.prefix + obj.name
-        model, geometry = pin.appendModel(model, _prefixed(single, part.prefix), geometry,
-                                          geom, 0, part.placement)
-    if list(model.names) != list(arm.model.names):
-        raise VisualizationError("the arms' visual geometry does not match the model's joints")
-    return geometry
+    return merged_geometry(
+        arm, lambda single, raw, path: _visual_model(single, raw, path, arm.package_dirs),
+        VisualizationError, "visual")
 
 
 def _mesh_file(obj: pin.GeometryObject) -> Path | None:

@@ -92,8 +92,8 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
             geometry cannot be built.
 
     """
-    from pinodual.models.dual_arm import _prefixed
-    from pinodual.models.loading import load_urdf_file, package_dirs
+    from pinodual.models.geometry import merged_geometry
+    from pinodual.models.loading import package_dirs
 
     dirs = [str(p) for p in (*arm.package_dirs, *package_dirs())]
     if arm.urdf is not None:
@@ -101,22 +101,9 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
     if not arm.parts:
         raise ModelError("this model has no URDF text and no arm parts to take the "
                          "collision geometry from")
-    model = pin.Model()
-    geometry = pin.GeometryModel()
-    for part in arm.parts:
-        single, raw = load_urdf_file(part.urdf_path, allow_mimic=True,
-                                     extra_packages=arm.package_dirs)
-        geom = _from_text(single, raw, dirs, Path(part.urdf_path), arm.package_dirs)
-        if part.locked_ids:
-            single, geom = pin.buildReducedModel(single, geom, list(part.locked_ids),
-                                                 part.q_ref)
-        for obj in geom.geometryObjects:
-            obj.name = part.prefix + obj.name
-        model, geometry = pin.appendModel(model, _prefixed(single, part.prefix), geometry,
-                                          geom, 0, part.placement)
-    if list(model.names) != list(arm.model.names):
-        raise ModelError("the arms' collision geometry does not match the model's joints")
-    return geometry
+    return merged_geometry(
+        arm, lambda single, raw, path: _from_text(single, raw, dirs, path, arm.package_dirs),
+        ModelError, "collision")
 
 
 def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
