@@ -49,6 +49,7 @@ __all__ = [
     "package_dirs",
     "parse_urdf",
     "resolve_meshes",
+    "urdf_with_checked_meshes",
 ]
 
 MAX_URDF_BYTES = 32 << 20
@@ -350,6 +351,35 @@ def resolve_meshes(
             raise ModelError(f"{where}: no such file {resolved}")
         out[name] = resolved
     return out
+
+
+
+def urdf_with_checked_meshes(
+    text: str | bytes, source: str, urdf_path: str | Path | None,
+    extra_packages: Sequence[str | Path] = (),
+) -> tuple[str, dict[str, Path]]:
+    """URDF text whose mesh filenames are the files :func:`resolve_meshes` checked.
+
+    Every mesh must resolve inside the URDF's folder or a package folder
+    (``strict``); its ``filename`` is replaced by the resolved file, so Pinocchio
+    (and assimp) open exactly those. Returns the XML text and the mapping from
+    each filename as written to its file.
+
+    Raises:
+        ModelError: The text is not a URDF, or a mesh is missing or outside
+            those folders (one line naming it).
+
+    """
+    root = parse_urdf(text, source, allow_mimic=True)  # the model has locked them already
+    folder = Path(urdf_path).parent if urdf_path is not None else None
+    meshes = resolve_meshes(root, source, folder, strict=True, extra_packages=extra_packages)
+    if not meshes:
+        return decode_urdf(text, source), meshes
+    for element in root.iter("mesh"):
+        name = element.get("filename")
+        if name is not None:
+            element.set("filename", str(meshes[name]))
+    return etree.tostring(root, encoding="unicode"), meshes
 
 
 def load_model_from_string(

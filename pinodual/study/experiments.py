@@ -786,15 +786,27 @@ def load_experiment(path: str | Path) -> Experiment:
             the file and the key.
     """
     src = str(path)
+    data, _ = read_toml_file(path)
+    return Experiment(_validate(data, src), src)
+
+
+def read_toml_file(path: str | Path) -> tuple[dict[str, Any], bytes]:
+    """The parsed TOML of an input file (experiment or sweep file) and its bytes.
+
+    Raises:
+        ConfigError: The file is missing, unreadable, not a regular file, larger
+            than 1 MiB, not UTF-8 or not TOML (or nested too deeply for the
+            parser); the message names the file.
+    """
+    src = str(path)
     try:
         raw = read_input_file(path, _MAX_BYTES)
     except OSError as exc:
         raise ConfigError(str(exc.strerror), src) from None
     try:
-        data = parse_toml(raw)
+        return parse_toml(raw), raw
     except ValueError as exc:
         raise ConfigError(str(exc), src) from None
-    return Experiment(_validate(data, src), src)
 
 
 def experiment_from_dict(data: Mapping[str, Any], source: str = "<dict>",

@@ -48,8 +48,6 @@ from pinodual.io import (
     atomic_write_bytes,
     atomic_write_text,
     check_output_dir,
-    parse_toml,
-    read_input_file,
     stale_partials,
 )
 from pinodual.study.experiments import (
@@ -59,6 +57,7 @@ from pinodual.study.experiments import (
     check_table,
     load_experiment,
     make_arm,
+    read_toml_file,
 )
 from pinodual.study.parallel import Cluster, connect, run_tasks
 
@@ -77,9 +76,7 @@ __all__ = [
 ]
 
 MAX_RUNS = 1_000_000
-"""Most runs a sweep may hold."""
-_MAX_BYTES = 1 << 20
-"""Largest sweep file read [bytes]."""
+"""Most runs a sweep may hold (a sweep file is read like an experiment file, at most 1 MiB)."""
 _MAX_VALUES = 10_000
 """Most values of one parameter."""
 JOURNAL = "journal.jsonl"
@@ -591,14 +588,7 @@ def load_sweep(path: str | Path, duration: float | None = None) -> Sweep:
             the sweep file, the key or the point, and the problem.
     """
     src = str(path)
-    try:
-        raw = read_input_file(path, _MAX_BYTES)
-    except OSError as exc:
-        raise ConfigError(str(exc.strerror), src) from None
-    try:
-        data = parse_toml(raw)
-    except ValueError as exc:
-        raise ConfigError(str(exc), src) from None
+    data, raw = read_toml_file(path)
     return sweep_from_dict(data, src, Path(path).parent, raw.decode("utf-8"), duration)
 
 

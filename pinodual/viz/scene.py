@@ -208,26 +208,14 @@ def _visual_model(model: pin.Model, urdf: str | bytes | None,
     Mesh filenames are replaced by the files they were checked as, so Pinocchio
     (and assimp) open exactly those.
     """
-    from lxml import etree
-
-    from pinodual.models.loading import decode_urdf, parse_urdf, resolve_meshes
+    from pinodual.models.loading import urdf_with_checked_meshes
 
     if urdf is None:
         raise VisualizationError("this model has no URDF text to take visual geometry from")
     source = str(urdf_path) if urdf_path is not None else "the model's URDF"
-    root = parse_urdf(urdf, source, allow_mimic=True)  # the model has locked them already
-    folder = Path(urdf_path).parent if urdf_path is not None else None
-    meshes = resolve_meshes(root, source, folder, strict=True, extra_packages=extra_packages)
-    if meshes:
-        for resolved in dict.fromkeys(meshes.values()):
-            load_mesh(resolved)  # a mesh that cannot be read is named before Pinocchio sees it
-        for element in root.iter("mesh"):
-            name = element.get("filename")
-            if name is not None:
-                element.set("filename", str(meshes[name]))
-        xml = etree.tostring(root, encoding="unicode")
-    else:
-        xml = decode_urdf(urdf, source)
+    xml, meshes = urdf_with_checked_meshes(urdf, source, urdf_path, extra_packages)
+    for resolved in dict.fromkeys(meshes.values()):
+        load_mesh(resolved)  # a mesh that cannot be read is named before Pinocchio sees it
     try:
         return pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL)
     except Exception as exc:  # Pinocchio raises RuntimeError/ValueError

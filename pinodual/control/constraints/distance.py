@@ -55,22 +55,10 @@ def _from_text(model: pin.Model, text: bytes | str, dirs: list[str],
     URDF's folder or a package folder, symbolic links resolved) and are replaced
     by the files they were checked as, so Pinocchio opens exactly those.
     """
-    from lxml import etree
-
-    from pinodual.models.loading import decode_urdf, parse_urdf, resolve_meshes
+    from pinodual.models.loading import urdf_with_checked_meshes
 
     source = str(urdf_path) if urdf_path is not None else "the model's URDF"
-    root = parse_urdf(text, source, allow_mimic=True)
-    folder = urdf_path.parent if urdf_path is not None else None
-    meshes = resolve_meshes(root, source, folder, strict=True, extra_packages=extra)
-    if meshes:
-        for element in root.iter("mesh"):
-            name = element.get("filename")
-            if name is not None:
-                element.set("filename", str(meshes[name]))
-        xml = etree.tostring(root, encoding="unicode")
-    else:
-        xml = decode_urdf(text, source)
+    xml, _ = urdf_with_checked_meshes(text, source, urdf_path, extra)
     try:
         geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION,
                                            package_dirs=dirs)
