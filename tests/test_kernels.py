@@ -254,3 +254,37 @@ def test_siciliano_level_inside_the_span_above_is_not_amplified(arm, rng):
                                                           solver="svd").velocity(q, 0.0, 0.01)
         assert fast.fallbacks == 0
         np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12 * (1 + np.abs(v_ref).max()))
+
+
+@pytest.mark.parametrize("projection", ["paper", "siciliano"])
+@pytest.mark.parametrize("damping", [0.0, 1e-3])
+def test_levels_below_a_full_rank_stack_add_nothing(arm, projection, damping):
+    """Once the levels above span all 14 joints (12 pose rows and a 2-joint task), N = 0:
+    the levels below change nothing, in the compiled step as in the SVD path, and their
+    errors and commands are still computed (their gains advance)."""
+    T23, T12 = arm.relative_placement(arm.q0), arm.absolute_placement(arm.q0)
+    rng = np.random.default_rng(7)
+
+    def levels(extra):
+        top = [RelativePoseTask(arm, T23, FixedGain(1.0)), FramePoseTask(arm, T12, FixedGain(1.0)),
+               JointTask(arm, [0, 8], [0.1, 0.2], FixedGain(1.0))]
+        below = [PostureTask(arm, arm.q0 + 0.2, FixedGain(1.0)),
+                 [JointTask(arm, [3], [0.5], FixedGain(2.0), name="w1", weight=2.0),
+                  PostureTask(arm, arm.q0, FixedGain(0.3), name="w2", weight=0.5)]]
+        return top + (below if extra else [])
+
+    for _ in range(5):
+        q = arm.q0 + rng.uniform(-0.3, 0.3, 14)
+        full = TaskStack(levels(True), projection, damping=damping)
+        top = TaskStack(levels(False), projection, damping=damping)
+        svd = TaskStack(levels(True), projection, damping=damping, solver="svd")
+        v, v_top, v_svd = (s.velocity(q, 0.0, 0.01) for s in (full, top, svd))
+        assert full.fallbacks == 0
+        np.testing.assert_array_equal(v, v_top)
+        if not (damping and projection == "siciliano"):
+            # (damped Siciliano-Slotine: the two solvers' rank decisions on the 2-joint
+            # level differ, as they did before levels below a full stack were skipped)
+            np.testing.assert_allclose(v, v_svd, rtol=0,
+                                       atol=1e-12 * (1 + np.abs(v_svd).max()))
+        # the posture's error is computed although its level adds nothing
+        np.testing.assert_allclose(full.errors[3], arm.q0 + 0.2 - q, rtol=0, atol=1e-15)

@@ -646,6 +646,10 @@ def _solve(
         qdot[c] = 0.0
     ka = 0
     for k in range(L):
+        if ka == n:
+            # the levels above span every joint: N_k = 0, so this level and every level
+            # below add exactly nothing (N J^+ r = 0, (J N)^+ = 0, damped or not)
+            break
         o0 = offsets[k]
         m = offsets[k + 1] - o0
         last = k == L - 1

@@ -362,6 +362,12 @@ class TaskStack:
         # after the solution: the speed limits some providers ask for, then the constraints
         self._limits_speed = any(task.gain.limits_joint_speed for task in self.tasks)
         self._post = self._limits_speed or bool(self.constraints)
+        # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
+        # the stack's own state, which reads Pinocchio's joint data in place
+        own = self.state
+        self._fused = not external and own._any_moving and state.frames is own.frames
+        # and its qdot returned as computed (fast solver, nothing applied after it)
+        self._plain = self._fast and not self._post
 
     @property
     def compiled(self) -> list[bool]:
@@ -391,9 +397,8 @@ class TaskStack:
         # One Pinocchio call and one compiled call when every task is compiled and q is
         # a contiguous float64 array of the right shape (step_from_q checks it finite);
         # the same steps one by one otherwise, and for every error message.
-        if (self._external or oMi is None or not state._any_moving
-                or self._plan_epoch != _EPOCH[0]
-                or self._plan_frames is not state.frames or type(q) is not np.ndarray
+        if (not self._fused or oMi is None or self._plan_epoch != _EPOCH[0]
+                or type(q) is not np.ndarray
                 or q.dtype is not _F64 or q.shape != state._q.shape
                 or not q.flags.c_contiguous
                 or not (0.0 < dt < _INF and -_INF < t < _INF)):
@@ -404,7 +409,7 @@ class TaskStack:
         code = step_from_q(q, state._q, state._JwT, oMi, state._meta,
                            state._placement, state._H, state._J, self._plan, self._W, dt,
                            self._siciliano, self.damping, self._step_cond)
-        if code == self._n_levels and self._fast and not self._post:
+        if code == self._n_levels and self._plain:
             return self._qdot.copy()
         if code == K.STEP_BAD_Q:
             raise DimensionError("q must be finite")  # the state is left as it was
