@@ -169,27 +169,16 @@ def _placo(arm: pd.DualArm, problem: str, urdf_path: Path
         import placo
     except ImportError:
         return None, {}
+    from placo_problem import placo_problem
+
     T23, T12 = targets(arm, problem)
     T_w1 = arm.state(arm.q0, [arm.frames[1]]).placement(arm.frames[1])
     T_w2 = (T_w1 * T12).homogeneous
-    names = [str(n) for n in arm.model.names[1:]]
     info: dict[str, Any] = {}
 
     def make() -> Callable[[], None]:
-        robot = placo.RobotWrapper(str(urdf_path), placo.Flags.ignore_collisions)
-        for name, value in zip(names, arm.q0, strict=True):
-            robot.set_joint(name, float(value))
-        robot.update_kinematics()
-        solver = placo.KinematicsSolver(robot)
-        solver.mask_fbase(True)
-        solver.enable_joint_limits(True)
-        solver.enable_velocity_limits(True)
-        solver.dt = DT
-        rel = solver.add_relative_frame_task(arm.frames[2], arm.frames[3], T23.homogeneous)
-        rel.configure("relative", "hard", 1.0, 1.0)
-        hand = solver.add_frame_task(arm.frames[2], T_w2)
-        hand.configure("hand", "soft", 1.0, 1.0)
-        solver.add_regularization_task(1e-6)
+        robot, solver, rel, hand, names = placo_problem(placo, urdf_path, arm, T23, T12, DT,
+                                                        limits=True)
         count = {"k": 0}
 
         a_ee, b_ee = arm.frames[2], arm.frames[3]

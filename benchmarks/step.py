@@ -179,29 +179,16 @@ def bench_placo(arm):
         return None, None
     if arm.urdf is None:
         return None, None
+    from placo_problem import placo_problem
+
     t1, t2 = _targets(arm)
-    T_w1 = arm.state(arm.q0, [arm.frames[1]]).placement(arm.frames[1])
-    T_w2 = (T_w1 * t2).homogeneous
-    names = [n for n in arm.model.names[1:]]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "dual_arm.urdf"
         path.write_bytes(arm.urdf)
 
         def make():
-            robot = placo.RobotWrapper(str(path), placo.Flags.ignore_collisions)
-            for name, value in zip(names, arm.q0, strict=True):
-                robot.set_joint(name, float(value))
-            robot.update_kinematics()
-            solver = placo.KinematicsSolver(robot)
-            solver.mask_fbase(True)
-            solver.enable_joint_limits(False)
-            solver.enable_velocity_limits(False)
-            solver.dt = DT
-            rel = solver.add_relative_frame_task(arm.frames[2], arm.frames[3], t1.homogeneous)
-            rel.configure("relative", "hard", 1.0, 1.0)
-            hand = solver.add_frame_task(arm.frames[2], T_w2)
-            hand.configure("hand", "soft", 1.0, 1.0)
-            solver.add_regularization_task(1e-6)
+            robot, solver, _, _, _ = placo_problem(placo, path, arm, t1, t2, DT,
+                                                   limits=False)
 
             def step():
                 robot.update_kinematics()
@@ -213,7 +200,7 @@ def bench_placo(arm):
         robot, step = make()
         for _ in range(CONVERGE_STEPS):
             step()
-        q = np.array([robot.get_joint(name) for name in names])
+        q = np.array([robot.get_joint(name) for name in arm.model.names[1:]])
     return us, _reached(arm, q, t1, t2)
 
 

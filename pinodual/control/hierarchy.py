@@ -298,8 +298,16 @@ def _solve_box(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
         exact, ok = kernels.on_active_set(J, r, offsets, G, g, g, lb, ub, x, rcond)
         if ok:
             return HierarchyResult(exact, 1, False, [flag])
-    C, clo, chi = _as_rows(lb, ub, G, g, g)
-    fallback = _cascade(levels, C, clo, chi, rcond, nv)
+    return _after_daqp(levels, lb, ub, G, g, g, rcond, nv, flag)
+
+
+def _after_daqp(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+                lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.float64],
+                glo: NDArray[np.float64], ghi: NDArray[np.float64], rcond: float, nv: int,
+                flag: int) -> HierarchyResult:
+    """The cascade's answer when DAQP's active set gave none (its call counted, its flag kept)."""
+    C, lo, hi = _as_rows(lb, ub, G, glo, ghi)
+    fallback = _cascade(levels, C, lo, hi, rcond, nv)
     fallback.qp_solves += 1
     fallback.status.insert(0, flag)
     return fallback
@@ -323,11 +331,7 @@ def _solve(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
             exact = _on_active_set(stacked, G, glo, ghi, lb, ub, x, rcond)
             if exact is not None:
                 return HierarchyResult(exact, 1, False, [flag])
-        C, lo, hi = _as_rows(lb, ub, G, glo, ghi)
-        fallback = _cascade(levels, C, lo, hi, rcond, nv)
-        fallback.qp_solves += 1
-        fallback.status.insert(0, flag)
-        return fallback
+        return _after_daqp(levels, lb, ub, G, glo, ghi, rcond, nv, flag)
     C, lo, hi = _as_rows(lb, ub, G, glo, ghi)
     return _cascade(levels, C, lo, hi, rcond, nv)
 
