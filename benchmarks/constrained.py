@@ -293,6 +293,8 @@ def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
     Times one :func:`solve_hierarchy` call (fastest of 5 passes over the problems)
     and compares the answers: the largest relative qdot difference from the
     cascade, and per level the largest excess of the residual over the cascade's.
+    ``daqp-hierarchical-guess`` passes each problem the previous one's active bounds
+    as ``guess``, as TaskStack does (``certified``: how many answers came from it).
     """
     from pinodual.control.hierarchy import solve_hierarchy
 
@@ -306,9 +308,23 @@ def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
         "cascade": lambda p: solve_hierarchy(p[0], p[1], p[2], p[3], method="cascade").qdot,
         "daqp-raw": lambda p: _raw_daqp(*p),
     }
+    last: dict[str, Any] = {"active": None}
+
+    def guessed(p: Any) -> np.ndarray:
+        # as TaskStack does: the previous problem's active bounds as the first guess
+        guess = last["active"] if last["active"] is not None else np.zeros(C_nv, np.int8)
+        res = solve_hierarchy(p[0], p[1], p[2], p[3], method="daqp-hierarchical",
+                              guess=guess)
+        last["active"] = res.active
+        last["certified"] += res.certified
+        return res.qdot
+
+    C_nv = probs[0][1].shape[1]
+    variants["daqp-hierarchical-guess"] = guessed
     for name, solve in variants.items():
         best = float("inf")
         for _ in range(5):
+            last.update(active=None, certified=0)
             t0 = time.perf_counter()
             xs = [solve(p) for p in probs]
             best = min(best, (time.perf_counter() - t0) / len(probs) * 1e6)
@@ -321,6 +337,8 @@ def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
                    for x, p in zip(xs, probs, strict=True))
         out[name] = {"us_per_solve": best, "max_rel_qdot_diff_from_cascade": diff,
                      "max_level_residual_excess": excess, "max_row_violation": viol}
+        if name == "daqp-hierarchical-guess":
+            out[name]["certified"] = last["certified"]
     return out
 
 

@@ -54,6 +54,7 @@ _EXPORTS: dict[str, str] = {
     "JointPositionLimits": "pinodual.control.constraints",
     "JointVelocityLimits": "pinodual.control.constraints",
     "HierarchyResult": "pinodual.control.hierarchy",
+    "solve_box_hierarchy": "pinodual.control.hierarchy",
     "solve_hierarchy": "pinodual.control.hierarchy",
     "Result": "pinodual.control.simulate",
     "simulate": "pinodual.control.simulate",
@@ -125,6 +126,7 @@ __all__ = [
     "pseudo_inverse",
     "simulate",
     "single_arm_urdf",
+    "solve_box_hierarchy",
     "solve_hierarchy",
     "testing",
     "viz",
@@ -156,7 +158,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         JointVelocityLimits,
     )
     from pinodual.control.gains import NIPID, AdaptiveGain, FixedGain, GainProvider
-    from pinodual.control.hierarchy import HierarchyResult, solve_hierarchy
+    from pinodual.control.hierarchy import HierarchyResult, solve_box_hierarchy, solve_hierarchy
     from pinodual.control.linalg import PseudoInverse, pseudo_inverse
     from pinodual.control.pose_error import orientation_error
     from pinodual.control.simulate import Result, simulate

@@ -6,6 +6,8 @@ code, so that the tests compare two separate implementations.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 
@@ -228,3 +230,28 @@ PANDA_MDH_ROWS = [
 
 PANDA_FLANGE = (0.0, 0.0, 0.107, 0.0)
 """Franka's flange row: a, alpha, d, theta."""
+
+
+def constrained_lsq_brute_force(M, b, C, lo, hi, tol=1e-9):
+    """min |M z - b|^2 over lo <= C z <= hi by enumerating every active set (exact)."""
+    n = M.shape[1]
+    best = None
+    for act in itertools.product((0, 1, 2), repeat=C.shape[0]):
+        idx = [i for i in range(C.shape[0]) if act[i]]
+        if len(idx) > n:
+            continue
+        if idx:
+            E = C[idx]
+            e = np.array([lo[i] if act[i] == 1 else hi[i] for i in idx])
+            z0, _, rank, _ = np.linalg.lstsq(E, e, rcond=None)
+            if np.linalg.norm(E @ z0 - e) > 1e-9:
+                continue
+            N = np.linalg.svd(E)[2][rank:].T
+        else:
+            z0, N = np.zeros(n), np.eye(n)
+        w = np.linalg.lstsq(M @ N, b - M @ z0, rcond=None)[0] if N.shape[1] else np.zeros(0)
+        z = z0 + N @ w
+        if np.all(C @ z >= lo - tol) and np.all(C @ z <= hi + tol):
+            cost = float(np.sum((M @ z - b) ** 2))
+            best = cost if best is None else min(best, cost)
+    return best

@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import functools
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import daqp
@@ -61,12 +61,14 @@ from numpy.typing import NDArray
 from pinodual.control import _hierarchy_kernels as kernels
 from pinodual.exceptions import DimensionError
 
-__all__ = ["HIERARCHY_METHODS", "HierarchyMethod", "HierarchyResult", "solve_hierarchy"]
+__all__ = ["HIERARCHY_METHODS", "HierarchyMethod", "HierarchyResult", "solve_box_hierarchy",
+           "solve_hierarchy"]
 
 HierarchyMethod = Literal["daqp-hierarchical", "cascade"]
 HIERARCHY_METHODS: tuple[HierarchyMethod, ...] = ("daqp-hierarchical", "cascade")
 
 _BIG = 1e20  # stands for an infinite bound in DAQP
+_NO_GUESS = np.zeros(0, dtype=np.int8)
 
 
 @dataclass
@@ -80,6 +82,11 @@ class HierarchyResult:
         relaxed: True when the constraints had no common solution and the rows
             were relaxed to contain qdot = 0 (see :func:`solve_hierarchy`).
         status: DAQP's exit flags of the QPs it solved, in order.
+        active: Per joint, -1 when qdot is at its lower bound, +1 at its upper
+            bound, 0 otherwise (bounds merged from the rows with one entry +-1,
+            to 1e-9 relative); pass it as the next step's ``guess``.
+        certified: True when the answer came from the guessed active set,
+            certified optimal by its multipliers (no QP solved).
 
     """
 
@@ -87,6 +94,8 @@ class HierarchyResult:
     qp_solves: int
     relaxed: bool
     status: list[int]
+    active: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
+    certified: bool = False
 
 
 def _feasible(Cx: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
@@ -267,20 +276,30 @@ def _as_rows(lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.flo
             np.concatenate([ub[bounded], ghi]))
 
 
-def _solve_box(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-               lb: NDArray[np.float64], ub: NDArray[np.float64], rcond: float,
-               try_equalities: bool) -> HierarchyResult:
-    """``"daqp-hierarchical"`` when every row is a bound on one joint (no general rows).
+GUESS_TRIES = 8
+"""Active sets tried from a guess before DAQP is asked (see :func:`_solve_box`)."""
 
-    The same steps as :func:`_solve` (equality-only try, DAQP's hierarchical mode,
+
+def _solve_box(J: NDArray[np.float64], r: NDArray[np.float64], offsets: NDArray[np.int64],
+               lb: NDArray[np.float64], ub: NDArray[np.float64], rcond: float,
+               try_equalities: bool, guess: NDArray[np.int8] | None) -> HierarchyResult:
+    """``"daqp-hierarchical"`` when every row is a bound on one joint (levels stacked).
+
+    With a ``guess`` of the active bounds, first that active set and up to
+    ``GUESS_TRIES - 1`` corrections of it (a crossed bound held, a bound whose
+    multiplier has the wrong sign released), each accepted only when its KKT
+    conditions certify it optimal
+    (:func:`pinodual.control._hierarchy_kernels.box_certified`). Otherwise the
+    same steps as :func:`_solve` (equality-only try, DAQP's hierarchical mode,
     exact re-solve on its active set, the cascade when that leaves the box), with
-    the levels stacked once and no general rows to carry.
+    no general rows to carry.
     """
     nv = lb.shape[0]
-    sizes = [Jk.shape[0] for Jk, _ in levels]
-    J = np.concatenate([Jk for Jk, _ in levels])
-    r = np.concatenate([rk for _, rk in levels])
-    offsets = np.array([0, *itertools.accumulate(sizes)], dtype=np.int64)
+    if guess is not None:
+        pattern = np.array(guess, dtype=np.int8)
+        x, ok, _ = kernels.box_certified(J, r, offsets, lb, ub, pattern, rcond, GUESS_TRIES)
+        if ok:
+            return HierarchyResult(x, 0, False, [], pattern, True)
     G = np.zeros((0, nv))
     g = np.zeros(0)
     if try_equalities:
@@ -288,8 +307,9 @@ def _solve_box(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
                                          rcond)
         if ok:
             return HierarchyResult(free, 0, False, [])
+    sizes = np.diff(offsets)
     A, lo, hi, breaks = kernels.daqp_inputs(J, r, offsets, G, g, g, lb, ub,
-                                            _hadamard(max(sizes)))
+                                            _hadamard(int(sizes.max())))
     x, _, flag, _ = daqp.solve(None, None, A, hi, lo, np.zeros(lo.shape[0], dtype=np.int32),
                                break_points=breaks, primal_tol=1e-12, dual_tol=1e-12)
     flag = int(flag)
@@ -298,6 +318,7 @@ def _solve_box(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
         exact, ok = kernels.on_active_set(J, r, offsets, G, g, g, lb, ub, x, rcond)
         if ok:
             return HierarchyResult(exact, 1, False, [flag])
+    levels = [(J[a:b], r[a:b]) for a, b in itertools.pairwise(offsets)]
     return _after_daqp(levels, lb, ub, G, g, g, rcond, nv, flag)
 
 
@@ -316,10 +337,12 @@ def _after_daqp(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
 def _solve(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
            lb: NDArray[np.float64], ub: NDArray[np.float64], G: NDArray[np.float64],
            glo: NDArray[np.float64], ghi: NDArray[np.float64], rcond: float,
-           method: HierarchyMethod, try_equalities: bool) -> HierarchyResult:
+           method: HierarchyMethod, try_equalities: bool, guess: NDArray[np.int8] | None
+           ) -> HierarchyResult:
     nv = lb.shape[0]
     if method == "daqp-hierarchical" and G.shape[0] == 0 and levels and np.all(lb <= ub):
-        return _solve_box(levels, lb, ub, float(rcond), try_equalities)
+        J, r, offsets = _stacked(levels, nv)
+        return _solve_box(J, r, offsets, lb, ub, float(rcond), try_equalities, guess)
     if method == "daqp-hierarchical" and np.all(lb <= ub):
         stacked = _stacked(levels, nv)
         if try_equalities:
@@ -344,6 +367,7 @@ def solve_hierarchy(
     rcond: float = 1e-8,
     method: HierarchyMethod = "daqp-hierarchical",
     try_equalities: bool = True,
+    guess: NDArray[np.int8] | None = None,
 ) -> HierarchyResult:
     """The lexicographic optimum of ``levels`` under ``lower <= C qdot <= upper``.
 
@@ -358,6 +382,12 @@ def solve_hierarchy(
         try_equalities: With ``"daqp-hierarchical"``, first try the equality-only
             optimum (the Siciliano-Slotine qdot) and return it if it violates no
             row; False skips that try (the caller knows it violates one).
+        guess: With ``"daqp-hierarchical"`` and bounds only, a guess of the
+            active bounds (the ``active`` of an earlier result: -1 at the lower,
+            +1 at the upper bound, 0 free, per joint). The active set it leads to
+            is returned when its multipliers certify it optimal (``certified``);
+            otherwise DAQP finds the active set. A guess changes how fast the
+            answer comes, not the answer (to rounding).
 
     Returns:
         The :class:`HierarchyResult`. When the rows have no common solution
@@ -366,7 +396,8 @@ def solve_hierarchy(
         <= upper) and the problem solved again; ``relaxed`` is then True.
 
     Raises:
-        DimensionError: Inconsistent shapes, or a lower bound above its upper bound.
+        DimensionError: Inconsistent shapes, a lower bound above its upper bound,
+            or a ``guess`` that is not -1, 0 or +1 per joint.
 
     """
     nv = C.shape[1]
@@ -385,14 +416,101 @@ def solve_hierarchy(
         G, glo, ghi = C[keep], lo[keep], hi[keep]
     else:  # bounds only
         G, glo, ghi = np.zeros((0, nv)), lo[:0], hi[:0]
-    result = _solve(levels, lb, ub, G, glo, ghi, rcond, method, try_equalities)
+    guess = _check_guess(guess, nv)
+    result = _solve(levels, lb, ub, G, glo, ghi, rcond, method, try_equalities, guess)
     x = result.qdot
     if not (_feasible(x, lb, ub) and (G.shape[0] == 0 or _feasible(G @ x, glo, ghi))):
         lb0, ub0 = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
         again = _solve(levels, lb0, ub0, G, np.minimum(glo, 0.0), np.maximum(ghi, 0.0), rcond,
-                       method, True)
+                       method, True, None)
         again.relaxed = True
         again.qp_solves += result.qp_solves
         again.status = result.status + again.status
+        again.active = kernels.bound_pattern(again.qdot, lb0, ub0)
         return again
+    if not result.certified:
+        result.active = kernels.bound_pattern(x, lb, ub)
+    return result
+
+
+def _check_guess(guess: NDArray[np.int8] | None, nv: int) -> NDArray[np.int8] | None:
+    if guess is None:
+        return None
+    g = np.asarray(guess)
+    if (g.shape != (nv,) or g.dtype.kind not in "iu"
+            or (nv and (int(g.min()) < -1 or int(g.max()) > 1))):
+        raise DimensionError(f"guess must hold -1, 0 or +1 per joint, shape ({nv},); "
+                             f"got {g.dtype} of shape {g.shape}")
+    return g.astype(np.int8, copy=False)
+
+
+def solve_box_hierarchy(
+    J: NDArray[np.float64],
+    r: NDArray[np.float64],
+    offsets: NDArray[np.int64],
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    rcond: float = 1e-8,
+    try_equalities: bool = True,
+    guess: NDArray[np.int8] | None = None,
+) -> HierarchyResult:
+    """:func:`solve_hierarchy` when every constraint is a bound on one joint's velocity.
+
+    The same lexicographic optimum under ``lower <= qdot <= upper`` (method
+    ``"daqp-hierarchical"``), on the levels stacked as one matrix: level k is rows
+    ``offsets[k]:offsets[k+1]`` of ``J`` (m, nv) and ``r`` (m,). No rows are formed
+    and nothing is copied: the path of :class:`~pinodual.TaskStack` when every
+    constraint declares :meth:`~pinodual.Constraint.joint_bounds`.
+
+    Args:
+        J: The levels' rows, stacked, shape (m, nv), C-contiguous float64.
+        r: Their references, shape (m,) (task-space units per second).
+        offsets: Level boundaries, int64, ``0 = offsets[0] < ... < offsets[-1] = m``.
+        lower: Lower bounds of qdot [rad/s], shape (nv,); ``-inf`` for none.
+        upper: Upper bounds [rad/s], shape (nv,); ``inf`` for none.
+        rcond: Relative singular-value threshold of each level's rank decision.
+        try_equalities: First try the equality-only optimum (see :func:`solve_hierarchy`).
+        guess: A guess of the active bounds (see :func:`solve_hierarchy`).
+
+    Returns:
+        The :class:`HierarchyResult`; ``relaxed`` when a lower bound is above its
+        upper bound (both are then moved to contain 0, as in :func:`solve_hierarchy`).
+
+    Raises:
+        DimensionError: Shapes or offsets that do not fit, or a bad ``guess``.
+
+    """
+    J = np.ascontiguousarray(J, dtype=float)
+    r = np.ascontiguousarray(r, dtype=float)
+    offsets = np.ascontiguousarray(offsets, dtype=np.int64)
+    lower = np.ascontiguousarray(lower, dtype=float)
+    upper = np.ascontiguousarray(upper, dtype=float)
+    given = _NO_GUESS if guess is None else np.asarray(guess)
+    if given.ndim != 1 or given.dtype.kind not in "iu":
+        raise DimensionError(f"guess must hold -1, 0 or +1 per joint; got {given.dtype} of "
+                             f"shape {given.shape}")
+    given = given.astype(np.int8, copy=False)
+    if J.ndim != 2 or r.ndim != 1 or offsets.ndim != 1 or lower.ndim != 1 or upper.ndim != 1:
+        code = kernels.BOX_SHAPES
+    else:
+        lb, ub, code = kernels.box_inputs(J, r, offsets, lower, upper, given, _BIG)
+    if code == kernels.BOX_SHAPES:
+        raise DimensionError("J must be (m, nv), r (m,), offsets increase from 0 to m, lower "
+                             f"and upper (nv,); got {np.shape(J)}, {np.shape(r)}, "
+                             f"{np.asarray(offsets).tolist()}, {np.shape(lower)} and "
+                             f"{np.shape(upper)}")
+    if code == kernels.BOX_GUESS:
+        raise DimensionError(f"guess must hold -1, 0 or +1 per joint, shape ({J.shape[1]},)")
+    relaxed = code == kernels.BOX_CROSSED
+    pattern = None if relaxed or guess is None else given
+    result = _solve_box(J, r, offsets, lb, ub, float(rcond), try_equalities or relaxed, pattern)
+    if not relaxed and not _feasible(result.qdot, lb, ub):
+        lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)
+        again = _solve_box(J, r, offsets, lb, ub, float(rcond), True, None)
+        again.qp_solves += result.qp_solves
+        again.status = result.status + again.status
+        result, relaxed = again, True
+    result.relaxed = relaxed
+    if not result.certified:
+        result.active = kernels.bound_pattern(result.qdot, lb, ub)
     return result

@@ -59,11 +59,16 @@ from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
 from pinodual.control import _kernels as K
-from pinodual.control._hierarchy_kernels import rows_hold
+from pinodual.control._hierarchy_kernels import bounds_hold, rows_hold
 from pinodual.control._kernels import COND_LIMIT, copy_target, stack_solve, stack_step, step_from_q
-from pinodual.control.constraints.constraint import Constraint
+from pinodual.control.constraints.constraint import Constraint, merged_joint_bounds
 from pinodual.control.gains.nipid import zero_weights_error
-from pinodual.control.hierarchy import HIERARCHY_METHODS, HierarchyMethod, solve_hierarchy
+from pinodual.control.hierarchy import (
+    HIERARCHY_METHODS,
+    HierarchyMethod,
+    solve_box_hierarchy,
+    solve_hierarchy,
+)
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.targets import Trajectory
@@ -204,6 +209,7 @@ class TaskStack:
         self.constrained_solver: HierarchyMethod = constrained_solver
         self.constrained_steps = 0
         self.relaxed_steps = 0
+        self._guess: NDArray[np.int8] | None = None
         self.frames = tuple(dict.fromkeys([*(f for task in self.tasks for f in task.frames),
                                            *(f for c in self.constraints for f in c.frames)]))
         self.state = KinematicState(arm.model, self.frames)
@@ -376,9 +382,10 @@ class TaskStack:
         return [id(task) not in ext for task in self.tasks]
 
     def reset(self) -> None:
-        """Reset every task (and its gain provider)."""
+        """Reset every task (and its gain provider) and forget the last active set."""
         for task in self.tasks:
             task.reset()
+        self._guess = None
 
     def velocity(self, q: NDArray[np.float64], t: float, dt: float) -> NDArray[np.float64]:
         """Joint velocity qdot [rad/s] at configuration ``q`` [rad] and time ``t`` [s].
@@ -546,19 +553,44 @@ class TaskStack:
 
     def _constrain(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                    ) -> NDArray[np.float64]:
-        """The equality-only qdot if it meets every constraint row, else the constrained one."""
-        rows = [c.rows(state, dt) for c in self.constraints]
-        if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # to 1e-12 relative
-            return qdot
-        self.constrained_steps += 1
-        C = np.vstack([r.A for r in rows])
-        lower = np.concatenate([r.lower for r in rows])
-        upper = np.concatenate([r.upper for r in rows])
-        levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
+        """The equality-only qdot if it meets every constraint row, else the constrained one.
+
+        When every constraint declares :meth:`~pinodual.Constraint.joint_bounds`
+        their bounds are merged and the stacked levels solved in place
+        (:func:`~pinodual.control.hierarchy.solve_box_hierarchy`); otherwise the
+        rows go to :func:`~pinodual.control.hierarchy.solve_hierarchy`. Both give
+        the same answer. The previous step's active bounds are the solver's first
+        guess: that changes how fast the answer comes, not the answer (the solver
+        certifies the active set it returns).
+        """
         # with damping 0, the Siciliano-Slotine qdot just checked is the equality-only optimum
-        result = solve_hierarchy(levels, C, lower, upper, self.rcond, self.constrained_solver,
-                                 try_equalities=not (self._siciliano and self.damping == 0.0))
+        try_equalities = not (self._siciliano and self.damping == 0.0)
+        guess = self._guess if self._guess is not None else np.zeros(qdot.shape[0], np.int8)
+        bounds = (merged_joint_bounds(self.constraints, state, dt)
+                  if self.constrained_solver == "daqp-hierarchical" else None)
+        if bounds is not None:
+            lb, ub = bounds
+            if bounds_hold(lb, ub, qdot):  # to 1e-12 relative, as rows_hold
+                self._guess = None
+                return qdot
+            self.constrained_steps += 1
+            result = solve_box_hierarchy(self._J, self._r, self._offsets, lb, ub, self.rcond,
+                                         try_equalities, guess)
+        else:
+            rows = [c.rows(state, dt) for c in self.constraints]
+            if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # to 1e-12 relative
+                self._guess = None
+                return qdot
+            self.constrained_steps += 1
+            C = np.vstack([r.A for r in rows])
+            lower = np.concatenate([r.lower for r in rows])
+            upper = np.concatenate([r.upper for r in rows])
+            levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
+            result = solve_hierarchy(levels, C, lower, upper, self.rcond,
+                                     self.constrained_solver, try_equalities=try_equalities,
+                                     guess=guess)
         self.relaxed_steps += int(result.relaxed)
+        self._guess = result.active if result.active.shape == qdot.shape else None
         return result.qdot
 
     def check_terms_finite(self, t: float) -> None:

@@ -11,6 +11,7 @@ violating it (:meth:`Constraint.margin`, for the run metrics).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -19,7 +20,7 @@ from numpy.typing import NDArray
 from pinodual.control.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
-__all__ = ["Constraint", "ConstraintRows"]
+__all__ = ["Constraint", "ConstraintRows", "merged_joint_bounds"]
 
 
 class ConstraintRows(NamedTuple):
@@ -61,6 +62,20 @@ class Constraint(ABC):
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
         """How far (q, qdot) is from the constraint's limit, in :attr:`unit` (< 0: violated)."""
 
+    def joint_bounds(self, state: KinematicState, dt: float
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The same constraint as bounds ``lower <= qdot <= upper`` per joint, if it is one.
+
+        A declared fast path: a constraint whose rows are all bounds on single
+        joints may return ``(lower, upper)``, each of shape (nv,) [rad/s], with
+        ``-inf``/``inf`` for joints it does not bound, equal to what :meth:`rows`
+        states. When every constraint of a stack returns bounds, the stack merges
+        them and solves without forming rows
+        (:func:`pinodual.control.hierarchy.solve_box_hierarchy`). The default,
+        ``None``, means "use :meth:`rows`".
+        """
+        return None
+
     def active(self, state: KinematicState, qdot: NDArray[np.float64], dt: float,
                tol: float = 1e-9) -> NDArray[np.bool_]:
         """Per row of :meth:`rows`, whether ``qdot`` [rad/s] is on a bound (within ``tol``)."""
@@ -71,3 +86,25 @@ class Constraint(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
+
+
+def merged_joint_bounds(constraints: Sequence[Constraint], state: KinematicState, dt: float
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """The intersection of every constraint's :meth:`~Constraint.joint_bounds` [rad/s].
+
+    ``None`` as soon as one constraint has no bounds form (its rows are needed).
+    """
+    lower: NDArray[np.float64] | None = None
+    upper: NDArray[np.float64] | None = None
+    for c in constraints:
+        b = c.joint_bounds(state, dt)
+        if b is None:
+            return None
+        if lower is None or upper is None:
+            lower, upper = np.array(b[0], dtype=float), np.array(b[1], dtype=float)
+        else:
+            np.maximum(lower, b[0], out=lower)
+            np.minimum(upper, b[1], out=upper)
+    if lower is None or upper is None:
+        return None
+    return lower, upper

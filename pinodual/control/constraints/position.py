@@ -53,6 +53,21 @@ def _damper_bounds(q: NDArray[np.float64], idx: NDArray[np.int64], lower: NDArra
     return lo, hi
 
 
+@njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def _damper_joint_bounds(q: NDArray[np.float64], idx: NDArray[np.int64],
+                         lower: NDArray[np.float64], upper: NDArray[np.float64],
+                         margins: NDArray[np.float64], g: float, nv: int
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_damper_bounds` spread over all ``nv`` joints (``-inf``/``inf`` elsewhere)."""
+    lo, hi = _damper_bounds(q, idx, lower, upper, margins, g)
+    lb = np.full(nv, -np.inf)
+    ub = np.full(nv, np.inf)
+    for k in range(idx.shape[0]):
+        lb[idx[k]] = lo[k]
+        ub[idx[k]] = hi[k]
+    return lb, ub
+
+
 class JointPositionLimits(Constraint):
     """Keep every joint inside its position range with a margin (see the module docstring).
 
@@ -98,6 +113,12 @@ class JointPositionLimits(Constraint):
         lo, hi = _damper_bounds(state.q, self._idx, self.lower, self.upper, self.margins,
                                 self.gain / dt)
         return ConstraintRows(self._A, lo, hi)
+
+    def joint_bounds(self, state: KinematicState, dt: float
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`rows` as per-joint bounds [rad/s] (``-inf``/``inf`` without a finite range)."""
+        return _damper_joint_bounds(state.q, self._idx, self.lower, self.upper, self.margins,
+                                    self.gain / dt, self._A.shape[1])
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
         """Smallest distance of a joint to its position bound [rad] (< 0: outside its range)."""

@@ -53,6 +53,12 @@ class JointVelocityLimits(Constraint):
         self.limits = self.scale * vmax[self._idx]
         self._A = np.eye(int(arm.model.nv))[self._idx]
         self._A.setflags(write=False)
+        bound = self.limits * (1.0 - ROUNDING_MARGIN)
+        self._upper = np.full(int(arm.model.nv), np.inf)
+        self._upper[self._idx] = bound
+        self._lower = -self._upper
+        for arr in (self._lower, self._upper):
+            arr.setflags(write=False)
 
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
         """The constant box ``-limits <= qdot <= limits`` (joints with a finite limit).
@@ -63,6 +69,11 @@ class JointVelocityLimits(Constraint):
         # 1e-12 relative) or by a solver's tolerance never exceeds a limit by rounding
         bound = self.limits * (1.0 - ROUNDING_MARGIN)
         return ConstraintRows(self._A, -bound, bound)
+
+    def joint_bounds(self, state: KinematicState, dt: float
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`rows` as per-joint bounds [rad/s] (``-inf``/``inf`` without a finite limit)."""
+        return self._lower, self._upper
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
         """Smallest ``scale v_j - |qdot_j|`` [rad/s] (< 0: too fast)."""
