@@ -288,3 +288,96 @@ def test_levels_below_a_full_rank_stack_add_nothing(arm, projection, damping):
                                        atol=1e-12 * (1 + np.abs(v_svd).max()))
         # the posture's error is computed although its level adds nothing
         np.testing.assert_allclose(full.errors[3], arm.q0 + 0.2 - q, rtol=0, atol=1e-15)
+
+
+def _one_call_levels(arm, q_star):
+    """NI-PID on the relative pose, fixed gains on a moving frame pose, a weighted level."""
+    T23, T12 = arm.relative_placement(q_star), arm.absolute_placement(q_star)
+    return [RelativePoseTask(arm, T23, NIPID(6, 5.0, 1.0, 1.0, 1.0, seed=0,
+                                             inputs="time-scaled", u_max=0.5)),
+            FramePoseTask(arm, SinusoidalPose(T12, (0.05, 0.0, 0.02), 0.3), FixedGain(0.7)),
+            [JointTask(arm, [3], [0.5], NIPID(1, 2.0, 0.5, 0.5, 0.5, seed=2), name="j",
+                       weight=2.0),
+             PostureTask(arm, q_star, FixedGain(0.3), name="p", weight=0.5)]]
+
+
+@pytest.mark.parametrize("projection", ["paper", "siciliano"])
+@pytest.mark.parametrize("damping", [0.0, 1e-3])
+def test_one_call_step_equals_the_step_through_the_state(arm, rng, projection, damping):
+    """velocity(q) in one compiled call (planned_step: the stack's own state and workspace
+    read at the addresses in its plan) gives the bits of velocity_at on the state updated
+    at q, step after step: qdot, errors, commands, placements, Jacobians, NI-PID states."""
+    from pinodual.control import _kernels as K
+
+    q_star = arm.q0 + rng.uniform(-0.3, 0.3, 14)
+    one = TaskStack(_one_call_levels(arm, q_star), projection, damping)
+    ref = TaskStack(_one_call_levels(arm, q_star), projection, damping)
+    assert one._fused_state is one.state and one._plan[K.HDR_S_READY] == 1
+    q, t, dt = arm.q0.copy(), 0.0, 0.01
+    for _ in range(60):
+        v = one.velocity(q, t, dt)
+        v_ref = ref.velocity_at(ref.state.update(q), t, dt)
+        np.testing.assert_array_equal(v, v_ref)
+        for a, b in zip(one.errors + one.commands, ref.errors + ref.commands, strict=True):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(one.state.q, q)
+        np.testing.assert_array_equal(one.state.H, ref.state.H)
+        np.testing.assert_array_equal(one.state.J, ref.state.J)
+        for ta, tb in zip(one.tasks, ref.tasks, strict=True):
+            if isinstance(ta.gain, NIPID):
+                np.testing.assert_array_equal(ta.gain._S, tb.gain._S)
+                np.testing.assert_array_equal(ta.gain._P, tb.gain._P)
+        q, t = q + v * dt, t + dt
+    assert one.fallbacks == ref.fallbacks
+
+
+def test_one_call_step_reads_the_current_damping_and_state(arm, rng):
+    """The damping is read at every step, and a state put in place of the stack's own is
+    updated at q (not the arrays whose addresses the plan holds)."""
+    q_star = arm.q0 + rng.uniform(-0.3, 0.3, 14)
+    stack = TaskStack(_tasks(arm, q_star, 3))
+    damped = TaskStack(_tasks(arm, q_star, 3), damping=0.05)
+    stack.damping = 0.05
+    q = arm.q0 + rng.uniform(-0.2, 0.2, 14)
+    np.testing.assert_array_equal(stack.velocity(q, 0.1, 0.01), damped.velocity(q, 0.1, 0.01))
+    own = stack.state
+    stack.state = KinematicState(arm.model, stack.frames)
+    q2 = q + 0.01
+    np.testing.assert_array_equal(stack.velocity(q2, 0.2, 0.01), damped.velocity(q2, 0.2, 0.01))
+    np.testing.assert_array_equal(stack.state.q, q2)
+    np.testing.assert_array_equal(own.q, q)  # the planned state was left alone
+
+
+def test_planned_step_refuses_plans_without_a_state_and_bad_q(arm):
+    from pinodual import Task
+    from pinodual.control import _kernels as K
+
+    stack = TaskStack(_tasks(arm, arm.q0, 2))
+    q = arm.q0 + 0.1
+    pin.computeJointJacobians(arm.model, stack.state._data, q)
+    plan = stack._plan.copy()
+    plan[K.HDR_S_READY] = 0
+    assert K.planned_step(q, plan, 0.01, 0.0) == K.STEP_BAD_PLAN
+    assert K.planned_step(q, plan[:K.HEADER - 1], 0.01, 0.0) == K.STEP_BAD_PLAN
+    state_q = stack.state.q.copy()
+    assert K.planned_step(q[:7].copy(), stack._plan, 0.01, 0.0) == K.STEP_BAD_Q
+    q_nan = q.copy()
+    q_nan[3] = np.nan
+    assert K.planned_step(q_nan, stack._plan, 0.01, 0.0) == K.STEP_BAD_Q
+    np.testing.assert_array_equal(stack.state.q, state_q)  # nothing changed
+    assert K.planned_step(q, stack._plan, 0.01, 0.0) == 2
+    np.testing.assert_array_equal(stack.state.q, q)
+
+    class Plain(Task):  # a user task: the stack steps it through velocity_at
+        def __init__(self, arm):
+            super().__init__(arm, "plain", 3, FixedGain(1.0), frames=(arm.frames[2],))
+
+        def error(self, state, t):
+            return -state.homogeneous(arm.frames[2])[:3, 3]
+
+        def jacobian(self, state, t):
+            return state.jacobian(arm.frames[2])[:3]
+
+    user = TaskStack([_tasks(arm, arm.q0, 1)[0], Plain(arm)])
+    assert user._fused_state is None and user._plan[K.HDR_S_READY] == 0
+    assert np.all(np.isfinite(user.velocity(q, 0.0, 0.01)))

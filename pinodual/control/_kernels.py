@@ -31,6 +31,7 @@ __all__ = [
     "nipid_prepare",
     "nipid_step",
     "orientation_error_into",
+    "planned_step",
     "solve_scratch_size",
     "stack_solve",
     "stack_step",
@@ -123,8 +124,8 @@ def _frame_terms(
             or Hd.shape != (4, 4) or T.shape != (4, 4) or scratch.shape[0] < 27 + 3 * nv):
         return False
     t = scratch[0:3]
-    R = scratch[3:12].reshape((3, 3))
-    M = scratch[12:21].reshape((3, 3))
+    R = _rows_at(scratch, 3, 3, 3)
+    M = _rows_at(scratch, 12, 3, 3)
     for i in range(3):
         s = 0.0
         for k in range(3):
@@ -151,7 +152,7 @@ def _frame_terms(
     lin = r0 < 3
     ang = r1 > 3
     if ref_moves:
-        A = scratch[27:27 + 3 * nv].reshape((3, nv))
+        A = _rows_at(scratch, 27, 3, nv)
         for i in range(3):
             for c in range(nv):
                 s_lin = 0.0
@@ -592,6 +593,17 @@ def _bare3(w: np.ndarray) -> np.ndarray:
 
 
 @_jit
+def _rows_at(w: np.ndarray, o: int, rows: int, cols: int) -> np.ndarray:
+    """Entries o : o + rows * cols of the C-contiguous 1-D ``w`` as a (rows, cols) matrix.
+
+    A view without reference counting, made without the general reshape (which
+    costs a call per view): only while ``w`` is alive, and only where the caller
+    has checked that the entries lie inside ``w``.
+    """
+    return carray(_as_f64_pointer(w.ctypes.data + 8 * o), (rows, cols))
+
+
+@_jit
 def solve_scratch_size(n: int, m_max: int) -> int:
     """Length of the scratch array :func:`stack_solve` needs for nv = n, levels <= m_max rows."""
     return n + 4 * m_max * n + 6 * m_max * m_max + 6 * m_max
@@ -626,20 +638,20 @@ def _solve(
     x = ws[0:n]
     o = n
     # every scratch matrix once, at its largest size (views cost; levels use their corner)
-    Qm = ws[o:o + mn].reshape((m_max, n))
-    Bm = ws[o + mn:o + 2 * mn].reshape((m_max, n))
-    Qjm = ws[o + 2 * mn:o + 3 * mn].reshape((m_max, n))
-    Bjm = ws[o + 3 * mn:o + 4 * mn].reshape((m_max, n))
+    Qm = _rows_at(ws, o, m_max, n)
+    Bm = _rows_at(ws, o + mn, m_max, n)
+    Qjm = _rows_at(ws, o + 2 * mn, m_max, n)
+    Bjm = _rows_at(ws, o + 3 * mn, m_max, n)
     o += 4 * mn
-    Cm = ws[o:o + mm].reshape((m_max, m_max))
-    Cjm = ws[o + mm:o + 2 * mm].reshape((m_max, m_max))
-    Cim = ws[o + 2 * mm:o + 3 * mm].reshape((m_max, m_max))
-    Gm = ws[o + 3 * mm:o + 4 * mm].reshape((m_max, m_max))
-    Lm = ws[o + 4 * mm:o + 5 * mm].reshape((m_max, m_max))
+    Cm = _rows_at(ws, o, m_max, m_max)
+    Cjm = _rows_at(ws, o + mm, m_max, m_max)
+    Cim = _rows_at(ws, o + 2 * mm, m_max, m_max)
+    Gm = _rows_at(ws, o + 3 * mm, m_max, m_max)
+    Lm = _rows_at(ws, o + 4 * mm, m_max, m_max)
     o += 5 * mm
     z, wy, rhs = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
     o += 3 * m_max
-    Am = ws[o:o + mm].reshape((m_max, m_max))
+    Am = _rows_at(ws, o, m_max, m_max)
     o += mm
     wb, wd, wkept = ws[o:o + m_max], ws[o + m_max:o + 2 * m_max], ws[o + 2 * m_max:o + 3 * m_max]
     for c in range(n):
@@ -839,6 +851,21 @@ def _as_f64_pointer_impl(typingctx, address):  # type: ignore[no-untyped-def]
 _as_f64_pointer: Any = intrinsic(_as_f64_pointer_impl)
 
 
+def _as_i64_pointer_impl(typingctx, address):  # type: ignore[no-untyped-def]
+    """An address (int) as an int64 pointer, for :func:`numba.carray`."""
+    if not isinstance(address, types.Integer):
+        return None
+    ptr = types.CPointer(types.int64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(ptr))
+
+    return ptr(address), codegen
+
+
+_as_i64_pointer: Any = intrinsic(_as_i64_pointer_impl)
+
+
 @_jit
 def frames_into(JwT: np.ndarray, oMi: np.ndarray, meta: np.ndarray, placement: np.ndarray,
                 H: np.ndarray, J: np.ndarray) -> bool:
@@ -917,7 +944,16 @@ def frames_into(JwT: np.ndarray, oMi: np.ndarray, meta: np.ndarray, placement: n
 HDR_ITEMS, HDR_LEVELS, HDR_NV, HDR_M, HDR_OFFSETS, HDR_ITEM0, HDR_WSIZE = 0, 1, 2, 3, 4, 5, 6
 HDR_E, HDR_J, HDR_XD, HDR_R, HDR_U, HDR_QDOT, HDR_QA, HDR_SW, HDR_EYE = 7, 8, 9, 10, 11, 12, \
     13, 14, 15
-HDR_FSCR, HDR_SSCR, HDR_SSIZE, HDR_ERR_ITEM, HDR_ERR_COMP, HEADER = 16, 17, 18, 19, 20, 21
+HDR_FSCR, HDR_SSCR, HDR_SSIZE, HDR_ERR_ITEM, HDR_ERR_COMP = 16, 17, 18, 19, 20
+# The state a plan steps in one call (planned_step): 0 in HDR_S_READY when it has none.
+# Addresses of the state's q (nq), data.J^T (nv x 6), joint placements (nj x 12), frame
+# meta (k x (2 + nv), int64), frame placements in their joints (k x 12), H (k x 4 x 4),
+# J (k x 6 x nv) and of the workspace W; the projection (1: Siciliano-Slotine) and the
+# condition limit's index in W.
+HDR_S_READY, HDR_S_Q, HDR_S_NQ, HDR_S_JWT, HDR_S_OMI, HDR_S_NJ, HDR_S_META, HDR_S_K = \
+    21, 22, 23, 24, 25, 26, 27, 28
+HDR_S_PLACEMENT, HDR_S_H, HDR_S_J, HDR_S_W, HDR_S_SICILIANO, HDR_S_COND, HEADER = \
+    29, 30, 31, 32, 33, 34, 35
 IT_TASK, IT_ROW, IT_DIM, IT_F, IT_REF, IT_MOVES, IT_R0, IT_R1, IT_A, IT_B = range(10)
 IT_GAIN, IT_GA, IT_GB, IT_WEIGHTED = 10, 11, 12, 13
 ITEM_INTS = 14
@@ -1003,16 +1039,16 @@ def stack_step(Hs: np.ndarray, Js: np.ndarray, q: np.ndarray, plan: np.ndarray,
         if g != GAIN_EXTERNAL and g != GAIN_FIXED and g != GAIN_NIPID:
             return STEP_BAD_PLAN
     e = W[plan[HDR_E]:plan[HDR_E] + m]
-    J = W[plan[HDR_J]:plan[HDR_J] + m * nv].reshape((m, nv))
+    J = _rows_at(W, plan[HDR_J], m, nv)
     xd = W[plan[HDR_XD]:plan[HDR_XD] + m]
     r = W[plan[HDR_R]:plan[HDR_R] + m]
     u = W[plan[HDR_U]:plan[HDR_U] + m]
     qdot = W[plan[HDR_QDOT]:plan[HDR_QDOT] + nv]
-    Qa = W[plan[HDR_QA]:plan[HDR_QA] + nv * nv].reshape((nv, nv))
+    Qa = _rows_at(W, plan[HDR_QA], nv, nv)
     sw = W[plan[HDR_SW]:plan[HDR_SW] + n_items]
-    eye = W[plan[HDR_EYE]:plan[HDR_EYE] + 16].reshape((4, 4))
+    eye = _rows_at(W, plan[HDR_EYE], 4, 4)
     fs = plan[HDR_FSCR]
-    T = W[fs:fs + 16].reshape((4, 4))
+    T = _rows_at(W, fs, 4, 4)
     fscr = W[fs + 16:fs + FRAME_SCRATCH + 3 * nv]
     sscr = W[plan[HDR_SSCR]:plan[HDR_SSCR] + ssize]
     for it in range(n_items):
@@ -1113,3 +1149,37 @@ def step_from_q(q_in: np.ndarray, q_state: np.ndarray, JwT: np.ndarray, oMi: np.
     if not frames_into(JwT, oMi, meta, placement, Hs, Js):
         return STEP_BAD_PLAN
     return stack_step(Hs, Js, q_state, plan, W, dt, siciliano, damping, cond_limit)
+
+
+@_jit
+def planned_step(q_in: np.ndarray, plan: np.ndarray, dt: float, damping: float) -> int:
+    """:func:`step_from_q` on the state and workspace whose addresses the plan holds.
+
+    The same step with four arguments instead of fourteen (each array argument
+    costs the call from Python its own type check and unboxing). The plan's
+    HDR_S_* entries give the state's arrays (see there) and the solver's
+    projection and condition limit; whoever writes them keeps those arrays
+    alive and of those shapes for as long as the plan is used. Returns what
+    :func:`step_from_q` returns; STEP_BAD_PLAN (nothing done) when the plan holds
+    no state or its sizes do not fit.
+    """
+    if plan.shape[0] < HEADER or plan[HDR_S_READY] != 1:
+        return STEP_BAD_PLAN
+    nv = plan[HDR_NV]
+    nq = plan[HDR_S_NQ]
+    nj = plan[HDR_S_NJ]
+    k = plan[HDR_S_K]
+    wsize = plan[HDR_WSIZE]
+    ic = plan[HDR_S_COND]
+    if nv < 1 or nq < 1 or nj < 1 or k < 1 or ic < 0 or ic >= wsize:
+        return STEP_BAD_PLAN
+    W = carray(_as_f64_pointer(plan[HDR_S_W]), (wsize,))
+    return step_from_q(
+        q_in, carray(_as_f64_pointer(plan[HDR_S_Q]), (nq,)),
+        carray(_as_f64_pointer(plan[HDR_S_JWT]), (nv, 6)),
+        carray(_as_f64_pointer(plan[HDR_S_OMI]), (nj, 12)),
+        carray(_as_i64_pointer(plan[HDR_S_META]), (k, 2 + nv)),
+        carray(_as_f64_pointer(plan[HDR_S_PLACEMENT]), (k, 12)),
+        carray(_as_f64_pointer(plan[HDR_S_H]), (k, 4, 4)),
+        carray(_as_f64_pointer(plan[HDR_S_J]), (k, 6, nv)),
+        plan, W, dt, plan[HDR_S_SICILIANO] != 0, damping, W[ic])

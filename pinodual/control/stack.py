@@ -60,7 +60,13 @@ from numpy.typing import NDArray
 from pinodual._validate import choice, finite_float, require_type
 from pinodual.control import _kernels as K
 from pinodual.control._hierarchy_kernels import rows_hold
-from pinodual.control._kernels import COND_LIMIT, copy_target, stack_solve, stack_step, step_from_q
+from pinodual.control._kernels import (
+    COND_LIMIT,
+    copy_target,
+    planned_step,
+    stack_solve,
+    stack_step,
+)
 from pinodual.control.constraints.constraint import Constraint
 from pinodual.control.gains.nipid import zero_weights_error
 from pinodual.control.hierarchy import HIERARCHY_METHODS, HierarchyMethod, solve_hierarchy
@@ -223,7 +229,7 @@ class TaskStack:
         # One float workspace for the compiled step; the stack's buffers are views of it.
         regions = [("e", m), ("J", m * nv), ("xd", m), ("r", m), ("u", m), ("qdot", nv),
                    ("Qa", nv * nv), ("sw", n_items), ("eye", 16),
-                   ("fscr", K.FRAME_SCRATCH + 3 * nv),
+                   ("fscr", K.FRAME_SCRATCH + 3 * nv), ("cond", 1),
                    ("sscr", int(K.solve_scratch_size(nv, m_max)))]
         starts: dict[str, int] = {}
         size = 0
@@ -240,6 +246,7 @@ class TaskStack:
         self._qdot = W[starts["qdot"]:starts["qdot"] + nv]
         self._Qa = W[starts["Qa"]:starts["Qa"] + nv * nv].reshape(nv, nv)
         W[starts["eye"]:starts["eye"] + 16] = np.eye(4).reshape(16)
+        W[starts["cond"]] = self._step_cond
         self._level_slices = [slice(int(a), int(b)) for a, b in
                               zip(self._offsets[:-1], self._offsets[1:], strict=True)]
         # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted
@@ -352,6 +359,11 @@ class TaskStack:
                           (K.HDR_SSCR, "sscr")):
             header[key] = st[name]
         header[K.HDR_SSIZE] = self._W.shape[0] - st["sscr"]
+        # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
+        # the stack's own state, which reads Pinocchio's joint data in place
+        own = self.state
+        fused = (not external and own._any_moving and state.frames is own.frames
+                 and self._state_into_plan(header, own))
         self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
                                      np.array(extra, dtype=np.int64)]).astype(np.int64)
         self._pinned = pinned
@@ -362,12 +374,45 @@ class TaskStack:
         # after the solution: the speed limits some providers ask for, then the constraints
         self._limits_speed = any(task.gain.limits_joint_speed for task in self.tasks)
         self._post = self._limits_speed or bool(self.constraints)
-        # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
-        # the stack's own state, which reads Pinocchio's joint data in place
-        own = self.state
-        self._fused = not external and own._any_moving and state.frames is own.frames
-        # and its qdot returned as computed (fast solver, nothing applied after it)
+        # the state velocity(q) steps in one call (None: none), and whether its qdot is
+        # returned as computed (fast solver, nothing applied after it)
+        self._fused_state = own if fused else None
+        self._q_shape = own._q.shape
         self._plain = self._fast and not self._post
+
+    def _state_into_plan(self, header: NDArray[np.int64], own: KinematicState) -> bool:
+        """Write the addresses of ``own``'s arrays and of the workspace into the header.
+
+        For :func:`~pinodual.control._kernels.planned_step`, which reads them as
+        arrays of the shapes checked here: the state's arrays are made once, at its
+        construction, and live as long as it does (the stack holds it); the
+        workspace lives as long as the stack. False, with nothing written, when
+        the state cannot be stepped that way.
+        """
+        oMi = own._oMi
+        if oMi is None:
+            return False
+        nv, k = int(self.arm.nv), len(own.frames)
+        arrays = ((K.HDR_S_Q, own._q, (int(own._q.shape[0]),), _F64),
+                  (K.HDR_S_JWT, own._JwT, (nv, 6), _F64),
+                  (K.HDR_S_OMI, oMi, (oMi.shape[0], 12), _F64),
+                  (K.HDR_S_META, own._meta, (k, 2 + nv), np.dtype(np.int64)),
+                  (K.HDR_S_PLACEMENT, own._placement, (k, 12), _F64),
+                  (K.HDR_S_H, own._H, (k, 4, 4), _F64),
+                  (K.HDR_S_J, own._J, (k, 6, nv), _F64),
+                  (K.HDR_S_W, self._W, (int(self._W.shape[0]),), _F64))
+        for _key, arr, shape, dtype in arrays:
+            if (arr.dtype != dtype or arr.shape != shape or not arr.flags.c_contiguous
+                    or not arr.flags.aligned):
+                return False
+        for key, arr, _shape, _dtype in arrays:
+            header[key] = int(arr.ctypes.data)
+        header[K.HDR_S_NQ], header[K.HDR_S_NJ], header[K.HDR_S_K] = (
+            own._q.shape[0], oMi.shape[0], k)
+        header[K.HDR_S_SICILIANO] = int(self._siciliano)
+        header[K.HDR_S_COND] = self._wstart["cond"]
+        header[K.HDR_S_READY] = 1
+        return True
 
     @property
     def compiled(self) -> list[bool]:
@@ -393,22 +438,19 @@ class TaskStack:
 
         """
         state = self.state
-        oMi = state._oMi  # Pinocchio's joint placements in place (None: not available)
         # One Pinocchio call and one compiled call when every task is compiled and q is
-        # a contiguous float64 array of the right shape (step_from_q checks it finite);
+        # a contiguous float64 array of the right shape (planned_step checks it finite);
         # the same steps one by one otherwise, and for every error message.
-        if (not self._fused or oMi is None or self._plan_epoch != _EPOCH[0]
+        if (state is not self._fused_state or self._plan_epoch != _EPOCH[0]
                 or type(q) is not np.ndarray
-                or q.dtype is not _F64 or q.shape != state._q.shape
+                or q.dtype is not _F64 or q.shape != self._q_shape
                 or not q.flags.c_contiguous
                 or not (0.0 < dt < _INF and -_INF < t < _INF)):
             return self.velocity_at(state.update(q), t, dt)
         pin.computeJointJacobians(self.arm.model, state._data, q)
         if self._dynamic:
             self._sample_targets(t)
-        code = step_from_q(q, state._q, state._JwT, oMi, state._meta,
-                           state._placement, state._H, state._J, self._plan, self._W, dt,
-                           self._siciliano, self.damping, self._step_cond)
+        code = planned_step(q, self._plan, dt, self.damping)
         if code == self._n_levels and self._plain:
             return self._qdot.copy()
         if code == K.STEP_BAD_Q:
