@@ -143,3 +143,51 @@ def test_pseudo_inverse_matches_numpy_and_is_finite_at_rank_loss(rng):
     dls = pseudo_inverse(J, damping=lam).pinv
     np.testing.assert_allclose(dls, J.T @ np.linalg.inv(J @ J.T + lam**2 * np.eye(6)), atol=1e-10)
     assert np.linalg.norm(dls, 2) <= 1 / (2 * lam) + 1e-12
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copied_stack_steps_like_the_original(how):
+    """A copy made mid-run (NI-PID state, constraints binding) continues bit for bit, even
+    after the original is gone: its buffers and compiled plan are its own."""
+    import copy
+    import gc
+    import pickle
+
+    import pinodual as pd
+
+    arm = pd.DualArm.baxter(offset=(0, -0.5, 0))
+    q_star = arm.q0 + np.linspace(-0.6, 0.6, 14)
+
+    def make():
+        return pd.TaskStack(
+            [pd.RelativePoseTask(arm, arm.relative_placement(q_star),
+                                 pd.NIPID(6, 2.0, 0.1, 0.1, 0.1, seed=3)),
+             pd.FramePoseTask(arm, arm.absolute_placement(q_star), pd.FixedGain(2.0))],
+            projection="siciliano",
+            constraints=[pd.JointPositionLimits(arm), pd.JointVelocityLimits(arm, scale=0.2)])
+
+    def run(stack, q, k0, steps):
+        out = []
+        for k in range(k0, k0 + steps):
+            qdot = stack.velocity(q, 0.01 * k, 0.01)
+            out.append(qdot)
+            q = pin.integrate(arm.model, q, qdot * 0.01)
+        return q, out
+
+    original, twin = make(), make()
+    q, _ = run(original, arm.q0.copy(), 0, 40)
+    run(twin, arm.q0.copy(), 0, 40)
+    assert original.constrained_steps > 0
+    copied = copy.deepcopy(original) if how == "deepcopy" else pickle.loads(pickle.dumps(original))
+    assert copied.constrained_steps == original.constrained_steps
+    del original
+    gc.collect()
+    run(make(), arm.q0.copy(), 0, 5)  # reuse the freed memory
+    _, a = run(copied, q, 40, 40)
+    _, b = run(twin, q, 40, 40)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    state = copy.deepcopy(twin.state)
+    np.testing.assert_array_equal(state.q, twin.state.q)
+    frame = arm.frames[2]
+    np.testing.assert_array_equal(state.jacobian(frame), twin.state.jacobian(frame))

@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pinocchio as pin
@@ -684,9 +684,37 @@ class TaskStack:
                     N = base - pi.row_basis.T @ pi.row_basis
         return qdot
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Copies and pickles rebuild the stack from its levels, options and constraints.
+
+        The stack's buffers are views of one workspace and its compiled plan holds
+        the addresses of its own arrays and of its providers' states, none of
+        which a field-by-field copy would keep: ``copy.deepcopy`` and ``pickle``
+        therefore build a new stack (its tasks, providers and constraints copied
+        as they are, mid-run state included) and carry over the counters and the
+        last active set. The copy's next ``velocity(q, t, dt)`` equals the
+        original's to the last bit.
+        """
+        counters = (self.fallbacks, self.constrained_steps, self.relaxed_steps, self._guess)
+        return (_rebuilt_stack, ([list(level) for level in self.levels], self.projection,
+                                 self.damping, self.rcond, self.solver, list(self.constraints),
+                                 self.constrained_solver, counters))
+
     def __repr__(self) -> str:
         return (
             f"TaskStack({[[t.name for t in level] for level in self.levels]}, "
             f"projection={self.projection!r}, "
             f"damping={self.damping})"
         )
+
+
+def _rebuilt_stack(levels: list[list[Task]], projection: Projection, damping: float,
+                   rcond: float, solver: Solver, constraints: list[Constraint],
+                   constrained_solver: HierarchyMethod,
+                   counters: tuple[int, int, int, NDArray[np.int8] | None]) -> TaskStack:
+    """A :class:`TaskStack` rebuilt from its parts (:meth:`TaskStack.__reduce__`)."""
+    stack = TaskStack(levels, projection=projection, damping=damping, rcond=rcond,
+                      solver=solver, constraints=constraints,
+                      constrained_solver=constrained_solver)
+    stack.fallbacks, stack.constrained_steps, stack.relaxed_steps, stack._guess = counters
+    return stack

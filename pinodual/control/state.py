@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -264,6 +265,10 @@ class KinematicState:
     def moves(self, frame: str) -> bool:
         """False when ``frame`` is fixed to the world (its Jacobian is zero at every q)."""
         return self._moving[self.index(frame)]
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Copies and pickles rebuild the state at its q (its arrays read Pinocchio's data)."""
+        return (KinematicState, (self.model, list(self.frames), self._q.copy()))
 
     def __repr__(self) -> str:
         return f"KinematicState(frames={list(self.frames)})"
