@@ -23,8 +23,12 @@ times; the table gives the median CPU time per step [us] (``time.thread_time``).
 pink and placo are measured when importable (``pip install . placo pin-pink`` in
 one virtual environment gives all three on one Pinocchio, see docs/performance.md).
 
+With ``--runs N`` the whole measurement is repeated N times in the process and every
+number and every ratio reported is its median over the runs (ratios are taken within
+each run first): on a shared machine single runs move by tens of percent.
+
 Run:  python benchmarks/step.py [--json FILE] [--plot FILE.png] [--quick] [--scaling]
-      [--constrained]
+      [--constrained] [--runs N]
 """
 
 from __future__ import annotations
@@ -75,6 +79,21 @@ def _time(step, steps=STEPS, repeats=REPEATS):
             step()
         samples.append((time.thread_time() - t0) / steps * 1e6)
     return statistics.median(samples)
+
+
+def _time_interleaved(steps_by_key, steps=STEPS, repeats=REPEATS):
+    """:func:`_time` of several variants, their repeats taken in turn (each sees the same load)."""
+    for step in steps_by_key.values():
+        for _ in range(WARMUP):
+            step()
+    samples = {key: [] for key in steps_by_key}
+    for _ in range(repeats):
+        for key, step in steps_by_key.items():
+            t0 = time.thread_time()
+            for _ in range(steps):
+                step()
+            samples[key].append((time.thread_time() - t0) / steps * 1e6)
+    return {key: statistics.median(v) for key, v in samples.items()}
 
 
 def _reached(arm, q, t1, t2):
@@ -265,12 +284,16 @@ def bench_user(arm, steps):
         "user_numpy_us": UserPosition(arm, arm.frames[2], p, pd.FixedGain(2.0)),
         "user_terms_into_us": UserPositionInto(arm, arm.frames[2], p, pd.FixedGain(2.0)),
     }
+    stepping = {}
     for key, task in cases.items():
         stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, pd.FixedGain(2.0)), task])
         try:
-            out[key] = _time(_run(stack, arm.model, arm.q0)[1], steps=steps, repeats=5)
+            step = _run(stack, arm.model, arm.q0)[1]
+            step()
+            stepping[key] = step
         except AttributeError:  # an older pinodual without KinematicState.frame_arrays
             out[key] = None
+    out.update(_time_interleaved(stepping, steps=steps, repeats=REPEATS))
     for key in ("user_numpy", "user_terms_into"):
         us = out[f"{key}_us"]
         out[f"{key}_over_builtin"] = None if us is None else us / out["builtin_us"]
@@ -336,9 +359,35 @@ def main() -> int:
     parser.add_argument("--constrained", action="store_true",
                         help="also the constrained step beside pink and placo with their "
                              "limits on (benchmarks/constrained.py)")
+    parser.add_argument("--runs", type=int, default=1, metavar="N",
+                        help="repeat the whole measurement N times and report the median "
+                             "of every number and every ratio over the runs (default 1)")
     args = parser.parse_args()
+    if args.runs < 1:
+        parser.error("--runs must be at least 1")
     steps = 300 if args.quick else STEPS
+    runs = [measure(args, steps) for _ in range(args.runs)]
+    res = _median_of(runs) if len(runs) > 1 else runs[0]
+    res["runs"] = len(runs)
+    res["versions"] = _versions()
+    report(res, args)
+    return 0
 
+
+def _median_of(runs):
+    """Every numeric leaf as the median over the runs (booleans: all runs agree, else None)."""
+    first = runs[0]
+    if isinstance(first, dict):
+        return {k: _median_of([r[k] for r in runs]) for k in first}
+    if isinstance(first, list):
+        return [_median_of([r[i] for r in runs]) for i in range(len(first))]
+    if isinstance(first, bool) or first is None or isinstance(first, str):
+        return first if all(r == first for r in runs) else None
+    return statistics.median(runs)
+
+
+def measure(args, steps):
+    """One run of every benchmark asked for, with its ratios."""
     arm = pd.DualArm.baxter(offset=(0.0, -0.5, 0.0))
     res: dict[str, object] = {"pinocchio_floor_us": bench_floor(arm)}
     res["pinodual_fixed_us"], res["pinodual_fixed_converged"] = bench_pinodual(arm, "fixed")
@@ -366,8 +415,14 @@ def main() -> int:
     lv = res["levels"]
     res["level_increments_over_floor"] = [
         (lv[str(k)] - lv[str(k - 1)]) / floor for k in range(2, 7)]  # type: ignore[index]
-    res["versions"] = _versions()
+    return res
 
+
+def report(res, args):
+    """Print the table; write the JSON and the plot when asked."""
+    floor = float(res["pinocchio_floor_us"])
+    lv = res["levels"]
+    print(f"runs: {res['runs']} (medians over the runs)")
     print(f"{'variant':28s} {'us/step':>9s} {'x floor':>8s}")
     rows = [(k, res[k]) for k in ("pinocchio_floor_us", "pinodual_fixed_us",
                                   "pinodual_nipid_us", "placo_us", "pink_us")]
@@ -389,7 +444,6 @@ def main() -> int:
             json.dump(res, fh, indent=2)
     if args.plot:
         _plot(res, args.plot)
-    return 0
 
 
 def _plot(res, path):

@@ -10,6 +10,7 @@ from reference import NIPIDReference, eq10, priority_velocity, relative_jacobian
 
 from pinodual import (
     NIPID,
+    DimensionError,
     DualArm,
     FixedGain,
     FramePoseTask,
@@ -18,6 +19,7 @@ from pinodual import (
     PostureTask,
     RelativePoseTask,
     SinusoidalPose,
+    Task,
     TaskStack,
     orientation_error,
 )
@@ -379,5 +381,54 @@ def test_planned_step_refuses_plans_without_a_state_and_bad_q(arm):
             return state.jacobian(arm.frames[2])[:3]
 
     user = TaskStack([_tasks(arm, arm.q0, 1)[0], Plain(arm)])
-    assert user._fused_state is None and user._plan[K.HDR_S_READY] == 0
+    # a user task: two compiled calls (planned_frames, planned_terms) around its terms
+    assert user._fused_state is None and user._split_state is user.state
     assert np.all(np.isfinite(user.velocity(q, 0.0, 0.01)))
+    assert K.planned_frames(q_nan, user._plan) == K.STEP_BAD_Q
+    assert K.planned_terms(plan, 0.01, 0.0) == K.STEP_BAD_PLAN
+
+
+class _UserPosition(Task):
+    """World position of one frame in plain numpy on the public task interface."""
+
+    def __init__(self, arm, frame, target, gain):
+        super().__init__(arm, "user", 3, gain, frames=(frame,))
+        self.frame, self.p = frame, np.asarray(target, dtype=float)
+
+    def error(self, state, t):
+        return self.p - state.homogeneous(self.frame)[:3, 3]
+
+    def jacobian(self, state, t):
+        return state.jacobian(self.frame)[:3]
+
+
+@pytest.mark.parametrize("projection", ["paper", "siciliano"])
+@pytest.mark.parametrize("damping", [0.0, 1e-3])
+def test_two_call_step_equals_the_step_through_the_state(arm, rng, projection, damping):
+    """With a user task, velocity(q) runs two compiled calls around its terms: the bits of
+    velocity_at on the state updated at q, step after step."""
+    q_star = arm.q0 + rng.uniform(-0.3, 0.3, 14)
+
+    def levels():
+        out = _one_call_levels(arm, q_star)
+        target = arm.state(q_star, [arm.frames[3]]).homogeneous(arm.frames[3])[:3, 3]
+        out.insert(1, _UserPosition(arm, arm.frames[3], target,
+                                    NIPID(3, 2.0, 0.5, 0.5, 0.5, seed=4)))
+        return out
+
+    two = TaskStack(levels(), projection, damping)
+    ref = TaskStack(levels(), projection, damping)
+    assert two._split_state is two.state and two._fused_state is None
+    q, t, dt = arm.q0.copy(), 0.0, 0.01
+    for _ in range(60):
+        v = two.velocity(q, t, dt)
+        v_ref = ref.velocity_at(ref.state.update(q), t, dt)
+        np.testing.assert_array_equal(v, v_ref)
+        for a, b in zip(two.errors + two.commands, ref.errors + ref.commands, strict=True):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(two.state.H, ref.state.H)
+        np.testing.assert_array_equal(two.state.J, ref.state.J)
+        q, t = q + v * dt, t + dt
+    with pytest.raises(DimensionError, match="finite"):
+        two.velocity(np.full(14, np.nan), t, dt)
+    np.testing.assert_array_equal(two.state.q, ref.state.q)  # left as it was

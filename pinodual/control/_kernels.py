@@ -31,7 +31,9 @@ __all__ = [
     "nipid_prepare",
     "nipid_step",
     "orientation_error_into",
+    "planned_frames",
     "planned_step",
+    "planned_terms",
     "solve_scratch_size",
     "stack_solve",
     "stack_step",
@@ -1149,6 +1151,59 @@ def step_from_q(q_in: np.ndarray, q_state: np.ndarray, JwT: np.ndarray, oMi: np.
     if not frames_into(JwT, oMi, meta, placement, Hs, Js):
         return STEP_BAD_PLAN
     return stack_step(Hs, Js, q_state, plan, W, dt, siciliano, damping, cond_limit)
+
+
+@_jit
+def _plan_sizes_ok(plan: np.ndarray) -> bool:
+    """The plan holds a state (HDR_S_READY) and sizes that :func:`planned_step` can use."""
+    if plan.shape[0] < HEADER or plan[HDR_S_READY] != 1:
+        return False
+    return (plan[HDR_NV] >= 1 and plan[HDR_S_NQ] >= 1 and plan[HDR_S_NJ] >= 1
+            and plan[HDR_S_K] >= 1 and 0 <= plan[HDR_S_COND] < plan[HDR_WSIZE])
+
+
+@_jit
+def planned_frames(q_in: np.ndarray, plan: np.ndarray) -> int:
+    """The first half of :func:`planned_step`: the state's update after ``computeJointJacobians``.
+
+    For a stack with tasks outside the compiled step, which run between this call
+    and :func:`planned_terms`. Returns 0 when the state holds q's frames;
+    STEP_BAD_Q (nothing changed) when ``q_in`` has the wrong length or is not
+    finite; STEP_BAD_PLAN when the plan holds no state or Pinocchio's arrays do
+    not fit.
+    """
+    if not _plan_sizes_ok(plan):
+        return STEP_BAD_PLAN
+    nv, nq, nj, k = plan[HDR_NV], plan[HDR_S_NQ], plan[HDR_S_NJ], plan[HDR_S_K]
+    q_state = carray(_as_f64_pointer(plan[HDR_S_Q]), (nq,))
+    if q_in.shape[0] != nq or not all_finite(q_in):
+        return STEP_BAD_Q
+    for i in range(nq):
+        q_state[i] = q_in[i]
+    if not frames_into(carray(_as_f64_pointer(plan[HDR_S_JWT]), (nv, 6)),
+                       carray(_as_f64_pointer(plan[HDR_S_OMI]), (nj, 12)),
+                       carray(_as_i64_pointer(plan[HDR_S_META]), (k, 2 + nv)),
+                       carray(_as_f64_pointer(plan[HDR_S_PLACEMENT]), (k, 12)),
+                       carray(_as_f64_pointer(plan[HDR_S_H]), (k, 4, 4)),
+                       carray(_as_f64_pointer(plan[HDR_S_J]), (k, 6, nv))):
+        return STEP_BAD_PLAN
+    return 0
+
+
+@_jit
+def planned_terms(plan: np.ndarray, dt: float, damping: float) -> int:
+    """The second half of :func:`planned_step`: :func:`stack_step` on the plan's state.
+
+    Returns what :func:`stack_step` returns; STEP_BAD_PLAN when the plan holds no state.
+    """
+    if not _plan_sizes_ok(plan):
+        return STEP_BAD_PLAN
+    nv, nq, k, wsize = plan[HDR_NV], plan[HDR_S_NQ], plan[HDR_S_K], plan[HDR_WSIZE]
+    W = carray(_as_f64_pointer(plan[HDR_S_W]), (wsize,))
+    return stack_step(carray(_as_f64_pointer(plan[HDR_S_H]), (k, 4, 4)),
+                      carray(_as_f64_pointer(plan[HDR_S_J]), (k, 6, nv)),
+                      carray(_as_f64_pointer(plan[HDR_S_Q]), (nq,)), plan, W, dt,
+                      plan[HDR_S_SICILIANO] != 0, damping, W[plan[HDR_S_COND]])
 
 
 @_jit

@@ -63,7 +63,9 @@ from pinodual.control._hierarchy_kernels import bounds_hold, rows_hold
 from pinodual.control._kernels import (
     COND_LIMIT,
     copy_target,
+    planned_frames,
     planned_step,
+    planned_terms,
     stack_solve,
     stack_step,
 )
@@ -368,8 +370,9 @@ class TaskStack:
         # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
         # the stack's own state, which reads Pinocchio's joint data in place
         own = self.state
-        fused = (not external and own._any_moving and state.frames is own.frames
-                 and self._state_into_plan(header, own))
+        addressed = (own._any_moving and state.frames is own.frames
+                     and self._state_into_plan(header, own))
+        fused = addressed and not external
         self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
                                      np.array(extra, dtype=np.int64)]).astype(np.int64)
         self._pinned = pinned
@@ -383,6 +386,8 @@ class TaskStack:
         # the state velocity(q) steps in one call (None: none), and whether its qdot is
         # returned as computed (fast solver, nothing applied after it)
         self._fused_state = own if fused else None
+        # the state velocity(q) steps in two compiled calls around the tasks outside them
+        self._split_state = own if addressed and not fused else None
         self._q_shape = own._q.shape
         self._plain = self._fast and not self._post
 
@@ -447,12 +452,16 @@ class TaskStack:
         state = self.state
         # One Pinocchio call and one compiled call when every task is compiled and q is
         # a contiguous float64 array of the right shape (planned_step checks it finite);
-        # the same steps one by one otherwise, and for every error message.
-        if (state is not self._fused_state or self._plan_epoch != _EPOCH[0]
-                or type(q) is not np.ndarray
+        # two compiled calls around the other tasks' terms_into / command_into; the
+        # same steps one by one otherwise, and for every error message.
+        if (self._plan_epoch != _EPOCH[0] or type(q) is not np.ndarray
                 or q.dtype is not _F64 or q.shape != self._q_shape
                 or not q.flags.c_contiguous
                 or not (0.0 < dt < _INF and -_INF < t < _INF)):
+            return self.velocity_at(state.update(q), t, dt)
+        if state is self._split_state:
+            return self._split_velocity(state, q, t, dt)
+        if state is not self._fused_state:
             return self.velocity_at(state.update(q), t, dt)
         pin.computeJointJacobians(self.arm.model, state._data, q)
         if self._dynamic:
@@ -462,6 +471,27 @@ class TaskStack:
             return self._qdot.copy()
         if code == K.STEP_BAD_Q:
             raise DimensionError("q must be finite")  # the state is left as it was
+        return self._after(state, self._finish(code, state), dt)
+
+    def _split_velocity(self, state: KinematicState, q: NDArray[np.float64], t: float,
+                        dt: float) -> NDArray[np.float64]:
+        """:meth:`velocity_at` of ``state.update(q)`` in two compiled calls.
+
+        The update and the compiled step read the state's arrays at the plan's
+        addresses (the same arithmetic, bit for bit); the tasks outside the
+        compiled step run between them.
+        """
+        pin.computeJointJacobians(self.arm.model, state._data, q)
+        code = planned_frames(q, self._plan)
+        if code == K.STEP_BAD_Q:
+            raise DimensionError("q must be finite")  # the state is left as it was
+        if code != 0:
+            return self.velocity_at(state.update(q), t, dt)
+        self._sample_targets(t)
+        for task, e, J, xd, r, u in self._external:
+            task.terms_into(state, t, e, J, xd)
+            task.gain.command_into(e, dt, xd, r, u)
+        code = planned_terms(self._plan, dt, self.damping)
         return self._after(state, self._finish(code, state), dt)
 
     def velocity_at(self, state: KinematicState, t: float, dt: float) -> NDArray[np.float64]:
