@@ -238,7 +238,8 @@ class KinematicState:
 
     def homogeneous(self, frame: str) -> NDArray[np.float64]:
         """H_wf of ``frame``, 4x4 (a read-only copy: the next update does not change it)."""
-        return _read_only_copy(self._H[self.index(frame)])
+        i = self._index.get(frame)
+        return _read_only_copy(self._H[self.index(frame) if i is None else i])
 
     def placement(self, frame: str) -> pin.SE3:
         """T_wf of ``frame`` as a new ``pin.SE3``."""
@@ -246,7 +247,8 @@ class KinematicState:
 
     def jacobian(self, frame: str) -> NDArray[np.float64]:
         """J_f, 6 x nv, [v; w] in world axes (a read-only copy; updates do not change it)."""
-        return _read_only_copy(self._J[self.index(frame)])
+        i = self._index.get(frame)
+        return _read_only_copy(self._J[self.index(frame) if i is None else i])
 
     def frame_arrays(self, frame: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(H_wf, J_f) of ``frame`` as read-only views of the state's own buffers (no copy).

@@ -236,7 +236,10 @@ class Task(ABC):
             DimensionError: A term has the wrong shape (the message names the task).
 
         """
-        e, J, xd = self.terms(state, t)
+        if type(self).terms is Task.terms:  # the default terms, without its tuple
+            e, J, xd = self.error(state, t), self.jacobian(state, t), self.feedforward(state, t)
+        else:
+            e, J, xd = self.terms(state, t)
         if (_shape(e) != error.shape or _shape(J) != jacobian.shape
                 or _shape(xd) != feedforward.shape):
             for what, value, buf in (("error", e, error), ("jacobian", J, jacobian),
