@@ -290,7 +290,8 @@ def _raw_daqp(levels: list[tuple[np.ndarray, np.ndarray]], C: np.ndarray, lower:
 def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
     """Both methods (and DAQP's raw hierarchical mode) on the stall run's constrained steps.
 
-    Times one :func:`solve_hierarchy` call (fastest of 5 passes over the problems)
+    Times one :func:`solve_hierarchy` call (fastest of 5 passes over the problems, the
+    variants interleaved)
     and compares the answers: the largest relative qdot difference from the
     cascade, and per level the largest excess of the residual over the cascade's.
     ``daqp-hierarchical-guess`` passes each problem the previous one's active bounds
@@ -321,13 +322,19 @@ def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
 
     C_nv = probs[0][1].shape[1]
     variants["daqp-hierarchical-guess"] = guessed
-    for name, solve in variants.items():
-        best = float("inf")
-        for _ in range(5):
+    best = dict.fromkeys(variants, float("inf"))
+    answers: dict[str, list[np.ndarray]] = {}
+    certified = 0
+    for _ in range(5):  # the variants interleaved: each pass sees the same load
+        for name, solve in variants.items():
             last.update(active=None, certified=0)
             t0 = time.perf_counter()
-            xs = [solve(p) for p in probs]
-            best = min(best, (time.perf_counter() - t0) / len(probs) * 1e6)
+            answers[name] = [solve(p) for p in probs]
+            best[name] = min(best[name], (time.perf_counter() - t0) / len(probs) * 1e6)
+            if name == "daqp-hierarchical-guess":
+                certified = last["certified"]
+    for name in variants:
+        xs = answers[name]
         diff = max(float(np.abs(x - r).max() / np.abs(r).max())
                    for x, r in zip(xs, ref, strict=True))
         excess = [max(float(np.linalg.norm(J @ x - rr) - np.linalg.norm(J @ r - rr))
@@ -335,10 +342,10 @@ def compare_methods(arm: pd.DualArm | None = None) -> dict[str, Any]:
                   for k in range(2)]
         viol = max(float(max(0.0, np.max(p[2] - p[1] @ x), np.max(p[1] @ x - p[3])))
                    for x, p in zip(xs, probs, strict=True))
-        out[name] = {"us_per_solve": best, "max_rel_qdot_diff_from_cascade": diff,
+        out[name] = {"us_per_solve": best[name], "max_rel_qdot_diff_from_cascade": diff,
                      "max_level_residual_excess": excess, "max_row_violation": viol}
         if name == "daqp-hierarchical-guess":
-            out[name]["certified"] = last["certified"]
+            out[name]["certified"] = certified
     return out
 
 
