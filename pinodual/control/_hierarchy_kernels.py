@@ -366,6 +366,19 @@ def prepare_rows(C: NDArray[np.float64], lower: NDArray[np.float64],
 
 
 @_jit
+def _project_out(Q: NDArray[np.float64], k: int, v: NDArray[np.float64]) -> None:
+    """``v <- (I - Q[:k]^T Q[:k]) v`` in place, twice (rows of Q orthonormal)."""
+    n = v.shape[0]
+    for _ in range(2):
+        for a in range(k):
+            c = 0.0
+            for j in range(n):
+                c += Q[a, j] * v[j]
+            for j in range(n):
+                v[j] -= c * Q[a, j]
+
+
+@_jit
 def _gram_schmidt_rows(J: NDArray[np.float64], Q: NDArray[np.float64], k: int, rcond: float,
                        scale: float) -> int:
     """Append to the orthonormal rows ``Q[:k]`` the directions J's rows add; returns the new k.
@@ -377,31 +390,12 @@ def _gram_schmidt_rows(J: NDArray[np.float64], Q: NDArray[np.float64], k: int, r
     v = np.empty(n)
     for i in range(J.shape[0]):
         v[:] = J[i]
-        for _ in range(2):
-            for a in range(k):
-                c = 0.0
-                for j in range(n):
-                    c += Q[a, j] * v[j]
-                for j in range(n):
-                    v[j] -= c * Q[a, j]
+        _project_out(Q, k, v)
         nrm = np.sqrt(np.sum(v * v))
         if nrm > rcond * scale and nrm > 1e-12 and k < n:
             Q[k] = v / nrm
             k += 1
     return k
-
-
-@_jit
-def _project_out(Q: NDArray[np.float64], k: int, v: NDArray[np.float64]) -> None:
-    """``v <- (I - Q[:k]^T Q[:k]) v`` in place, twice (rows of Q orthonormal)."""
-    n = v.shape[0]
-    for _ in range(2):
-        for a in range(k):
-            c = 0.0
-            for j in range(n):
-                c += Q[a, j] * v[j]
-            for j in range(n):
-                v[j] -= c * Q[a, j]
 
 
 @_jit

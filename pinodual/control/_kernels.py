@@ -838,34 +838,24 @@ def nipid_prepare(S: np.ndarray, P: np.ndarray, e: np.ndarray, dt: float) -> boo
     return True
 
 
-def _as_f64_pointer_impl(typingctx, address):  # type: ignore[no-untyped-def]
-    """An address (int) as a float64 pointer, for :func:`numba.carray`."""
-    if not isinstance(address, types.Integer):
-        return None
-    ptr = types.CPointer(types.float64)
+def _pointer_intrinsic(element: Any) -> Any:
+    """A compiled cast of an address (int) to a pointer to ``element`` (for ``numba.carray``)."""
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.inttoptr(args[0], context.get_value_type(ptr))
+    def impl(typingctx, address):  # type: ignore[no-untyped-def]
+        if not isinstance(address, types.Integer):
+            return None
+        ptr = types.CPointer(element)
 
-    return ptr(address), codegen
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            return builder.inttoptr(args[0], context.get_value_type(ptr))
 
+        return ptr(address), codegen
 
-_as_f64_pointer: Any = intrinsic(_as_f64_pointer_impl)
-
-
-def _as_i64_pointer_impl(typingctx, address):  # type: ignore[no-untyped-def]
-    """An address (int) as an int64 pointer, for :func:`numba.carray`."""
-    if not isinstance(address, types.Integer):
-        return None
-    ptr = types.CPointer(types.int64)
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.inttoptr(args[0], context.get_value_type(ptr))
-
-    return ptr(address), codegen
+    return intrinsic(impl)
 
 
-_as_i64_pointer: Any = intrinsic(_as_i64_pointer_impl)
+_as_f64_pointer: Any = _pointer_intrinsic(types.float64)
+_as_i64_pointer: Any = _pointer_intrinsic(types.int64)
 
 
 @_jit
