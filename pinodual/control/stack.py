@@ -635,9 +635,6 @@ class TaskStack:
         guess: that changes how fast the answer comes, not the answer (the solver
         certifies the active set it returns).
         """
-        # with damping 0, the Siciliano-Slotine qdot just checked is the equality-only optimum
-        try_equalities = not (self._siciliano and self.damping == 0.0)
-        guess = self._guess if self._guess is not None else np.zeros(qdot.shape[0], np.int8)
         bounds = (merged_joint_bounds(self.constraints, state, dt)
                   if self.constrained_solver == "daqp-hierarchical" else None)
         if bounds is not None:
@@ -647,7 +644,7 @@ class TaskStack:
                 return qdot
             self.constrained_steps += 1
             result = solve_box_hierarchy(self._J, self._r, self._offsets, lb, ub, self.rcond,
-                                         try_equalities, guess)
+                                         self._try_equalities(), self._first_guess(qdot))
         else:
             rows = [c.rows(state, dt) for c in self.constraints]
             if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # to 1e-12 relative
@@ -659,11 +656,24 @@ class TaskStack:
             upper = np.concatenate([r.upper for r in rows])
             levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
             result = solve_hierarchy(levels, C, lower, upper, self.rcond,
-                                     self.constrained_solver, try_equalities=try_equalities,
-                                     guess=guess)
+                                     self.constrained_solver,
+                                     try_equalities=self._try_equalities(),
+                                     guess=self._first_guess(qdot))
         self.relaxed_steps += int(result.relaxed)
         self._guess = result.active if result.active.shape == qdot.shape else None
         return result.qdot
+
+    def _try_equalities(self) -> bool:
+        """Whether the solver should try the equality-only optimum first.
+
+        Not with the undamped Siciliano-Slotine projection: its qdot, just checked
+        against the rows, is that optimum.
+        """
+        return not (self._siciliano and self.damping == 0.0)
+
+    def _first_guess(self, qdot: NDArray[np.float64]) -> NDArray[np.int8]:
+        """The previous step's active bounds, or none held."""
+        return self._guess if self._guess is not None else np.zeros(qdot.shape[0], np.int8)
 
     def check_terms_finite(self, t: float) -> None:
         """Check the error, Jacobian and feed-forward of every task at the last step.
