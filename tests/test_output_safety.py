@@ -68,6 +68,11 @@ def _socket_file(path):
     return path
 
 
+def _at(name, dir_fd):
+    """The path of ``name`` relative to an open folder (what os.replace(src_dir_fd=) sees)."""
+    return Path(name) if dir_fd is None else Path(f"/proc/self/fd/{dir_fd}") / name
+
+
 def _copy(template, dest):
     shutil.copytree(template, dest, symlinks=True)
     return dest
@@ -345,10 +350,10 @@ def test_failed_commit_leaves_no_partial_and_the_previous_folder(tmp_path, templ
     before = snapshot(tmp_path)
     real = os.replace
 
-    def fake(src, dst):
+    def fake(src, dst, **kw):
         if str(src).endswith(".partial"):
             raise exc
-        return real(src, dst)
+        return real(src, dst, **kw)
 
     monkeypatch.setattr(os, "replace", fake)
     code, stdout, err = cli(*_run_args(DATA / "constant.toml", out))
@@ -365,14 +370,14 @@ def test_failure_while_replacing_restores_the_previous_folder(tmp_path, template
     real = os.replace
     calls = {"partial": 0}
 
-    def fake(src, dst):
+    def fake(src, dst, **kw):
         if step == "move_previous_aside" and str(dst).endswith(".old"):
             raise OSError(errno.EIO, os.strerror(errno.EIO))
         if step == "rename_new_into_place" and str(src).endswith(".partial"):
             calls["partial"] += 1
             if calls["partial"] == 2:
                 raise OSError(errno.EIO, os.strerror(errno.EIO))
-        return real(src, dst)
+        return real(src, dst, **kw)
 
     monkeypatch.setattr(os, "replace", fake)
     code, _, err = cli(*_run_args(DATA / "constant.toml", out))
@@ -695,13 +700,13 @@ def test_check_output_dir_accepts_what_the_cli_accepts(tmp_path, template):
 
 # --- concurrent writers and races -------------------------------------------------------
 def test_concurrent_writers_both_commit_and_leave_no_partial(tmp_path):
-    from pinodual.io import atomic_dir
+    from pinodual.io import atomic_dir, atomic_write_text
 
     out = tmp_path / "out"
     with atomic_dir(out) as first:
-        (first / "x.txt").write_text("first")
+        atomic_write_text(first / "x.txt", "first")
         with atomic_dir(out) as second:
-            (second / "x.txt").write_text("second")
+            atomic_write_text(second / "x.txt", "second")
         assert (out / "x.txt").read_text() == "second"
     assert (out / "x.txt").read_text() == "first"
     assert sorted(os.listdir(tmp_path)) == ["out"]
@@ -710,12 +715,12 @@ def test_concurrent_writers_both_commit_and_leave_no_partial(tmp_path):
 
 def test_user_folder_created_while_writing_is_kept(tmp_path):
     from pinodual import ResultsError
-    from pinodual.io import atomic_dir
+    from pinodual.io import atomic_dir, atomic_write_text
 
     out = tmp_path / "out"
     with pytest.raises(ResultsError, match="holds files pinodual did not write"), \
             atomic_dir(out) as tmp:
-        (tmp / "x.txt").write_text("ours")
+        atomic_write_text(tmp / "x.txt", "ours")
         out.mkdir()
         (out / "thesis.tex").write_text("mine")
     assert sorted(snapshot(tmp_path)) == ["out", "out/thesis.tex"]
@@ -725,19 +730,19 @@ def test_user_folder_created_while_writing_is_kept(tmp_path):
 def test_user_file_arriving_during_the_replacement_is_put_back(tmp_path, template,
                                                                monkeypatch):
     from pinodual import ResultsError
-    from pinodual.io import atomic_dir
+    from pinodual.io import atomic_dir, atomic_write_text
 
     out = _copy(template, tmp_path / "out")
     real = os.replace
 
-    def racing(src, dst):
+    def racing(src, dst, **kw):
         if str(dst).endswith(".old"):
-            (Path(src) / "thesis.tex").write_text("mine")
-        return real(src, dst)
+            (_at(src, kw.get("src_dir_fd")) / "thesis.tex").write_text("mine")
+        return real(src, dst, **kw)
 
     with pytest.raises(ResultsError, match=r"\(e.g. thesis.tex\)"):
         with atomic_dir(out) as tmp:
-            (tmp / "x.txt").write_text("ours")
+            atomic_write_text(tmp / "x.txt", "ours")
             monkeypatch.setattr(os, "replace", racing)
     assert (out / "thesis.tex").read_text() == "mine"
     assert sorted(os.listdir(tmp_path)) == ["out"]
@@ -761,27 +766,27 @@ def test_a_special_file_named_like_a_marker_is_never_opened(tmp_path, kind):
 
 
 def test_an_interrupted_body_keeps_its_marked_partial(tmp_path):
-    from pinodual.io import atomic_dir
+    from pinodual.io import atomic_dir, atomic_write_text
 
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt), atomic_dir(out) as tmp:
-        (tmp / "timeseries.csv").write_text("t\n0\n")
+        atomic_write_text(tmp / "timeseries.csv", "t\n0\n")
         raise KeyboardInterrupt
     (partial,) = tmp_path.iterdir()
     assert partial.name.startswith(".out.") and partial.name.endswith(".partial")
     assert (partial / INCOMPLETE_MARKER).read_text() == (
         f"pinodual: this folder was not completely written\npid {os.getpid()}\n"
-        f"host {socket.gethostname()}\n")
+        f"host {socket.gethostname()}\nfiles written so far:\nfile \"timeseries.csv\"\n")
     assert sorted(os.listdir(partial)) == [INCOMPLETE_MARKER, "timeseries.csv"]
 
 
 def test_marker_is_removed_only_after_the_final_rename(tmp_path, monkeypatch):
     real, seen = os.replace, []
 
-    def watching(src, dst):
+    def watching(src, dst, **kw):
         if str(src).endswith(".partial"):
-            seen.append(sorted(os.listdir(src)))
-        return real(src, dst)
+            seen.append(sorted(os.listdir(_at(src, kw.get("src_dir_fd")))))
+        return real(src, dst, **kw)
 
     monkeypatch.setattr(os, "replace", watching)
     code, _, err = cli(*_run_args(DATA / "constant.toml", tmp_path / "out"))
