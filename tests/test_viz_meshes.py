@@ -122,7 +122,9 @@ def test_the_cache_is_keyed_by_content_and_parameters(tmp_path, monkeypatch):
 
 
 def test_a_corrupt_cache_entry_is_converted_again(tmp_path):
+    vm._MEMORY.clear()
     first = vm.load_mesh(PANDA_STL, cache=tmp_path)
+    assert (tmp_path / f"{first.key}.npz").is_file()
     (tmp_path / f"{first.key}.npz").write_bytes(b"not a zip file")
     vm._MEMORY.clear()
     again = vm.load_mesh(PANDA_STL, cache=tmp_path)

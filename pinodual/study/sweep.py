@@ -48,6 +48,7 @@ from pinodual.io import (
     atomic_write_bytes,
     atomic_write_text,
     check_output_dir,
+    create_stream,
     stale_partials,
 )
 from pinodual.study.experiments import (
@@ -724,7 +725,7 @@ class _Journal:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self.fh = path.open("w", encoding="utf-8")
+        self.fh = create_stream(path)
         self.fh.write(_journal_header() + "\n")
         self.fh.flush()
 

@@ -24,8 +24,10 @@ when the cache folder cannot be written the mesh is only kept in memory.
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -98,8 +100,14 @@ class MeshData:
 
 
 def cache_dir() -> Path:
-    """The mesh cache folder: ``$XDG_CACHE_HOME/pinodual/meshes`` (default ``~/.cache``)."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    """The mesh cache folder: ``$XDG_CACHE_HOME/pinodual/meshes`` (default ``~/.cache``).
+
+    As the XDG base directory specification says, a relative ``XDG_CACHE_HOME``
+    is invalid and ignored: the cache never lands in the current folder.
+    """
+    base = os.environ.get("XDG_CACHE_HOME", "")
+    if not os.path.isabs(base):
+        base = os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "pinodual" / "meshes"
 
 
@@ -125,12 +133,14 @@ def load_mesh(path: str | Path, resolution: int = DEFAULT_RESOLUTION,
     if max_triangles < 12:
         raise VisualizationError(f"max_triangles must be at least 12, got {max_triangles}")
     file = Path(path)
+    from pinodual.io import read_input_file
+
     try:
-        size = file.stat().st_size
-        if size > MAX_MESH_BYTES:
-            raise VisualizationError(f"mesh {file}: larger than {MAX_MESH_BYTES} bytes")
-        raw = file.read_bytes()
+        raw = read_input_file(file, MAX_MESH_BYTES)
     except OSError as exc:
+        if str(exc.strerror).startswith("file is larger than"):
+            raise VisualizationError(f"mesh {file}: larger than {MAX_MESH_BYTES} bytes") \
+                from None
         raise VisualizationError(f"mesh {file}: cannot be read ({exc.strerror})") from None
     digest = hashlib.sha256(raw).hexdigest()
     key = hashlib.sha256(
@@ -252,18 +262,40 @@ def _cluster(vertices: NDArray[np.float64], faces: NDArray[np.int64],
     return v, f, c
 
 
+_CACHE_ENTRY_BYTES = 64 << 20
+"""Largest mesh cache entry read (bytes, also the most its arrays may unpack to)."""
+
+_CACHE_DTYPES = {"positions": np.uint16, "faces": np.uint32, "colors": np.uint8,
+                 "lower": np.float64, "extent": np.float64, "source_triangles": np.int64}
+
+
 def _read_cache(entry: Path, key: str) -> MeshData | None:
-    """The cached mesh, or ``None`` if absent, unreadable or inconsistent."""
+    """The cached mesh, or ``None`` if absent, damaged, oversized or inconsistent.
+
+    The entry is read as a regular file of at most :data:`_CACHE_ENTRY_BYTES`
+    (a FIFO or device is never opened for reading), its archive members may
+    unpack to at most as much, and every array must have the dtype pinodual
+    writes; anything else is treated as a damaged entry and converted again.
+    """
+    from pinodual.io import read_input_file
+
     try:
-        with np.load(entry, allow_pickle=False) as z:
-            mesh = MeshData(positions=z["positions"].astype(np.uint16, copy=False),
-                            faces=z["faces"].astype(np.uint32, copy=False),
-                            colors=z["colors"].astype(np.uint8, copy=False),
-                            lower=z["lower"].astype(float), extent=z["extent"].astype(float),
-                            key=key, source_triangles=int(z["source_triangles"]))
-    except (OSError, KeyError, ValueError, TypeError):
+        raw = read_input_file(entry, _CACHE_ENTRY_BYTES)
+        with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+            if sum(info.file_size for info in archive.infolist()) > _CACHE_ENTRY_BYTES:
+                return None
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+            arrays = {name: z[name] for name in _CACHE_DTYPES}
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile,
+            zipfile.LargeZipFile, NotImplementedError, RuntimeError):
         return None
-    n = len(mesh.positions)
+    if any(arrays[name].dtype != dtype for name, dtype in _CACHE_DTYPES.items()) \
+            or arrays["source_triangles"].shape != ():
+        return None
+    mesh = MeshData(positions=arrays["positions"], faces=arrays["faces"],
+                    colors=arrays["colors"], lower=arrays["lower"], extent=arrays["extent"],
+                    key=key, source_triangles=int(arrays["source_triangles"]))
+    n = len(mesh.positions) if mesh.positions.ndim else 0
     ok = (mesh.positions.ndim == 2 and mesh.positions.shape[1:] == (3,) and n > 0
           and mesh.colors.shape == (n, 3) and mesh.faces.ndim == 2
           and mesh.faces.shape[1:] == (3,) and mesh.lower.shape == (3,)
