@@ -27,6 +27,9 @@ from __future__ import annotations
 import logging
 import os
 import re
+import socket
+import struct
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -34,8 +37,8 @@ from typing import Any, TypeVar
 
 from pinodual.exceptions import ConfigError
 
-__all__ = ["DEFAULT_RETRIES", "Cluster", "connect", "default_workers", "run_tasks",
-           "scheduler_address"]
+__all__ = ["DEFAULT_RETRIES", "Cluster", "connect", "default_workers", "probe_scheduler",
+           "run_tasks", "scheduler_address"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -43,6 +46,8 @@ R = TypeVar("R")
 DEFAULT_RETRIES = 2
 """Times a task that raised is submitted again before the error is reported."""
 _CONNECT_TIMEOUT_S = 10.0
+"""Seconds a scheduler has to accept the connection and send its handshake."""
+_HANDSHAKE_BYTES = 1 << 16  # a Dask handshake is about 60 bytes
 _ADDRESS = re.compile(r"^tcp://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})$")
 
 
@@ -65,6 +70,76 @@ def scheduler_address(text: str) -> str:
         raise ConfigError(f"--scheduler must be tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786), "
                           f"got {text!r}")
     return text.strip()
+
+
+def _recv_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
+    data = b""
+    while len(data) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        chunk = sock.recv(n - len(data))
+        if not chunk:
+            raise ConnectionResetError
+        data += chunk
+    return data
+
+
+def probe_scheduler(address: str, timeout: float = _CONNECT_TIMEOUT_S) -> None:
+    """Check that a Dask scheduler answers at ``address`` before a client is made.
+
+    A Dask scheduler sends its handshake (one small msgpack frame with the
+    peer's Python version and pickle protocol) as soon as it accepts a
+    connection. This opens a plain TCP connection, waits at most ``timeout``
+    seconds in all for that handshake and reads at most
+    :data:`_HANDSHAKE_BYTES` bytes, so a closed port, a silent server, an
+    HTTP server or a peer that sends garbage is told apart in bounded time.
+
+    Raises:
+        ConfigError: One line naming the address and what was found.
+    """
+    import msgpack
+
+    address = scheduler_address(address)
+    host, port = address[len("tcp://"):].rsplit(":", 1)
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout
+    try:
+        sock = socket.create_connection((host, int(port)), timeout=timeout)
+    except OSError as exc:
+        from pinodual.io import os_reason
+
+        reason = "timed out" if isinstance(exc, TimeoutError) else os_reason(exc)
+        raise ConfigError(f"cannot connect to {address}: {reason}") from None
+    not_dask = f"{address} is not a Dask scheduler (its first message is not a Dask handshake)"
+    try:
+        with sock:
+            (total,) = struct.unpack("<Q", _recv_exactly(sock, 8, deadline))
+            if not 16 <= total <= _HANDSHAKE_BYTES:
+                raise ConfigError(not_dask)
+            body = _recv_exactly(sock, total, deadline)
+    except TimeoutError:
+        raise ConfigError(f"no Dask scheduler answered at {address} within {timeout:g} s "
+                          "(the peer accepted the connection but sent no handshake)") from None
+    except OSError as exc:
+        from pinodual.io import os_reason
+
+        raise ConfigError(f"{address} closed the connection before a Dask handshake "
+                          f"({os_reason(exc)})") from None
+    (frames,) = struct.unpack("<Q", body[:8])
+    if not 1 <= frames <= 16 or len(body) < 8 + 8 * frames:
+        raise ConfigError(not_dask)
+    sizes = struct.unpack(f"<{frames}Q", body[8:8 + 8 * frames])
+    if sum(sizes) != len(body) - 8 - 8 * frames:
+        raise ConfigError(not_dask)
+    try:
+        info = msgpack.unpackb(body[8 + 8 * frames:8 + 8 * frames + sizes[0]], raw=False,
+                               strict_map_key=False)
+    except Exception:  # msgpack raises several kinds for garbage
+        raise ConfigError(not_dask) from None
+    if not isinstance(info, dict) or "python" not in info:
+        raise ConfigError(not_dask)
 
 
 @dataclass(frozen=True)
@@ -121,6 +196,9 @@ def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[A
     import dask
     from distributed import Client, LocalCluster
 
+    if cluster.scheduler is not None:
+        probe_scheduler(cluster.scheduler, timeout)
+
     with dask.config.set({"distributed.scheduler.allowed-failures": 3,
                           # the workers' statistical profiler (every 10 ms) slows
                           # the runs by 5-10 % (docs/performance.md)
@@ -136,7 +214,7 @@ def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[A
                                      dashboard_address=None, worker_dashboard_address=None,
                                      silence_logs=logging.ERROR)
                 client = Client(local, set_as_default=False)
-        except (OSError, TimeoutError, RuntimeError) as exc:
+        except Exception as exc:  # distributed raises many kinds here, none for the user
             if local is not None:
                 local.close()
             where = cluster.scheduler or "the local cluster"
