@@ -197,7 +197,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print_error(f"the run diverged at t = {t_div:.6g} s (non-finite joint velocity); "
                     f"{out} holds the samples before it")
         return EXIT_DIVERGED
-    if set(metrics["tasks"]) == {"R", "k"}:
+    paper_pair = set(metrics["tasks"]) == {"R", "k"} and all(
+        metrics[level].get(f"final_{part}") is not None
+        for level in ("primary", "secondary") for part in ("translation", "rotation"))
+    if paper_pair:
         p, s = metrics["primary"], metrics["secondary"]
         print(f"wrote {out}: primary final {p['final_translation']:.3g} m / "
               f"{p['final_rotation']:.3g} rad, secondary final {s['final_translation']:.3g} m / "

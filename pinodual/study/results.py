@@ -17,10 +17,12 @@ truncated file under the final name. JSON files are strict: no NaN or infinity.
 
 from __future__ import annotations
 
-import csv
+import io
 import json
 import math
 import platform
+import re
+import warnings
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -259,24 +261,57 @@ def write_run(folder: str | Path, result: Result, config: dict[str, Any],
     return metrics
 
 
+TIMESERIES_MAX_BYTES = 256 << 20
+"""Largest ``timeseries.csv`` read back (bytes): about 10^6 samples of the paper's runs."""
+
+_HEADER_FIELD = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]-]{0,127}$")
+_AT_ROW = re.compile(r"at row (\d+), column (\d+)")
+_COLUMNS_AT = re.compile(r"number of columns changed .* at row (\d+)")
+
+
 def read_timeseries(folder: str | Path) -> tuple[list[str], NDArray[np.float64]]:
     """Column names and the numeric table of ``folder/timeseries.csv``.
 
+    The file is read as a regular file of at most :data:`TIMESERIES_MAX_BYTES`;
+    the header must be column names and every other line numbers. Errors
+    name the file, line and column, never what the file holds.
+
     Raises:
-        ResultsError: The file is missing, empty or malformed.
+        ResultsError: The file is missing, not a regular file, too large,
+            empty or malformed.
     """
+    from pinodual.io import read_input_file
+
     path = Path(folder) / "timeseries.csv"
-    if not path.is_file():
-        raise ResultsError(f"{folder}: no timeseries.csv in this folder")
     try:
-        with path.open(newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            if not header:
-                raise ResultsError(f"{path}: empty file")
-            rows = [[float(x) for x in row] for row in reader]
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ResultsError(f"{path}: malformed CSV ({exc})") from None
-    if not rows or any(len(r) != len(header) for r in rows):
-        raise ResultsError(f"{path}: no data rows, or rows of the wrong length")
-    return header, np.array(rows)
+        raw = read_input_file(path, TIMESERIES_MAX_BYTES)
+    except OSError as exc:
+        if exc.strerror == "file not found":
+            raise ResultsError(f"{folder}: no timeseries.csv in this folder") from None
+        raise ResultsError(f"{path}: {exc.strerror}") from None
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError:
+        raise ResultsError(f"{path}: not a pinodual time series (not ASCII text)") from None
+    head, _, body = text.partition("\n")
+    header = head.rstrip("\r").split(",")
+    if not head.strip():
+        raise ResultsError(f"{path}: empty file")
+    if not all(_HEADER_FIELD.match(name) for name in header):
+        raise ResultsError(f"{path}: line 1 is not a header of column names")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = np.loadtxt(io.StringIO(body), delimiter=",", dtype=np.float64, ndmin=2,
+                              comments=None)
+    except ValueError as exc:
+        at, changed = _AT_ROW.search(str(exc)), _COLUMNS_AT.search(str(exc))
+        # numpy counts data rows from 0 in one message and from 1 in the other
+        where = (f"line {int(at.group(1)) + 2}, column {at.group(2)}" if at
+                 else f"line {int(changed.group(1)) + 1}" if changed else "a data line")
+        raise ResultsError(f"{path}: {where}: expected {len(header)} numbers separated by "
+                           "commas") from None
+    if data.shape[0] == 0 or data.shape[1] != len(header):
+        raise ResultsError(f"{path}: no data rows, or rows of the wrong length "
+                           f"(expected {len(header)} columns)")
+    return header, data
