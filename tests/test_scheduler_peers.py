@@ -211,3 +211,16 @@ def test_a_real_scheduler_passes_the_probe():
     with LocalCluster(n_workers=0, host="127.0.0.1", scheduler_port=0, dashboard_address=None,
                       processes=True) as local:
         probe_scheduler(local.scheduler_address, timeout=10.0)
+
+
+@pytest.mark.parametrize("flags, fragment", [
+    (["--seeds", "1" + "0" * 29], "seeds must be at most 10000"),
+    (["--seeds", "10001"], "seeds must be at most 10000"),
+    (["--workers", "1" + "0" * 23], "workers must be at most 256"),
+])
+def test_sizes_asked_by_flags_are_capped_before_anything_runs(tmp_path, flags, fragment):
+    out = tmp_path / "out"
+    code, _, err = cli("reproduce", "--out", str(out), "--duration", "0.05", *flags)
+    assert code == 2
+    assert_one_line(err, fragment=fragment)
+    assert list(tmp_path.iterdir()) == []

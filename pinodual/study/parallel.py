@@ -35,16 +35,19 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
+from pinodual._validate import shown
 from pinodual.exceptions import ConfigError
 
-__all__ = ["DEFAULT_RETRIES", "Cluster", "connect", "default_workers", "probe_scheduler",
-           "run_tasks", "scheduler_address"]
+__all__ = ["DEFAULT_RETRIES", "MAX_WORKERS", "Cluster", "connect", "default_workers",
+           "probe_scheduler", "run_tasks", "scheduler_address"]
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 DEFAULT_RETRIES = 2
 """Times a task that raised is submitted again before the error is reported."""
+MAX_WORKERS = 256
+"""Most worker processes of a local Dask cluster (``--workers``)."""
 _CONNECT_TIMEOUT_S = 10.0
 """Seconds a scheduler has to accept the connection and send its handshake."""
 _HANDSHAKE_BYTES = 1 << 16  # a Dask handshake is about 60 bytes
@@ -159,7 +162,10 @@ class Cluster:
     def __post_init__(self) -> None:
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) \
                 or self.workers < 0:
-            raise ConfigError(f"workers must be an integer >= 0, got {self.workers!r}")
+            raise ConfigError(f"workers must be an integer >= 0, got {shown(self.workers)}")
+        if self.workers > MAX_WORKERS:
+            raise ConfigError(f"workers must be at most {MAX_WORKERS}, got "
+                              f"{shown(self.workers)}")
         if self.scheduler is not None:
             scheduler_address(self.scheduler)
             if self.workers:

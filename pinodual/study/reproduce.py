@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from pinodual._validate import shown
 from pinodual.control.simulate import MAX_STEPS, Result
 from pinodual.exceptions import ConfigError
 from pinodual.io import atomic_dir, atomic_write_text, check_output_dir
@@ -77,6 +78,10 @@ RUN_GAINS = ("fixed", "nipid", "nipid-scaled", "adaptive")
 SEED_STUDY_GAINS = ("nipid", "nipid-scaled", "adaptive")
 _METRIC_KEYS = tuple(f"{k}_{p}" for k in ("final", "iae", "max", "rms")
                      for p in ("translation", "rotation"))
+
+
+MAX_SEEDS = 10_000
+"""Most NI-PID weight initialisations per case in the seed study (checked before any run)."""
 
 
 def default_experiment_dir() -> Path:
@@ -213,6 +218,8 @@ def reproduce(
     seed_exps = {n: e for n, e in exps.items() if n not in LIMITS_EXPERIMENTS}
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ConfigError(f"seeds must be an integer >= 1, got {seeds!r}")
+    if seeds > MAX_SEEDS:
+        raise ConfigError(f"seeds must be at most {MAX_SEEDS}, got {shown(seeds)}")
     for exp in exps.values():
         check_duration(duration, exp.data["simulation"]["dt"], source=exp.source)
     for name in REAL_EXPERIMENTS:
