@@ -223,6 +223,8 @@ BAD = {
     "empty values": (SMALL.replace("[0.1, 1.0]", "[]"), "must be a list of 1 to"),
     "label is a column": (SMALL.replace('"nipid.eta_p" =', 'converged ='),
                           "is the name of a results column"),
+    "two labels, one key": (SMALL + 'eta = { keys = ["nipid.eta_p"], values = [3.0] }\n',
+                            "labels 'nipid.eta_p' and 'eta' both set 'nipid.eta_p'"),
     "bad objective": (SMALL + '\n[objective]\nseeds = "mode"\n',
                       "'objective.seeds': must be one of median, mean, max"),
     "objective column": (SMALL + '\n[objective]\nmetric = "secondary.iae_translaton"\n',
@@ -419,6 +421,30 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(serial_small, tmp_path):
         assert (out / name).read_bytes() == (serial_small.out / name).read_bytes(), name
     assert not list(tmp_path.glob(".resumed.*")), "the partial folder is gone"
     assert not (out / JOURNAL).exists()
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ({"a": {"keys": ["nipid.eta_p"], "values": [1.0, 2.0]}, "nipid.eta_p": [3.0]},
+     "'grid[0].parameters.nipid.eta_p': labels 'a' and 'nipid.eta_p' both set 'nipid.eta_p'; "
+     "a key is swept by one label only"),
+    ({"K": {"keys": ["levels[1].tasks[0].K"], "values": [1.0]},
+      "K2": {"keys": ["levels.1.tasks.0.K"], "values": [2.0]}},
+     "'grid[0].parameters.K2': labels 'K' and 'K2' both set 'levels[1].tasks[0].K' and "
+     "'levels.1.tasks.0.K', the same key;"),
+    ({"goal": {"keys": ["levels.1.tasks.0.target"], "values": [{"translation": [0.6, 0, 0.5]}]},
+      "x": {"keys": ["levels.1.tasks.0.target.translation"], "values": [[0.7, 0.0, 0.5]]}},
+     "'grid[0].parameters.x': labels 'goal' and 'x' both set 'levels.1.tasks.0.target' and "
+     "'levels.1.tasks.0.target.translation', one inside the other;"),
+    ({"eta": {"keys": ["levels[0].tasks[0].K", "levels.0.tasks.0.K"], "values": [1.0]}},
+     "'grid[0].parameters.eta.keys': sets 'levels[0].tasks[0].K' and 'levels.0.tasks.0.K', "
+     "the same key"),
+])
+def test_two_labels_setting_one_key_are_refused(params, message):
+    with pytest.raises(ConfigError) as info:
+        sweep_from_dict({"grid": [{"experiments": ["constant"], "gains": ["nipid"],
+                                   "parameters": params}]})
+    assert message in str(info.value)
+    assert "\n" not in str(info.value)
 
 
 def test_a_run_that_raises_is_a_row_with_its_error(tmp_path):

@@ -337,7 +337,43 @@ def _parameters(data: Any, key: str, src: str
             raise ConfigError(f"must be a list of 1 to {_MAX_VALUES} values, "
                               f"got {shown(values)}", src, where)
         out.append((str(label), keys, tuple(values)))
+    _check_distinct_keys(out, key, src)
     return tuple(out)
+
+
+def _check_distinct_keys(params: Sequence[tuple[str, tuple[str, ...], tuple[Any, ...]]],
+                         key: str, src: str) -> None:
+    """Refuse two labels that set the same key, or a key and a key inside it.
+
+    Labels do not compose: each label's column must be the value its runs used,
+    so a key (in either spelling, ``levels[0]`` or ``levels.0``) and every key
+    below it belong to one label.
+
+    Raises:
+        ConfigError: Naming both labels (or the one label) and both keys.
+    """
+    seen: list[tuple[tuple[str, ...], str, str]] = []
+    for label, keys, _ in params:
+        for k in keys:
+            parts = tuple(_path_parts(k))
+            for other_parts, other_label, other_key in seen:
+                n = min(len(parts), len(other_parts))
+                if parts[:n] != other_parts[:n]:
+                    continue
+                if len(parts) != len(other_parts):
+                    what = f"{shown(other_key)} and {shown(k)}, one inside the other"
+                elif k != other_key:
+                    what = f"{shown(other_key)} and {shown(k)}, the same key"
+                else:
+                    what = shown(k)
+                if other_label == label:
+                    raise ConfigError(f"sets {what} twice" if what == shown(k) else
+                                      f"sets {what}", src, f"{key}.{label}.keys")
+                raise ConfigError(f"labels {shown(other_label)} and {shown(label)} both set "
+                                  f"{what}; a key is swept by one label only (keys that take "
+                                  f"the same values go in one label's keys)", src,
+                                  f"{key}.{label}")
+            seen.append((parts, label, k))
 
 
 def _requirement(data: Any, key: str, src: str) -> Requirement:
