@@ -326,7 +326,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     try:
         with _quiet():
-            summary = run_sweep(sweep, out, cluster, progress=say)
+            summary = run_sweep(sweep, out, cluster, progress=say,
+                                note=lambda text: print_error(text, kind="note"))
     finally:
         bar.close()
     elapsed = time.perf_counter() - start

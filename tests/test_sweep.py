@@ -10,6 +10,8 @@ import copy
 import csv
 import json
 import os
+import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -28,7 +30,15 @@ from pinodual.study.experiments import load_experiment, run_experiment
 from pinodual.study.parallel import Cluster, connect
 from pinodual.study.reproduce import default_experiment_dir
 from pinodual.study.results import result_metrics
-from pinodual.study.sweep import JOURNAL, load_sweep, run_sweep, sweep_from_dict
+from pinodual.study.sweep import (
+    JOURNAL,
+    JOURNAL_MAX_BYTES,
+    JOURNAL_MAX_LINE,
+    load_sweep,
+    read_journal,
+    run_sweep,
+    sweep_from_dict,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -51,6 +61,8 @@ K2 = { keys = ["levels[1].tasks[0].K"], values = [1.0, 3.0] }
 "nipid.eta_p" = [0.1, 1.0]
 """
 SMALL_RUNS = 2 * 2 * 2 * 1 + 2 * 2 * 2 * 2  # fixed: no seeds; nipid: 2 seeds
+SWEEP_CHILD = "import sweep_helpers; sweep_helpers.sweep_child()"
+FULL_DISK_CHILD = "import sweep_helpers; sweep_helpers.full_disk_child()"
 
 
 def _env(marker: Path | None = None) -> dict[str, str]:
@@ -398,29 +410,320 @@ def test_a_worker_that_dies_loses_only_its_run(serial_small, dask_cluster, tmp_p
 
 
 def test_an_interrupted_sweep_resumes_where_it_stopped(serial_small, tmp_path):
+    # events, not time: the child prints READY when run STOP_AT starts (runs before it
+    # journaled), the test checks the journal, sends SIGINT, and the child, which waits
+    # for it, stops with a KeyboardInterrupt
     out = tmp_path / "resumed"
-    script = ("import sys, sweep_helpers\n"
-              "from pinodual.study.sweep import load_sweep, run_sweep\n"
-              "run_sweep(load_sweep(sys.argv[1]), sys.argv[2],\n"
-              "          run=sweep_helpers.interrupt_at_stop)\n")
-    proc = subprocess.run([sys.executable, "-c", script, str(serial_small.path), str(out)],
-                          env=_env(), capture_output=True, text=True, timeout=120)
-    assert proc.returncode != 0 and "KeyboardInterrupt" in proc.stderr, proc.stderr
+    with (tmp_path / "child.err").open("w+") as err:
+        proc = subprocess.Popen([sys.executable, "-c", SWEEP_CHILD, str(serial_small.path),
+                                 str(out), "wait_for_sigint"],
+                                env=_env(), stdout=subprocess.PIPE, stderr=err, text=True,
+                                start_new_session=True)
+        try:
+            ready, _, _ = select.select([proc.stdout], [], [], 300)  # a guard, not a clock
+            line = proc.stdout.readline() if ready else ""
+            assert line == sweep_helpers.READY + "\n", (line, err.seek(0), err.read())
+            (partial,) = tmp_path.glob(".resumed.*.partial")
+            journal = (partial / JOURNAL).read_text().splitlines()
+            assert len(journal) == 1 + sweep_helpers.STOP_AT  # header + the finished runs
+            assert [json.loads(x)["row"]["run"] for x in journal[1:]] == list(
+                range(sweep_helpers.STOP_AT))
+            proc.send_signal(signal.SIGINT)
+            proc.wait(120)
+        finally:
+            _stop(proc)
+        err.seek(0)
+        stderr = err.read()
+    assert proc.returncode != 0 and "KeyboardInterrupt" in stderr, stderr
     assert not out.exists()
-    partials = list(tmp_path.glob(".resumed.*.partial"))
-    assert len(partials) == 1
-    journal = (partials[0] / JOURNAL).read_text().splitlines()
-    assert len(journal) == 1 + sweep_helpers.STOP_AT  # header + the finished runs
+    assert list(tmp_path.glob(".resumed.*.partial")) == [partial]
+    assert (partial / JOURNAL).read_text().splitlines() == journal
     proc = run_cli("sweep", str(serial_small.path), "--out", str(out), "--workers", "0",
                    timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert f"resuming {out}: {sweep_helpers.STOP_AT} of {SMALL_RUNS} runs already done" \
         in proc.stderr
+    assert "pinodual: note" not in proc.stderr
     assert f"{SMALL_RUNS - sweep_helpers.STOP_AT} run now" in proc.stdout
     for name in ("runs.csv", "summary.json", "summary.md"):
         assert (out / name).read_bytes() == (serial_small.out / name).read_bytes(), name
     assert not list(tmp_path.glob(".resumed.*")), "the partial folder is gone"
     assert not (out / JOURNAL).exists()
+
+
+# --- resume: what the journal may hold ---------------------------------------------------
+TINY = """
+name = "tiny"
+[set]
+"simulation.duration" = 0.1
+[[grid]]
+name = "t"
+experiments = ["constant"]
+gains = ["fixed", "nipid"]
+seeds = 2
+[grid.parameters]
+K2 = { keys = ["levels[1].tasks[0].K"], values = [1.0, 3.0] }
+"""
+TINY_RUNS = 2 + 2 * 2  # fixed: two points; nipid: two points x two seeds
+TINY_STOP = 4
+"""Runs 0..3 (both fixed rows, the nipid rows of K2 = 1.0) are journaled when it stops."""
+
+
+def _interrupt(sweep_file: Path, out: Path, stop_at: int) -> Path:
+    """Run the sweep in a child that stops itself (KeyboardInterrupt) at run ``stop_at``.
+
+    Returns its partial folder: the child has ended, so the next sweep into
+    ``out`` takes its journal.
+    """
+    proc = subprocess.run([sys.executable, "-c", SWEEP_CHILD, str(sweep_file), str(out),
+                           "stop_at"], env={**_env(), sweep_helpers.STOP_ENV: str(stop_at)},
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "KeyboardInterrupt" in proc.stderr, proc.stderr
+    (partial,) = out.parent.glob(f".{out.name}.*.partial")
+    assert len((partial / JOURNAL).read_text().splitlines()) == 1 + stop_at
+    return partial
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """TINY: its fresh results, and the partial folder of a sweep stopped at TINY_STOP."""
+    tmp = tmp_path_factory.mktemp("tiny")
+    path = _write(tmp, TINY, "tiny.toml")
+    fresh = tmp / "fresh"
+    run_sweep(load_sweep(path), fresh)
+    partial = _interrupt(path, tmp / "stopped", TINY_STOP)
+    return SimpleNamespace(path=path, fresh=fresh, partial=partial)
+
+
+def _journal_copy(tiny, tmp_path: Path) -> tuple[Path, Path]:
+    """(out, journal): the stopped sweep's partial folder, copied next to ``out``."""
+    out = tmp_path / "out"
+    partial = tmp_path / ".out.copy0001.partial"
+    shutil.copytree(tiny.partial, partial)
+    return out, partial / JOURNAL
+
+
+def _same_results(out: Path, fresh: Path) -> None:
+    for name in ("runs.csv", "summary.json", "summary.md"):
+        assert (out / name).read_bytes() == (fresh / name).read_bytes(), name
+
+
+def _edit_row(journal: Path, run: int, edit) -> None:
+    """Apply ``edit`` to the row of ``run`` in the journal (a line, rewritten with NaN allowed)."""
+    header, *lines = journal.read_text().splitlines()
+    out = [header]
+    for line in lines:
+        entry = json.loads(line)
+        if entry["row"]["run"] == run:
+            edit(entry["row"])
+            line = json.dumps(entry)  # NaN and Infinity as JavaScript writes them
+        out.append(line)
+    journal.write_text("\n".join(out) + "\n")
+
+
+def _edit_line(journal: Path, run: int, replace) -> None:
+    """Replace the journal line of ``run`` by ``replace(line)``."""
+    header, *lines = journal.read_text().splitlines()
+    lines = [replace(x) if json.loads(x)["row"]["run"] == run else x for x in lines]
+    journal.write_bytes("\n".join([header, *lines]).encode("utf-8", "surrogateescape") + b"\n")
+
+
+def _drop(key):
+    return lambda row: row.pop(key)
+
+
+def _put(**values):
+    return lambda row: row.update({k.replace("__", "."): v for k, v in values.items()})
+
+
+ROW_EDITS = {
+    "converged is a string": _put(converged="maybe"),
+    "converged is 1": _put(converged=1),
+    "a metric is NaN": _put(secondary__iae_translation=float("nan")),
+    "a metric is infinite": _put(primary__final_rotation=float("inf")),
+    "a metric is negative": _put(tasks__R__rms_translation=-1e-3),
+    "a metric is an integer": _put(secondary__iae_translation=1),
+    "a metric is a string": _put(secondary__iae_translation="0.1"),
+    "samples is a bool": _put(samples=True),
+    "samples is a float": _put(samples=11.0),
+    "a count is negative": _put(velocity_scaled_samples=-1),
+    "a task flag is a number": _put(tasks__k__converged=0),
+    "error is a number": _put(error=1),
+    "an error beside metrics": _put(error="boom"),
+    "a column is missing": _drop("samples"),
+    "a task column is missing": _drop("tasks.R.converged"),
+    "the label is missing": _drop("K2"),
+    "an extra column": _put(colour=1),
+    "the label says another value": _put(K2=2.0),
+    "the label is an integer": _put(K2=1),
+    "another seed": _put(seed=7),
+    "no seed": _put(seed=None),
+    "another experiment": _put(experiment="sinusoidal"),
+    "another gains": _put(gains="fixed"),
+    "run is negative": _put(run=-1),
+}
+LINE_EDITS = {
+    "not JSON": lambda line: line[: len(line) // 2],
+    "not UTF-8": lambda line: line.replace('"grid"', '"gr\udcffid"'),
+    "no row": lambda line: json.dumps({"key": json.loads(line)["key"]}),
+    "a row that is a list": lambda line: json.dumps({"key": json.loads(line)["key"],
+                                                     "row": [1]}),
+    "an extra field": lambda line: line[:-1] + ', "x": 1}',
+    "too long": lambda line: line[:-1] + ', "x": "' + "x" * JOURNAL_MAX_LINE + '"}',
+    "nested too deeply": lambda line: "[" * 100_000 + "]" * 100_000,
+}
+
+
+@pytest.mark.parametrize("case", sorted(ROW_EDITS) + sorted(LINE_EDITS))
+def test_a_bad_journal_row_is_recomputed(tiny, tmp_path, case):
+    out, journal = _journal_copy(tiny, tmp_path)
+    if case in ROW_EDITS:
+        _edit_row(journal, 2, ROW_EDITS[case])
+    else:
+        _edit_line(journal, 2, LINE_EDITS[case])
+    notes: list[str] = []
+    summary = run_sweep(load_sweep(tiny.path), out, note=notes.append)
+    assert (summary["resumed"], summary["recomputed"]) == (TINY_STOP - 1, 1)
+    assert notes == ["1 journal row was invalid and is recomputed"]
+    _same_results(out, tiny.fresh)
+    assert not journal.parent.exists()
+
+
+def test_invalid_journal_rows_are_one_note_on_resume(tiny, tmp_path):
+    out, journal = _journal_copy(tiny, tmp_path)
+    _edit_row(journal, 0, ROW_EDITS["converged is a string"])
+    _edit_row(journal, 2, ROW_EDITS["a metric is NaN"])
+    _edit_row(journal, 3, ROW_EDITS["a column is missing"])
+    with journal.open("a") as fh:
+        fh.write("{not json\n")
+        fh.write('{"key": "cut sho')  # a last line cut short: not counted
+    proc = run_cli("sweep", str(tiny.path), "--out", str(out), "--workers", "0", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    said = [x for x in proc.stderr.splitlines() if x.startswith("pinodual: ")]
+    assert said == [f"pinodual: resuming {out}: 1 of {TINY_RUNS} runs already done",
+                    "pinodual: note: 4 journal rows were invalid and are recomputed"]
+    _same_results(out, tiny.fresh)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "link_to_dev_zero", "sparse_20_GiB", "directory"])
+def test_a_journal_that_is_no_small_regular_file_is_ignored(tiny, tmp_path, kind):
+    out, journal = _journal_copy(tiny, tmp_path)
+    journal.unlink()
+    if kind == "fifo":
+        os.mkfifo(journal)
+        why = "is a FIFO, not a regular file"
+    elif kind == "link_to_dev_zero":
+        journal.symlink_to("/dev/zero")
+        why = "is a symbolic link, not a regular file"
+    elif kind == "directory":
+        journal.mkdir()
+        why = "is a directory, not a regular file"
+    else:
+        with journal.open("wb") as fh:
+            fh.truncate(20 << 30)  # sparse: 20 GiB long, nothing on disk
+        why = f"is larger than {JOURNAL_MAX_BYTES} bytes"
+    # a journal that is read would hang (FIFO) or fill the memory: the timeout ends it
+    proc = run_cli("sweep", str(tiny.path), "--out", str(out), "--workers", "0", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    said = [x for x in proc.stderr.splitlines() if x.startswith("pinodual: ")]
+    assert said == [f"pinodual: note: journal {journal} {why}: not read, its runs are "
+                    "recomputed"]
+    assert f"{TINY_RUNS} run now" in proc.stdout
+    _same_results(out, tiny.fresh)
+    assert not journal.parent.exists()
+
+
+@pytest.mark.parametrize("where", ["journal:2", "files"])
+def test_a_full_disk_keeps_the_journal_with_its_finished_rows(tiny, tmp_path, where):
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-c", FULL_DISK_CHILD, "sweep", str(tiny.path),
+                           "--out", str(out), "--workers", "0"],
+                          env={**_env(), sweep_helpers.FULL_ENV: where}, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    kept = 2 if where == "journal:2" else TINY_RUNS
+    (partial,) = tmp_path.glob(".out.*.partial")
+    said = [x for x in proc.stderr.splitlines() if x.startswith("pinodual: ")]
+    assert len(said) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert said[0].startswith("pinodual: error: cannot write "), said
+    assert said[0].endswith(f": No space left on device (ENOSPC); the {kept} finished runs "
+                            f"stay in {partial / JOURNAL} for the next sweep into {out} to "
+                            "resume"), said
+    assert not out.exists()
+    lines = (partial / JOURNAL).read_text().splitlines()
+    assert [json.loads(x)["row"]["run"] for x in lines[1:]] == list(range(kept))
+    summary = run_sweep(load_sweep(tiny.path), out)
+    assert (summary["resumed"], summary["recomputed"]) == (kept, 0)
+    _same_results(out, tiny.fresh)
+    assert not partial.exists()
+
+
+def test_a_resume_recomputes_the_runs_whose_csv_target_changed(tmp_path):
+    base = (default_experiment_dir() / "constant.toml").read_text()
+    target = base[base.index("[levels.tasks.target]  # T*_12"):base.index("[nipid]")]
+    (tmp_path / "track.toml").write_text(
+        base.replace('name = "constant"', 'name = "track"').replace(
+            target, '[levels.tasks.target]\ncsv = "track.csv"\n\n'))
+    csv_path = tmp_path / "track.csv"
+
+    def track(y: float) -> str:
+        return f"t,x,y,z,roll,pitch,yaw\n0,0.7,0,0.5,0,0,0\n1,0.7,{y},0.5,0,0,0\n"
+
+    text = ('[set]\n"simulation.duration" = 0.1\n[[grid]]\nexperiments = ["constant", '
+            '"track.toml"]\ngains = ["fixed"]\n[grid.parameters]\n'
+            'K2 = { keys = ["levels[1].tasks[0].K"], values = [1.0, 3.0] }\n')
+    path = _write(tmp_path, text, "csv.toml")
+    csv_path.write_text(track(0.1))
+    out = tmp_path / "out"
+    partial = _interrupt(path, out, 3)  # runs 0 (constant), 1 (track), 2 (constant)
+    old = {row["run"]: row for row in read_journal(partial / JOURNAL).values()}
+    csv_path.write_text(track(0.2))  # the same path, other contents
+    summary = run_sweep(load_sweep(path), out)
+    fresh = tmp_path / "fresh"
+    run_sweep(load_sweep(path), fresh)
+    assert summary["resumed"] == 2  # the two runs of "constant"
+    _same_results(out, fresh)
+    rows = _rows(fresh)
+    assert [r["experiment"] for r in rows] == ["constant", "track", "constant", "track"]
+    # the stale row of run 1 would have been wrong
+    assert float(rows[1]["secondary.iae_translation"]) != old[1]["secondary.iae_translation"]
+    assert float(rows[0]["secondary.iae_translation"]) == old[0]["secondary.iae_translation"]
+
+
+def test_run_keys_follow_the_contents_of_the_files_a_run_reads(tmp_path):
+    base = (default_experiment_dir() / "constant.toml").read_text()
+    robot = base[base.index("[robot]"):base.index("[simulation]")]
+    target = base[base.index("[levels.tasks.target]  # T*_12"):base.index("[nipid]")]
+    two = ('name = "two"\n[[joints]]\na = 0.3\nalpha = 0.0\nd = 0.1\n'
+           '[[joints]]\na = 0.2\nalpha = 0.5\nd = 0.0\nlower = -1.0\nupper = 1.0\n')
+    files = {"two.toml": two, "dual.urdf": (ROOT / "urdf" / "dual_baxter.urdf").read_text(),
+             "track.csv": "t,x,y,z,roll,pitch,yaw\n0,0.7,0,0.5,0,0,0\n1,0.7,0.1,0.5,0,0,0\n"}
+    exps = {"dh": base.replace(robot, '[robot]\ndh = "two.toml"\nq0 = [0.1, 0.2]\n\n'),
+            "urdf": base.replace(robot, '[robot]\nurdf = "dual.urdf"\n'
+                                 'q0 = [0.0, 0.6, 0.0, 1.2, 0.0, 0.9, 0.0]\n\n'),
+            "csv": base.replace(target, '[levels.tasks.target]\ncsv = "track.csv"\n\n'),
+            "constant": base}
+    for name, text in exps.items():
+        (tmp_path / f"{name}.toml").write_text(text.replace('name = "constant"',
+                                                            f'name = "{name}"'))
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    path = _write(tmp_path, '[[grid]]\nexperiments = ["dh.toml", "urdf.toml", "csv.toml", '
+                  '"constant.toml"]\ngains = ["fixed"]\n', "keys.toml")
+
+    def keys() -> dict[str, str]:
+        return {r.experiment.name: r.key for r in load_sweep(path).runs}
+
+    first = keys()
+    assert keys() == first
+    for name, exp in (("two.toml", "dh"), ("dual.urdf", "urdf"), ("track.csv", "csv")):
+        before = keys()
+        (tmp_path / name).write_text(files[name] + "\n")  # one byte more, the same numbers
+        after = keys()
+        assert after[exp] != before[exp], name
+        assert {k: v for k, v in after.items() if k != exp} == \
+            {k: v for k, v in before.items() if k != exp}, name
 
 
 @pytest.mark.parametrize(("params", "message"), [

@@ -32,24 +32,31 @@ import io
 import itertools
 import json
 import math
+import os
 import re
+import stat
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Container, Mapping, Sequence
+from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from pinodual._validate import shown
-from pinodual.exceptions import ConfigError, PinodualError
+from pinodual.exceptions import ConfigError, PinodualError, ResultsError
 from pinodual.io import (
     atomic_dir,
     atomic_write_bytes,
     atomic_write_text,
     check_output_dir,
+    os_reason,
+    read_input_file,
     stale_partials,
 )
+from pinodual.models.loading import MAX_URDF_BYTES
+from pinodual.study.csv_target import MAX_CSV_BYTES
 from pinodual.study.experiments import (
     GAINS,
     Experiment,
@@ -58,11 +65,15 @@ from pinodual.study.experiments import (
     load_experiment,
     make_arm,
     read_toml_file,
+    task_layout,
 )
+from pinodual.study.metrics import stack_metrics
 from pinodual.study.parallel import Cluster, connect, run_tasks
 
 __all__ = [
     "JOURNAL",
+    "JOURNAL_MAX_BYTES",
+    "JOURNAL_MAX_LINE",
     "MAX_RUNS",
     "OUTPUT_FILES",
     "RunSpec",
@@ -84,7 +95,12 @@ JOURNAL = "journal.jsonl"
 OUTPUT_FILES = ("runs.csv", "summary.json", "summary.md", "config.json", "sweep.toml")
 """What a sweep folder holds, besides one figure per grid and gain provider
 (``<grid>-<gains>.png``) and the manifest."""
-_JOURNAL_FORMAT = 1
+JOURNAL_MAX_BYTES = 4 << 30
+"""Largest journal read on resume [bytes]; a larger one is ignored (its runs are run again)."""
+JOURNAL_MAX_LINE = 1 << 20
+"""Longest journal line read [bytes]; a longer line is an invalid row."""
+_JOURNAL_FORMAT = 2  # 2: run keys cover the contents of the files a run reads
+_MAX_INPUT_BYTES = max(MAX_CSV_BYTES, MAX_URDF_BYTES)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 _INDEX = re.compile(r"\[(\d+)\]")
 _FIXED_COLUMNS = ("run", "grid", "experiment", "gains", "seed")
@@ -444,6 +460,36 @@ def _digest(obj: Any) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+def _input_files(cfg: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """(key, absolute path) of every file a run reads: its URDF or DH table, its CSV targets.
+
+    Meshes and package folders are not listed: they do not change a run's numbers.
+    """
+    robot = cfg["robot"]
+    out = [(f"robot.{k}", str(robot[k])) for k in ("urdf", "dh")
+           if k in robot and robot[k] != "baxter"]
+    for i, level in enumerate(cfg["levels"]):
+        for j, task in enumerate(level["tasks"]):
+            target = task.get("target")
+            if isinstance(target, Mapping) and "csv" in target:
+                out.append((f"levels[{i}].tasks[{j}].target.csv", str(target["csv"])))
+    return out
+
+
+def _file_digest(path: str, cache: dict[str, str]) -> str:
+    """SHA-256 of a file's bytes (at most :data:`_MAX_INPUT_BYTES` read), cached by path.
+
+    A file that cannot be read gets the reason instead: its run fails with that
+    reason, and its row is recomputed once the file can be read.
+    """
+    if path not in cache:
+        try:
+            cache[path] = hashlib.sha256(read_input_file(path, _MAX_INPUT_BYTES)).hexdigest()
+        except OSError as exc:
+            cache[path] = f"unreadable: {exc.strerror}"
+    return cache[path]
+
+
 def sweep_from_dict(data: Mapping[str, Any], source: str = "<dict>",
                     folder: str | Path | None = None, text: str = "",
                     duration: float | None = None) -> Sweep:
@@ -572,6 +618,7 @@ def _expand(grid: Grid, combos: list[tuple[Any, ...]], src: str, gkey: str, star
     """Every run of ``grid``, each point's configuration validated."""
     out: list[RunSpec] = []
     base_digest = {e.name: _digest(e.data) for e in grid.experiments}
+    contents: dict[str, str] = {}
     robots: set[str] = set()
     built: set[tuple[str, str]] = set()
     for gains in grid.gains:
@@ -604,9 +651,11 @@ def _expand(grid: Grid, combos: list[tuple[Any, ...]], src: str, gkey: str, star
                     raise ConfigError(f"{where}, experiment {exp.name}: {exc}", src) from None
                 # a provider without random weights (fixed gains) runs once
                 seeds = [None] if cfg["seed"] is None else list(grid.seeds)
+                inputs = [[k, _file_digest(path, contents)] for k, path in _input_files(cfg)]
                 for seed in seeds:
                     key = _digest([base_digest[exp.name], grid.name, gains, seed,
-                                   [list(p) for p in spec.params], [list(o) for o in overrides]])
+                                   [list(p) for p in spec.params], [list(o) for o in overrides],
+                                   inputs])
                     out.append(RunSpec(start + len(out), key, grid.name, exp, gains, seed,
                                        spec.params, spec.overrides))
     return out
@@ -718,41 +767,256 @@ def _journal_header() -> str:
     return json.dumps({"pinodual_sweep_journal": _JOURNAL_FORMAT, "pinodual": __version__})
 
 
-def read_journal(path: str | Path) -> dict[str, dict[str, Any]]:
-    """The rows of a journal by run key; {} for a journal of another pinodual version.
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a directory"),
+                       (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "a special file"
 
-    A last line cut short by an interruption, and any line that is not a
-    journal entry, are skipped.
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a journal value")
+
+
+class _Entries(NamedTuple):
+    """What a journal holds: rows by run key, lines that are no entry, why it was not read."""
+
+    rows: dict[str, list[dict[str, Any]]]
+    bad_lines: int
+    problem: str | None
+
+
+def _journal_entries(path: Path, keys: Container[str] | None = None) -> _Entries:
+    """The entries of the journal ``path`` (only those of ``keys``, if given).
+
+    The file is read line by line, never more than :data:`JOURNAL_MAX_BYTES`
+    in all nor :data:`JOURNAL_MAX_LINE` per line; it is opened only if it is a
+    regular file (not a link, FIFO or device), and checked again once open. A
+    line that is not JSON (``NaN`` and ``Infinity`` included), not an entry
+    ``{"key": ..., "row": {...}}`` or too long is counted in ``bad_lines``; a
+    last line without its newline (cut short by an interruption) is skipped.
+    ``problem`` says why nothing was read: not a regular file, too large,
+    unreadable, or a journal of another pinodual version (a missing journal
+    is no problem: the sweep stopped before it was opened).
     """
-    out: dict[str, dict[str, Any]] = {}
+    rows: dict[str, list[dict[str, Any]]] = {}
     try:
-        lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError:
-        return out
-    if not lines or lines[0] != _journal_header():
-        return out
-    for line in lines[1:]:
-        try:
-            entry = json.loads(line)
-        except ValueError:
-            continue
-        if isinstance(entry, dict) and isinstance(entry.get("key"), str) \
-                and isinstance(entry.get("row"), dict):
-            out[entry["key"]] = entry["row"]
-    return out
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return _Entries(rows, 0, None)
+    except OSError as exc:
+        return _Entries(rows, 0, f"cannot be read ({os_reason(exc)})")
+    if not stat.S_ISREG(st.st_mode):
+        return _Entries(rows, 0, f"is {_kind(st.st_mode)}, not a regular file")
+    if st.st_size > JOURNAL_MAX_BYTES:
+        return _Entries(rows, 0, f"is larger than {JOURNAL_MAX_BYTES} bytes")
+    flags = (os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0)
+             | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        return _Entries(rows, 0, f"cannot be read ({os_reason(exc)})")
+    bad = 0
+    limit = JOURNAL_MAX_LINE + 1
+    try:
+        with os.fdopen(fd, "rb") as fh:
+            mode = os.fstat(fh.fileno()).st_mode
+            if not stat.S_ISREG(mode):  # replaced between lstat and open
+                return _Entries(rows, 0, f"is {_kind(mode)}, not a regular file")
+            header = fh.readline(limit)
+            if header.rstrip(b"\n") != _journal_header().encode("utf-8"):
+                return _Entries(rows, 0, "was not written by this pinodual version")
+            total = len(header)
+            while True:
+                line = fh.readline(limit)
+                total += len(line)
+                if not line:
+                    break
+                if total > JOURNAL_MAX_BYTES:
+                    return _Entries(rows, bad, f"is larger than {JOURNAL_MAX_BYTES} bytes")
+                if not line.endswith(b"\n"):
+                    if len(line) < limit:
+                        break  # the last line, cut short
+                    bad += 1  # too long: skip the rest of it
+                    while line and not line.endswith(b"\n") and total <= JOURNAL_MAX_BYTES:
+                        line = fh.readline(limit)
+                        total += len(line)
+                    continue
+                try:
+                    entry = json.loads(line.decode("utf-8"), parse_constant=_no_constant)
+                except (ValueError, RecursionError):
+                    bad += 1
+                    continue
+                if not isinstance(entry, dict) or set(entry) != {"key", "row"} or \
+                        not isinstance(entry["key"], str) or not isinstance(entry["row"], dict):
+                    bad += 1
+                    continue
+                if keys is None or entry["key"] in keys:
+                    rows.setdefault(entry["key"], []).append(entry["row"])
+    except OSError as exc:
+        return _Entries(rows, bad, f"cannot be read ({os_reason(exc)})")
+    return _Entries(rows, bad, None)
 
 
-def _recover(out: Path, runs: Sequence[RunSpec]) -> dict[int, dict[str, Any]]:
-    """Rows of ``runs`` found in the journals of interrupted sweeps into ``out``."""
-    found: dict[str, dict[str, Any]] = {}
+def read_journal(path: str | Path) -> dict[str, dict[str, Any]]:
+    """The entries of a journal by run key (the first one of each key).
+
+    {} for a journal of another pinodual version, one that is not a regular
+    file or is larger than :data:`JOURNAL_MAX_BYTES`. Lines that are no journal
+    entry and a last line cut short by an interruption are skipped. The rows
+    are as stored: a resumed sweep also checks each row against its run (see
+    :func:`run_sweep`).
+    """
+    return {k: v[0] for k, v in _journal_entries(Path(path)).rows.items()}
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, bool)
+
+
+def _is_count(value: Any) -> bool:
+    return type(value) is int and value >= 0
+
+
+def _is_count_or_none(value: Any) -> bool:
+    return value is None or _is_count(value)
+
+
+def _is_metric(value: Any) -> bool:
+    """A norm, a time integral of a norm or a speed: None or a finite float >= 0."""
+    return value is None or (type(value) is float and math.isfinite(value) and value >= 0.0)
+
+
+_RUN_CHECKS: dict[str, Callable[[Any], bool]] = {
+    "converged": _is_bool, "diverged": _is_bool, "error": lambda v: v is None,
+    "samples": _is_count, "max_joint_speed": _is_metric,
+    "velocity_scaled_samples": _is_count_or_none, "position_limited_samples": _is_count_or_none}
+
+
+def _same_json(a: Any, b: Any) -> bool:
+    """Equal as JSON values (1, 1.0 and true differ)."""
+    return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True,
+                                                                    default=str)
+
+
+def _row_schema(spec: RunSpec) -> tuple[Any, tuple[tuple[str, bool], ...]] | None:
+    """The seed a run without a seed of its own reports, and the metric columns of its row.
+
+    The columns are (name, is a bool) in :func:`run_point`'s order: those of a
+    run with no sample, whose values are None (metrics) or false (converged).
+    None when the run's configuration no longer resolves.
+    """
+    try:
+        cfg = spec.experiment_with_overrides().resolved(spec.gains)
+    except PinodualError:
+        return None
+    layout = task_layout(cfg)
+    m = stack_metrics({name: np.zeros((0, 6)) for name in layout}, layout, cfg["dt"], True)
+    flat: dict[str, Any] = {}
+    for alias in ("primary", "secondary"):
+        if alias in m:
+            flat.update(_flat(alias, m[alias]))
+    for name, tm in m["tasks"].items():
+        flat.update(_flat(f"tasks.{name}", tm))
+    return cfg["seed"], tuple((k, isinstance(v, bool)) for k, v in flat.items())
+
+
+def _checked_row(spec: RunSpec, row: Mapping[str, Any],
+                 schemas: dict[str, tuple[Any, tuple[tuple[str, bool], ...]] | None]
+                 ) -> dict[str, Any] | None:
+    """``row`` as :func:`run_point` gives it for ``spec``, or None if any field differs.
+
+    Every column must be there and no other, each of the type the run produces
+    (``converged`` a bool, ``samples`` an int >= 0, metrics None or a finite
+    float >= 0, ...), and the grid, experiment, gains, seed and parameter
+    values those of ``spec``. The row returned has run_point's column order and
+    ``run`` = ``spec.index``.
+    """
+    cache = _digest([spec.grid, spec.experiment.name, spec.gains,
+                     [list(o) for o in spec.overrides]])
+    if cache not in schemas:
+        schemas[cache] = _row_schema(spec)
+    schema = schemas[cache]
+    if schema is None or not _is_count(row.get("run")):
+        return None
+    if any(type(row.get(k)) is not str or row.get(k) != v for k, v in (
+            ("grid", spec.grid), ("experiment", spec.experiment.name), ("gains", spec.gains))):
+        return None
+    if any(label not in row or not _same_json(row[label], value) for label, value in spec.params):
+        return None
+    labels = [label for label, _ in spec.params]
+    if row.get("error") is not None:  # a run that raised: its message, no metrics
+        cols = [*_FIXED_COLUMNS, *labels, "converged", "error"]
+        error = row["error"]
+        if set(row) != set(cols) or not _same_json(row["seed"], spec.seed) or \
+                row["converged"] is not False or not isinstance(error, str) or \
+                not error.strip() or len(error) > 300:
+            return None
+    else:
+        file_seed, metrics = schema
+        cols = [*_FIXED_COLUMNS, *labels, *_RUN_COLUMNS, *(c for c, _ in metrics)]
+        seed = spec.seed if spec.seed is not None else file_seed
+        if set(row) != set(cols) or not _same_json(row["seed"], seed):
+            return None
+        if not all(_RUN_CHECKS[c](row[c]) for c in _RUN_COLUMNS):
+            return None
+        if not all((_is_bool if is_bool else _is_metric)(row[c]) for c, is_bool in metrics):
+            return None
+    return {c: spec.index if c == "run" else row[c] for c in cols}
+
+
+class _Recovered(NamedTuple):
+    """Rows taken from interrupted sweeps, by run index, and what could not be used."""
+
+    done: dict[int, dict[str, Any]]
+    invalid: int
+    ignored: list[str]
+
+
+def _recover(out: Path, runs: Sequence[RunSpec]) -> _Recovered:
+    """Rows of ``runs`` found in the journals of interrupted sweeps into ``out``.
+
+    ``invalid`` counts the journal lines that are no entry and the runs whose
+    rows in the journals were all refused by :func:`_checked_row` (they are
+    run again); ``ignored`` names the journals not read, and why.
+    """
+    found: dict[str, list[dict[str, Any]]] = {}
+    keys = {spec.key for spec in runs}
+    invalid = 0
+    ignored: list[str] = []
     for partial in stale_partials(out):
-        found.update(read_journal(partial / JOURNAL))
-    done = {}
+        entries = _journal_entries(partial / JOURNAL, keys)
+        invalid += entries.bad_lines
+        if entries.problem is not None:
+            ignored.append(f"{partial / JOURNAL} {entries.problem}")
+        for key, rows in entries.rows.items():
+            found.setdefault(key, []).extend(rows)
+    done: dict[int, dict[str, Any]] = {}
+    schemas: dict[str, Any] = {}
     for spec in runs:
-        row = found.get(spec.key)
-        if row is not None:
-            done[spec.index] = {**row, "run": spec.index}
-    return done
+        rows = found.get(spec.key, [])
+        for row in rows:
+            clean = _checked_row(spec, row, schemas)
+            if clean is not None:
+                done[spec.index] = clean
+                break
+        else:
+            invalid += bool(rows)
+    return _Recovered(done, invalid, ignored)
+
+
+def _recovery_note(rec: _Recovered) -> str | None:
+    """The one line saying which journal rows a resumed sweep could not use, or None."""
+    parts = []
+    if rec.invalid:
+        parts.append(f"{rec.invalid} journal row{' was' if rec.invalid == 1 else 's were'} "
+                     f"invalid and {'is' if rec.invalid == 1 else 'are'} recomputed")
+    if rec.ignored:
+        more = f" (and {len(rec.ignored) - 1} more journals)" if len(rec.ignored) > 1 else ""
+        parts.append(f"journal {rec.ignored[0]}{more}: not read, its runs are recomputed")
+    return "; ".join(parts) or None
 
 
 class _Journal:
@@ -760,16 +1024,41 @@ class _Journal:
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        self.rows = 0
         self.fh = path.open("w", encoding="utf-8")
-        self.fh.write(_journal_header() + "\n")
+        try:
+            self._write(_journal_header() + "\n")
+        except BaseException:
+            self.close()
+            raise
+
+    def _write(self, text: str) -> None:
+        self.fh.write(text)
         self.fh.flush()
 
     def add(self, key: str, row: Mapping[str, Any]) -> None:
-        self.fh.write(json.dumps({"key": key, "row": row}, allow_nan=False) + "\n")
-        self.fh.flush()
+        self._write(json.dumps({"key": key, "row": row}, allow_nan=False) + "\n")
+        self.rows += 1
 
     def close(self) -> None:
-        self.fh.close()
+        with suppress(OSError):  # a full disk: what was flushed stays
+            self.fh.close()
+
+
+class _Kept(BaseException):
+    """An error raised by a started sweep, carried out of :func:`~pinodual.io.atomic_dir`.
+
+    ``atomic_dir`` removes its partial folder when its body raises an
+    ``Exception`` but keeps it, marked, when the body is interrupted (any
+    other ``BaseException``); a sweep's partial folder holds its journal, so
+    an error after the first run keeps it like an interruption does.
+    """
+
+    def __init__(self, error: Exception, journal: Path, rows: int) -> None:
+        super().__init__(error)
+        self.error = error
+        self.journal = journal
+        self.rows = rows
 
 
 # --- the sweep ----------------------------------------------------------------------
@@ -779,6 +1068,7 @@ def run_sweep(
     cluster: Cluster | None = None,
     progress: Callable[[int, int], None] | None = None,
     run: Callable[[RunSpec], dict[str, Any]] = run_point,
+    note: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run every run of ``sweep`` and write the results folder ``out``.
 
@@ -792,8 +1082,9 @@ def run_sweep(
     hidden partial name, renamed into place at the end, an existing folder
     replaced only if pinodual wrote it). While it runs, the partial folder
     keeps a journal of the finished rows; a sweep into the same ``out`` after
-    an interruption takes the rows of runs that are still in the grid from
-    there and runs only the others (see ``docs/sweeps.md``).
+    an interruption or an error takes the rows of runs that are still in the
+    grid, unchanged, from there, checks each one field by field, and runs only
+    the others (see ``docs/sweeps.md``).
 
     Args:
         sweep: The sweep (:func:`load_sweep`).
@@ -802,55 +1093,93 @@ def run_sweep(
         progress: Called as ``progress(done, total)`` after each run (and once
             before the first, with the resumed count).
         run: The run function (a top-level function of a :class:`RunSpec`).
+        note: Called once, after the first ``progress``, with one line when
+            journal rows were invalid or a journal could not be read
+            ("2 journal rows were invalid and are recomputed").
 
     Returns:
         The summary (also in ``summary.json``) with ``"resumed"``: the number of
-        rows taken from an interrupted sweep.
+        rows taken from an interrupted sweep, and ``"recomputed"``: the number
+        of invalid journal rows.
 
     Raises:
         ConfigError: The cluster cannot be reached, or a run raised one.
-        ResultsError: ``out`` is refused or cannot be written.
+        ResultsError: ``out`` is refused or cannot be written (a full disk:
+            the message names the journal that keeps the finished rows).
+        Any error after the journal is opened leaves the partial folder and
+        its journal in place for the next sweep into ``out`` to resume.
     """
-    from pinodual.study.results import json_text, versions
-    from pinodual.study.sweep_summary import plot_grids, summarise, summary_markdown
-
     cluster = cluster or Cluster()
     target = check_output_dir(out, flag="results folder")
     runs = list(sweep.runs)
     with connect(cluster) as client:
-        done = _recover(target, runs)
-        total = len(runs)
-        with atomic_dir(target) as tmp:
-            journal = _Journal(tmp / JOURNAL)
-            try:
-                for i, row in sorted(done.items()):
-                    journal.add(runs[i].key, row)
-                count = {"n": len(done)}
-                if progress is not None:
-                    progress(count["n"], total)
+        recovered = _recover(target, runs)
+        try:
+            with atomic_dir(target) as tmp:
+                journal: _Journal | None = None
+                try:
+                    journal = _Journal(tmp / JOURNAL)
+                    summary = _sweep_into(tmp, sweep, runs, client, journal, recovered,
+                                          progress, run, note)
+                except Exception as exc:
+                    raise _Kept(exc, tmp / JOURNAL, journal.rows if journal else 0) from exc
+        except _Kept as kept:
+            error = kept.error
+            if isinstance(error, OSError):  # a full disk, a folder that went away
+                text = str(error) if isinstance(error, ResultsError) else \
+                    f"cannot write {target}: {os_reason(error)}"
+                if kept.rows:
+                    rows = f"the {kept.rows} finished run{'' if kept.rows == 1 else 's'}"
+                    text += (f"; {rows} stay in {kept.journal} for the next sweep into "
+                             f"{target} to resume")
+                raise ResultsError(text) from None
+            raise error from None
+    return {**summary, "resumed": len(recovered.done), "recomputed": recovered.invalid}
 
-                def finished(i: int, row: dict[str, Any]) -> None:
-                    journal.add(runs[i].key, row)
-                    count["n"] += 1
-                    if progress is not None:
-                        progress(count["n"], total)
 
-                rows = run_tasks(run, runs, client, done=done, on_result=finished)
-            finally:
-                journal.close()
-            labels = sweep.labels
-            summary = summarise(sweep, rows)
-            config = {"sweep": sweep.name, "source": sweep.source,
-                      "grids": [_grid_config(g) for g in sweep.grids],
-                      "objective": _objective_dict(sweep.objective), "versions": versions()}
-            atomic_write_text(tmp / "runs.csv", _csv_text(rows, labels))
-            atomic_write_text(tmp / "summary.json", json_text(summary, tmp / "summary.json"))
-            atomic_write_text(tmp / "summary.md", summary_markdown(sweep, summary))
-            atomic_write_text(tmp / "config.json", json_text(config, tmp / "config.json"))
-            atomic_write_bytes(tmp / "sweep.toml", sweep.text.encode("utf-8"))
-            plot_grids(sweep, summary, tmp)
-            (tmp / JOURNAL).unlink()
-    return {**summary, "resumed": len(done)}
+def _sweep_into(tmp: Path, sweep: Sweep, runs: Sequence[RunSpec], client: Any,
+                journal: _Journal, recovered: _Recovered,
+                progress: Callable[[int, int], None] | None,
+                run: Callable[[RunSpec], dict[str, Any]],
+                note: Callable[[str], None] | None) -> dict[str, Any]:
+    """Run the sweep into the partial folder ``tmp``, journal each row, write the files."""
+    from pinodual.study.results import json_text, versions
+    from pinodual.study.sweep_summary import plot_grids, summarise, summary_markdown
+
+    done = recovered.done
+    total = len(runs)
+    try:
+        for i, row in sorted(done.items()):
+            journal.add(runs[i].key, row)
+        count = {"n": len(done)}
+        if progress is not None:
+            progress(count["n"], total)
+        message = _recovery_note(recovered)
+        if note is not None and message is not None:
+            note(message)
+
+        def finished(i: int, row: dict[str, Any]) -> None:
+            journal.add(runs[i].key, row)
+            count["n"] += 1
+            if progress is not None:
+                progress(count["n"], total)
+
+        rows = run_tasks(run, runs, client, done=done, on_result=finished)
+    finally:
+        journal.close()
+    labels = sweep.labels
+    summary = summarise(sweep, rows)
+    config = {"sweep": sweep.name, "source": sweep.source,
+              "grids": [_grid_config(g) for g in sweep.grids],
+              "objective": _objective_dict(sweep.objective), "versions": versions()}
+    atomic_write_text(tmp / "runs.csv", _csv_text(rows, labels))
+    atomic_write_text(tmp / "summary.json", json_text(summary, tmp / "summary.json"))
+    atomic_write_text(tmp / "summary.md", summary_markdown(sweep, summary))
+    atomic_write_text(tmp / "config.json", json_text(config, tmp / "config.json"))
+    atomic_write_bytes(tmp / "sweep.toml", sweep.text.encode("utf-8"))
+    plot_grids(sweep, summary, tmp)
+    (tmp / JOURNAL).unlink()
+    return summary
 
 
 def _objective_dict(o: Objective) -> dict[str, Any]:
