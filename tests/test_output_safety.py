@@ -13,6 +13,7 @@ import stat
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -508,7 +509,14 @@ def test_read_input_file_never_reads_more_than_the_cap_plus_one(tmp_path, monkey
     assert total["n"] == 1001
 
 
-def _in_thread(fn, fifo, timeout=10.0):
+def _in_thread(fn, fifo, guard=300.0):
+    """Run ``fn`` in a thread; fail if it opens ``fifo`` for reading (there it would block).
+
+    The kernel says whether a reader holds the FIFO open: a non-blocking open for
+    writing fails (ENXIO) while nobody reads, and succeeds, releasing a reader
+    blocked in its open, as soon as one does. So the verdict does not depend on
+    how fast the machine is; ``guard`` [s] only ends a test that hangs otherwise.
+    """
     box = {}
 
     def target():
@@ -519,12 +527,19 @@ def _in_thread(fn, fifo, timeout=10.0):
 
     th = threading.Thread(target=target, daemon=True)
     th.start()
-    th.join(timeout)
-    if th.is_alive():  # blocked on the FIFO: unblock it, then fail
-        fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
-        os.close(fd)
-        th.join(5)
-        pytest.fail("reading a FIFO blocked")
+    deadline = time.monotonic() + guard
+    while th.is_alive():
+        try:
+            fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+        except OSError:  # ENXIO: no reader; ENOENT: no FIFO in this case
+            pass
+        else:
+            os.close(fd)  # the reader gets end of file and returns
+            th.join(guard)
+            pytest.fail("a FIFO was opened for reading (it blocks until a writer comes)")
+        if time.monotonic() > deadline:
+            pytest.fail(f"did not return within {guard} s")
+        th.join(0.02)
     return box
 
 

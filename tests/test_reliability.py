@@ -11,6 +11,7 @@ from contextlib import redirect_stderr, redirect_stdout
 import numpy as np
 import pinocchio as pin
 import pytest
+from cli_util import snapshot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -284,18 +285,50 @@ def test_long_run_60s_at_1khz(gains):
 
 
 # --- nothing lost --------------------------------------------------------------------
+def _partial_at_work(folder, proc, guard=600.0):
+    """The partial folder of ``proc`` once its body has written something besides the marker.
+
+    Then the marker is complete and the process is inside the folder's body
+    (a full reproduce has minutes of work ahead); ``guard`` [s] only ends a test
+    that hangs.
+    """
+    deadline = time.monotonic() + guard
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "reproduce ended before it was interrupted"
+        for partial in folder.glob(".results.*.partial"):
+            try:
+                if any(entry.name != "INCOMPLETE" for entry in partial.iterdir()):
+                    return partial
+            except OSError:
+                pass
+        time.sleep(0.05)
+    pytest.fail(f"no partial folder with work in it within {guard} s")
+
+
 def test_interrupted_reproduce_leaves_previous_results(tmp_path):
+    # events, not time: SIGTERM goes once the partial folder holds the first results
     out = tmp_path / "results"
-    out.mkdir()
-    (out / "summary.md").write_text("previous complete results\n")
-    proc = subprocess.Popen([sys.executable, "-m", "pinodual", "reproduce", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode != 0
+    # previous results pinodual wrote (a folder it did not write is refused before any work)
+    code = cli_main(["run", str(default_experiment_dir() / "constant.toml"), "--gains", "fixed",
+                     "--duration", "0.05", "--out", str(out)])
+    assert code == 0
+    before = snapshot(out)
+    with (tmp_path / "stdout").open("w") as so, (tmp_path / "stderr").open("w+") as se:
+        proc = subprocess.Popen([sys.executable, "-m", "pinodual", "reproduce", "--out",
+                                 str(out)], stdout=so, stderr=se, text=True)
+        try:
+            partial = _partial_at_work(tmp_path, proc)
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        se.seek(0)
+        err = se.read()
+    assert proc.returncode == 143, err
+    assert err.splitlines()[-1] == "pinodual: terminated", err
     assert "Traceback" not in err
-    assert (out / "summary.md").read_text() == "previous complete results\n"
-    partial = [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
-    for p in partial:
-        assert (p / "INCOMPLETE").is_file()
+    assert snapshot(out) == before
+    assert [p for p in tmp_path.iterdir() if p.name.endswith(".partial")] == [partial]
+    assert (partial / "INCOMPLETE").is_file()
