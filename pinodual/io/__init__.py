@@ -18,6 +18,7 @@ from pinodual.io.folders import (
     create_stream,
     interrupted,
     mark_interrupted,
+    remove_written,
     stale_partials,
 )
 from pinodual.io.reading import os_reason, parse_toml, read_input_file
@@ -36,5 +37,6 @@ __all__ = [
     "os_reason",
     "parse_toml",
     "read_input_file",
+    "remove_written",
     "stale_partials",
 ]

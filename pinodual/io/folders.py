@@ -58,6 +58,7 @@ __all__ = [
     "create_stream",
     "interrupted",
     "mark_interrupted",
+    "remove_written",
     "stale_partials",
     "write_in_open_folder",
 ]
@@ -378,6 +379,30 @@ def create_stream(path: str | Path) -> IO[str]:
     with _LOCK:
         b.record(rel)
     return os.fdopen(fd, "w", encoding="utf-8")
+
+
+def remove_written(path: str | Path) -> None:
+    """Remove a file pinodual wrote into a folder being built (it leaves the manifest too).
+
+    Raises:
+        ResultsError: ``path`` is not a file written into a folder being built.
+    """
+    target = Path(path)
+    hit = _building_for(target)
+    if hit is None or hit[1] not in hit[0].written:
+        raise ResultsError(f"cannot remove {target}: not a file pinodual wrote here")
+    b, rel = hit
+    parent, _, name = rel.rpartition("/")
+    try:
+        dfd = open_dir_at(parent, b.fd)
+        try:
+            os.unlink(name, dir_fd=dfd)
+        finally:
+            os.close(dfd)
+    except OSError as exc:
+        raise ResultsError(f"cannot remove {target}: {os_reason(exc)}") from None
+    with _LOCK:
+        b.written.discard(rel)
 
 
 def _begin(parent_fd: int, target: Path, owner: _Building | None, owner_rel: str,
