@@ -586,7 +586,11 @@ def test_a_bad_journal_row_is_recomputed(tiny, tmp_path, case):
     assert (summary["resumed"], summary["recomputed"]) == (TINY_STOP - 1, 1)
     assert notes == ["1 journal row was invalid and is recomputed"]
     _same_results(out, tiny.fresh)
-    assert not journal.parent.exists()
+    if kind == "sparse_20_GiB":  # a regular file where pinodual wrote its journal: removed
+        assert not journal.parent.exists()
+    else:  # something pinodual did not write took the journal's place: it is left alone
+        assert sorted(os.listdir(journal.parent)) == [JOURNAL]
+        assert os.path.lexists(journal)
 
 
 def test_invalid_journal_rows_are_one_note_on_resume(tiny, tmp_path):
@@ -631,7 +635,11 @@ def test_a_journal_that_is_no_small_regular_file_is_ignored(tiny, tmp_path, kind
                     "recomputed"]
     assert f"{TINY_RUNS} run now" in proc.stdout
     _same_results(out, tiny.fresh)
-    assert not journal.parent.exists()
+    if kind == "sparse_20_GiB":  # a regular file where pinodual wrote its journal: removed
+        assert not journal.parent.exists()
+    else:  # something pinodual did not write took the journal's place: it is left alone
+        assert sorted(os.listdir(journal.parent)) == [JOURNAL]
+        assert os.path.lexists(journal)
 
 
 @pytest.mark.parametrize("where", ["journal:2", "files"])
