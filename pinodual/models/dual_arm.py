@@ -39,11 +39,12 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from pinodual._validate import check_rotation, file_path, folders, ordered_names, shown
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.frame import frame_pose, frame_relative_jacobian
-from pinodual.exceptions import DimensionError, FrameNotFound, ModelError
+from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound, ModelError
 from pinodual.models.dh import DHTable
 from pinodual.models.loading import (
     MimicJoint,
@@ -69,7 +70,10 @@ arm's limits; see docs/reproduction.md for how it was chosen.
 
 JointSpec = str | Sequence[str]
 """An arm's joints: a name prefix (``"left_"``: every joint whose name starts
-with it, in model order) or a list of joint names (in that order)."""
+with it, in model order) or a list or tuple of joint names (in that order).
+Unordered collections (``set``, ``frozenset``, dict views) are refused with
+:class:`~pinodual.ArgumentTypeError`: their order, hence the order of the
+arm's joints, can change from one process to the next."""
 
 _ROLES = {1: "a_base", 2: "a_ee", 3: "b_ee", 4: "b_base"}  # keyword naming each frame
 
@@ -140,7 +144,8 @@ def _select(model: pin.Model, spec: JointSpec, arm: str, keyword: str) -> list[s
             raise ModelError(f"arm {arm} ({keyword}={spec!r}): no joint name starts with "
                              f"{spec!r}; {_listing('joints', names)}")
         return chosen
-    chosen = [str(n) for n in spec]
+    chosen = ordered_names(spec, keyword,
+                           "a list or tuple of joint names, or a name prefix (str)")
     if not chosen:
         raise ModelError(f"arm {arm} ({keyword}): the joint list is empty; "
                          f"{_listing('joints', names)}")
@@ -218,6 +223,18 @@ def _lock_configuration(
     return sorted(lock_ids), q_ref, {n: values[n] for n in names if n in values}
 
 
+def _within_limits(model: pin.Model, q0: NDArray[np.float64]) -> None:
+    """Raise ModelError naming the first joint whose ``q0`` value is outside its range."""
+    lo, up = model.lowerPositionLimit, model.upperPositionLimit
+    if np.all((q0 >= lo) & (q0 <= up)):
+        return
+    for j in range(1, model.njoints):
+        iq = model.joints[j].idx_q
+        if not lo[iq] <= q0[iq] <= up[iq]:
+            raise ModelError(f"q0: joint '{model.names[j]}' = {q0[iq]:g} is outside its range "
+                             f"[{lo[iq]:g}, {up[iq]:g}] (q0 is refused, not clamped)")
+
+
 def _arm_chain(model: pin.Model, base: str, ee: str) -> list[str]:
     """Joints that move ``ee`` but not ``base``, root first."""
     fb, fe = frame_id(model, base), frame_id(model, ee)
@@ -270,19 +287,28 @@ def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
 
 
 def _placement(value: pin.SE3, name: str) -> pin.SE3:
+    """A copy of a finite ``pin.SE3`` whose rotation is one (see :func:`check_rotation`)."""
     if not isinstance(value, pin.SE3):
         raise ModelError(f"{name} must be a pinocchio.SE3 placement, got {type(value).__name__}")
     if not np.all(np.isfinite(value.homogeneous)):
         raise ModelError(f"{name} must be finite")
+    check_rotation(value.rotation, f"{name}'s rotation", exc=ModelError)
     return pin.SE3(value)
 
 
+def _frame_pair(value: str | tuple[str, str], name: str) -> tuple[str, str]:
+    """A frame name (for both arms) or a pair (arm A's, arm B's), as a pair."""
+    if isinstance(value, str):
+        return value, value
+    if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(
+            isinstance(v, str) for v in value):
+        raise ArgumentTypeError(f"{name} must be a frame name or a pair of frame names "
+                                f"(arm A's, arm B's), got {shown(value)}")
+    return str(value[0]), str(value[1])
+
+
 def _dirs(package_dirs: Sequence[str | Path] | None) -> tuple[Path, ...]:
-    if package_dirs is None:
-        return ()
-    if isinstance(package_dirs, (str, Path)):
-        package_dirs = [package_dirs]
-    out = tuple(Path(p) for p in package_dirs)
+    out = folders(package_dirs, "package_dirs")
     for folder in out:
         if not folder.is_dir():
             raise ModelError(f"package_dirs: {folder} is not a folder")
@@ -318,7 +344,8 @@ class DualArm:
 
     Args:
         model: A model whose joints are all 1-DoF (revolute or prismatic).
-        q0: Start configuration [rad]; default: 0 clamped into each joint's range.
+        q0: Start configuration [rad], each value within its joint's range (a value
+            outside is refused, not clamped); default: 0 clamped into each joint's range.
         urdf: The URDF text the model was built from (for visual geometry), or None.
         frames: Paper frame number (1..4) -> frame name; default :data:`FRAMES`.
         a_joints: Arm A's joints (:data:`JointSpec`); default the prefix ``"a_"``.
@@ -351,8 +378,12 @@ class DualArm:
         ModelError: A frame or joint is missing (the message lists
             candidates), a joint is not 1-DoF, an arm has no joints, the arms
             share a joint, or an arm joint does not move its end effector or
-            moves its own base.
+            moves its own base, or a value of ``q0`` is outside its joint's range
+            (the message names the joint, the value and the range).
         DimensionError: ``q0`` has the wrong shape or is not finite.
+        ArgumentTypeError: ``model`` is not a ``pinocchio.Model``, a frame name is
+            not a str, a joint list is not a list or tuple of names, or ``urdf``,
+            ``urdf_path``, ``locked`` or ``parts`` has the wrong type.
 
     """
 
@@ -370,14 +401,29 @@ class DualArm:
         package_dirs: Sequence[str | Path] | None = None,
         parts: Sequence[ArmPart] = (),
     ) -> None:
+        if not isinstance(model, pin.Model):
+            raise ArgumentTypeError(f"model must be a pinocchio.Model, got {type(model).__name__}")
         try:
             names = dict(FRAMES) if frames is None else \
-                {int(k): str(v) for k, v in frames.items()}
+                {int(k): v for k, v in frames.items()}
         except (AttributeError, TypeError, ValueError):
-            raise ModelError(f"frames must map 1, 2, 3 and 4 to frame names, got {frames!r:.80}"
+            raise ModelError(f"frames must map 1, 2, 3 and 4 to frame names, got {shown(frames)}"
                              ) from None
         if sorted(names) != [1, 2, 3, 4]:
             raise ModelError(f"frames must map 1, 2, 3 and 4 to frame names, got {names}")
+        for k, v in names.items():
+            if not isinstance(v, str):
+                raise ArgumentTypeError(f"frames[{k}] must be a frame name (str), "
+                                        f"got {type(v).__name__}")
+        if urdf is not None and not isinstance(urdf, (str, bytes)):
+            raise ArgumentTypeError(f"urdf must be the URDF text (str or bytes) or None, "
+                                    f"got {type(urdf).__name__}")
+        if urdf_path is not None:
+            file_path(urdf_path, "urdf_path", exc=ModelError)
+        if not isinstance(parts, (list, tuple)) or not all(
+                isinstance(p, ArmPart) for p in parts):
+            raise ArgumentTypeError(f"parts must be a list or tuple of ArmPart, "
+                                    f"got {shown(parts)}")
         _missing_frames(model, [(names[k], f"{_ROLES[k]}, frame {{{k}}}") for k in sorted(names)])
         for j in range(1, model.njoints):
             joint = model.joints[j]
@@ -403,13 +449,17 @@ class DualArm:
                               dtype=int)
         self.b_idx = np.array([model.joints[model.getJointId(n)].idx_v for n in b_names],
                               dtype=int)
+        if locked is not None and not isinstance(locked, Mapping):
+            raise ArgumentTypeError(f"locked must map joint names to values, "
+                                    f"got {type(locked).__name__}")
         self.locked = dict(locked) if locked is not None else {}
         self._data = model.createData()
         if q0 is None:
             self.q0 = np.clip(np.zeros(model.nq), model.lowerPositionLimit,
                               model.upperPositionLimit)
         else:
-            self.q0 = self.check_q(np.asarray(q0, dtype=float))
+            self.q0 = np.array(self.check_q(q0, "q0"))
+            _within_limits(model, self.q0)
         self.q0.setflags(write=False)
 
     # -- construction ----------------------------------------------------
@@ -436,6 +486,8 @@ class DualArm:
         from pinodual.models.dh import baxter_table
         from pinodual.models.urdf import PAPER_B_OFFSET, dual_arm_urdf
 
+        if table is not None and not isinstance(table, DHTable):
+            raise ArgumentTypeError(f"table must be a DHTable or None, got {type(table).__name__}")
         t = table if table is not None else baxter_table()
         text = dual_arm_urdf(t, offset=PAPER_B_OFFSET if offset is None else offset, rpy=rpy,
                              a_offset=a_offset, a_rpy=a_rpy)
@@ -483,17 +535,35 @@ class DualArm:
                 ``arm.package_dirs`` for the visual geometry (the model itself
                 never opens a mesh).
             q0: Start configuration of the arms' joints, in model order
-                (arm joints as they come in the URDF) [rad].
+                (arm joints as they come in the URDF) [rad]; each value must lie
+                in its joint's range (it is refused, not clamped; only the
+                default is 0 clamped into each range).
 
         Raises:
+            ArgumentTypeError: ``path`` is not a path, a joint list is not a list
+                or tuple of names (a ``set`` is refused: its order is not
+                fixed), a frame name is not a str, ``package_dirs`` holds
+                something that is not a path.
             ModelError: The file cannot be loaded, or a joint or frame is
-                missing (listing candidates), or a locked value is out of range.
+                missing (listing candidates), or a locked value or a value of
+                ``q0`` is out of its joint's range.
             FrameNotFound: A frame is missing (a :class:`ModelError`).
 
         """
+        file_path(path, "path", exc=ModelError)
+        for keyword, value in (("a_base", a_base), ("a_ee", a_ee), ("b_ee", b_ee),
+                               ("b_base", b_base)):
+            if value is not None and not isinstance(value, str):
+                raise ArgumentTypeError(f"{keyword} must be a frame name (str), "
+                                        f"got {type(value).__name__}")
+        if locked is not None and not isinstance(locked, Mapping):
+            raise ArgumentTypeError(f"locked must map joint names to values, "
+                                    f"got {type(locked).__name__}")
         full, text, mimics = _load(path, _dirs(package_dirs))
-        frames = {1: a_base or FRAMES[1], 2: a_ee or FRAMES[2], 3: b_ee or FRAMES[3],
-                  4: b_base or FRAMES[4]}
+        frames = {1: FRAMES[1] if a_base is None else a_base,
+                  2: FRAMES[2] if a_ee is None else a_ee,
+                  3: FRAMES[3] if b_ee is None else b_ee,
+                  4: FRAMES[4] if b_base is None else b_base}
         _missing_frames(full, [(frames[k], f"{_ROLES[k]}, frame {{{k}}}") for k in sorted(frames)])
         a_names = _select(full, "a_" if a_joints is None else a_joints, "A", "a_joints")
         b_names = _select(full, "b_" if b_joints is None else b_joints, "B", "b_joints")
@@ -536,24 +606,34 @@ class DualArm:
             base: The base frame's name in the single-arm URDF(s), or a pair.
             package_dirs: Extra folders for ``package://`` meshes (kept in
                 ``arm.package_dirs``).
-            q0: Start configuration: arm A's joints then arm B's [rad].
+            q0: Start configuration: arm A's joints then arm B's [rad], each
+                within its joint's range.
 
         Raises:
+            ArgumentTypeError: A file is not a path, ``ee`` or ``base`` is not a
+                name or a pair of names.
             ModelError: A file cannot be loaded, a frame is missing (listing
                 candidates), an arm has no joints between ``base`` and ``ee``,
-                or a placement is not a finite ``pin.SE3``.
+                a placement is not a finite ``pin.SE3`` whose rotation is a
+                rotation (orthonormal with determinant +1, to 1e-6:
+                ``pinodual._validate.ROTATION_TOLERANCE``), or ``q0`` is
+                outside the joint ranges.
 
         """
+        file_path(urdf_a, "urdf_a", exc=ModelError)
+        if urdf_b is not None:
+            file_path(urdf_b, "urdf_b", exc=ModelError)
         placements = (_placement(base_a, "base_a"), _placement(base_b, "base_b"))
         world = pin.Model()
         world.name = "dual_arm"
         locked: dict[str, float] = {}
         joints: list[list[str]] = []
         parts: list[ArmPart] = []
-        ees = (ee, ee) if isinstance(ee, str) else (str(ee[0]), str(ee[1]))
-        bases = (base, base) if isinstance(base, str) else (str(base[0]), str(base[1]))
+        ees = _frame_pair(ee, "ee")
+        bases = _frame_pair(base, "base")
         for prefix, path, T_w_base, ee_i, base_i in zip(
-                ("a_", "b_"), (urdf_a, urdf_b or urdf_a), placements, ees, bases, strict=True):
+                ("a_", "b_"), (urdf_a, urdf_a if urdf_b is None else urdf_b), placements, ees,
+                bases, strict=True):
             single, _, mimics = _load(path, _dirs(package_dirs))
             _missing_frames(single, [(base_i, f"base, in {path}"), (ee_i, f"ee, in {path}")])
             chain = _arm_chain(single, base_i, ee_i)
@@ -601,16 +681,23 @@ class DualArm:
         """Number of velocity coordinates."""
         return int(self.model.nv)
 
-    def check_q(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return ``q`` as a float array of shape (nq,), or raise DimensionError."""
+    def check_q(self, q: ArrayLike, name: str = "q") -> NDArray[np.float64]:
+        """Return ``q`` as a float array of shape (nq,), or raise DimensionError.
+
+        ``name`` is the argument's name in the message.
+        """
         try:
             qa = np.asarray(q, dtype=float)
+        except OverflowError:
+            raise DimensionError(f"{name} must be finite (an integer is too large for a float)"
+                                 ) from None
         except (TypeError, ValueError):
-            raise DimensionError(f"q must be {self.model.nq} numbers, got {q!r}") from None
+            raise DimensionError(f"{name} must be {self.model.nq} numbers, got {shown(q)}"
+                                 ) from None
         if qa.shape != (self.model.nq,):
-            raise DimensionError(f"q must have shape ({self.model.nq},), got {qa.shape}")
+            raise DimensionError(f"{name} must have shape ({self.model.nq},), got {qa.shape}")
         if not np.all(np.isfinite(qa)):
-            raise DimensionError("q must be finite")
+            raise DimensionError(f"{name} must be finite")
         return qa
 
     def state(self, q: NDArray[np.float64], frames: Sequence[str] | None = None
@@ -622,7 +709,16 @@ class DualArm:
             FrameNotFound: A frame is not in the model.
 
         """
-        names = list(self.frames.values()) if frames is None else list(frames)
+        if frames is None:
+            names = list(self.frames.values())
+        elif isinstance(frames, str):  # one frame, as KinematicState takes it
+            names = [frames]
+        else:
+            try:
+                names = list(frames)
+            except TypeError:
+                raise ArgumentTypeError(f"frames must be a list of frame names, "
+                                        f"got {type(frames).__name__}") from None
         return KinematicState(self.model, names, self.check_q(q))
 
     def _frame(self, frame: str | int) -> str:
@@ -630,7 +726,10 @@ class DualArm:
             if int(frame) not in self.frames:
                 raise ModelError(f"paper frame number must be 1, 2, 3 or 4, got {frame}")
             return self.frames[int(frame)]
-        return str(frame)
+        if not isinstance(frame, str):
+            raise ArgumentTypeError(f"frame must be a frame name or a paper frame number "
+                                    f"1..4, got {type(frame).__name__}")
+        return frame
 
     def placement(self, q: NDArray[np.float64], frame: str | int) -> pin.SE3:
         """World placement T_wf of ``frame`` (a name, or a paper frame number 1..4)."""

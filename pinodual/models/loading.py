@@ -34,7 +34,8 @@ from typing import NamedTuple
 import pinocchio as pin
 from lxml import etree
 
-from pinodual.exceptions import FrameNotFound, ModelError
+from pinodual._validate import file_path, folders
+from pinodual.exceptions import ArgumentTypeError, FrameNotFound, ModelError
 from pinodual.io import read_input_file
 
 __all__ = [
@@ -89,10 +90,13 @@ def decode_urdf(text: str | bytes, source: str = "<string>") -> str:
         Pinocchio are handed Unicode text).
 
     Raises:
+        ArgumentTypeError: ``text`` is neither str nor bytes (bytearray, memoryview).
         ModelError: The text is larger than :data:`MAX_URDF_BYTES`, names an
             unknown encoding, or does not decode in its encoding.
 
     """
+    if not isinstance(text, (str, bytes, bytearray, memoryview)):
+        raise ArgumentTypeError(f"URDF text must be str or bytes, got {type(text).__name__}")
     if isinstance(text, str):
         if len(text) > MAX_URDF_BYTES:
             raise ModelError(f"{source}: URDF is larger than {MAX_URDF_BYTES} bytes")
@@ -188,6 +192,7 @@ def mimic_joints(root: etree._Element, source: str = "<string>") -> dict[str, Mi
             offset that is not a finite number.
 
     """
+    _require_root(root)
     out: dict[str, MimicJoint] = {}
     for index, joint in enumerate(root.findall("joint")):
         mimic = joint.find("mimic")
@@ -204,6 +209,12 @@ def mimic_joints(root: etree._Element, source: str = "<string>") -> dict[str, Mi
             raise ModelError(f"{where}: mimic multiplier and offset must be finite")
         out[name] = MimicJoint(master, mult, off)
     return out
+
+
+def _require_root(root: object) -> None:
+    if not isinstance(root, etree._Element):
+        raise ArgumentTypeError(f"root must be a parsed URDF element (parse_urdf), "
+                                f"got {type(root).__name__}")
 
 
 def _check_joints(root: etree._Element, source: str, allow_mimic: bool = False) -> None:
@@ -302,8 +313,10 @@ def resolve_meshes(
             ``strict``, missing or not resolvable).
 
     """
-    packages = [Path(p).resolve() for p in extra_packages] + package_dirs()
-    base = Path(urdf_dir).resolve() if urdf_dir is not None else None
+    _require_root(root)
+    packages = [p.resolve() for p in folders(extra_packages, "extra_packages")] + package_dirs()
+    base = file_path(urdf_dir, "urdf_dir", exc=ModelError).resolve() \
+        if urdf_dir is not None else None
     roots = ([base] if base is not None else []) + packages
     shown = ", ".join(str(r) for r in roots) or "none"
     out: dict[str, Path] = {}
@@ -371,7 +384,8 @@ def urdf_with_checked_meshes(
 
     """
     root = parse_urdf(text, source, allow_mimic=True)  # the model has locked them already
-    folder = Path(urdf_path).parent if urdf_path is not None else None
+    folder = file_path(urdf_path, "urdf_path", exc=ModelError).parent \
+        if urdf_path is not None else None
     meshes = resolve_meshes(root, source, folder, strict=True, extra_packages=extra_packages)
     if not meshes:
         return decode_urdf(text, source), meshes
@@ -427,9 +441,11 @@ def load_urdf_file(
     Meshes are checked against the file's folder (see :func:`load_model_from_string`).
 
     Raises:
+        ArgumentTypeError: ``path`` is not a str or path-like object.
         ModelError: The file is missing, unreadable, or not a valid URDF.
 
     """
+    file_path(path, "path", exc=ModelError)
     try:
         raw = read_input_file(path, MAX_URDF_BYTES)
     except OSError as exc:
@@ -443,9 +459,14 @@ def frame_id(model: pin.Model, name: str) -> int:
     """Index of frame ``name``.
 
     Raises:
+        ArgumentTypeError: ``model`` is not a ``pinocchio.Model`` or ``name`` not a str.
         FrameNotFound: No such frame; the error lists the frames the model has.
 
     """
+    if not isinstance(model, pin.Model):
+        raise ArgumentTypeError(f"model must be a pinocchio.Model, got {type(model).__name__}")
+    if not isinstance(name, str):
+        raise ArgumentTypeError(f"frame name must be a str, got {type(name).__name__}")
     if not model.existFrame(name):
         raise FrameNotFound(name, [f.name for f in model.frames])
     return int(model.getFrameId(name))

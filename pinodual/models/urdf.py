@@ -43,7 +43,8 @@ import yourdfpy
 from lxml import etree
 from numpy.typing import NDArray
 
-from pinodual.exceptions import DimensionError
+from pinodual._validate import file_path, finite_array, finite_float, shown
+from pinodual.exceptions import ArgumentTypeError, DimensionError
 from pinodual.io import atomic_write_bytes
 from pinodual.models.dh import DHParameters, DHTable, baxter_table, mdh_transform
 
@@ -73,7 +74,15 @@ _JOINT_RADIUS = 0.035  # [m]
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
-    """Rotation Rz(yaw) Ry(pitch) Rx(roll) (URDF convention), angles in [rad]."""
+    """Rotation Rz(yaw) Ry(pitch) Rx(roll) (URDF convention), angles in [rad].
+
+    Raises:
+        DimensionError: An angle is not a finite number.
+
+    """
+    roll = finite_float(roll, "roll", unit="rad", exc=DimensionError)
+    pitch = finite_float(pitch, "pitch", unit="rad", exc=DimensionError)
+    yaw = finite_float(yaw, "yaw", unit="rad", exc=DimensionError)
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -87,12 +96,26 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
 
 
 def _vec3(values: Sequence[float], what: str) -> tuple[float, float, float]:
-    arr = np.asarray(values, dtype=float).reshape(-1)
+    if isinstance(values, (str, bytes)):
+        raise DimensionError(f"{what} needs 3 numbers, got {shown(values)}")
+    try:
+        arr = np.asarray(values, dtype=float).reshape(-1)
+    except OverflowError:
+        raise DimensionError(f"{what} must be finite (an integer is too large for a float)"
+                             ) from None
+    except (TypeError, ValueError):
+        raise DimensionError(f"{what} needs 3 numbers, got {shown(values)}") from None
     if arr.shape != (3,):
         raise DimensionError(f"{what} needs 3 values, got {arr.shape[0]}")
     if not np.all(np.isfinite(arr)):
         raise DimensionError(f"{what} must be finite, got {tuple(arr)}")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def _table(table: object, what: str = "table") -> DHTable:
+    if not isinstance(table, DHTable):
+        raise ArgumentTypeError(f"{what} must be a DHTable, got {type(table).__name__}")
+    return table
 
 
 @dataclass(frozen=True)
@@ -115,8 +138,15 @@ class ArmPlacement:
     colour: tuple[float, float, float, float] = _COLOURS[0]
 
     def __post_init__(self) -> None:
+        _table(self.table)
+        if not isinstance(self.prefix, str):
+            raise ArgumentTypeError(f"prefix must be a str, got {type(self.prefix).__name__}")
         object.__setattr__(self, "offset", _vec3(self.offset, "base offset"))
         object.__setattr__(self, "rpy", _vec3(self.rpy, "base rpy"))
+        rgba = finite_array(self.colour, "colour", (4,))
+        if np.any(rgba < 0.0) or np.any(rgba > 1.0):
+            raise DimensionError(f"colour must be 4 values (RGBA) in [0, 1], got {rgba.tolist()}")
+        object.__setattr__(self, "colour", tuple(float(c) for c in rgba))
 
     def base_transform(self) -> NDArray[np.float64]:
         """Pose of the arm's base (DH frame 0) in the world, 4x4."""
@@ -326,7 +356,22 @@ def build_robot(arms: Sequence[ArmPlacement], name: str = "pinodual") -> yourdfp
     in Pinocchio's q, in the order given; give prefixes in alphabetical order
     (``a_``, ``b_``, ...) so that Pinocchio's URDF parser, which visits sibling
     subtrees by joint name, keeps that order.
+
+    Raises:
+        ArgumentTypeError: ``arms`` is not a list or tuple of :class:`ArmPlacement`,
+            or ``name`` is not a str.
+        DimensionError: Two arms share a prefix (their links would share names).
+
     """
+    if not isinstance(arms, (list, tuple)) or not all(isinstance(a, ArmPlacement) for a in arms):
+        raise ArgumentTypeError(f"arms must be a list or tuple of ArmPlacement, got {shown(arms)}")
+    if not isinstance(name, str):
+        raise ArgumentTypeError(f"name must be a str, got {type(name).__name__}")
+    prefixes = [a.prefix for a in arms]
+    for i, p in enumerate(prefixes):
+        if p in prefixes[:i]:
+            raise DimensionError(f"arms[{i}]: prefix {p!r} is already used by "
+                                 f"arms[{prefixes.index(p)}]; each arm needs its own prefix")
     links: list[yourdfpy.Link] = [yourdfpy.Link(name="world")]
     joints: list[yourdfpy.Joint] = []
     materials = [_material("joint", _JOINT_GREY)]
@@ -403,7 +448,7 @@ def dual_arm_urdf(
         a_rpy: Arm A's base orientation in the world, roll-pitch-yaw [rad].
 
     """
-    t = table if table is not None else baxter_table()
+    t = _table(table) if table is not None else baxter_table()
     arms = [
         ArmPlacement(t, "a_", tuple(a_offset), tuple(a_rpy), _COLOURS[0]),  # type: ignore[arg-type]
         ArmPlacement(t, "b_", tuple(offset), tuple(rpy), _COLOURS[1]),  # type: ignore[arg-type]
@@ -417,11 +462,21 @@ def single_arm_urdf(
     a_rpy: Sequence[float] = (0.0, 0.0, 0.0),
 ) -> bytes:
     """URDF text of one arm with the ``a_`` prefix (default: Baxter, Table 1)."""
-    t = table if table is not None else baxter_table()
+    t = _table(table) if table is not None else baxter_table()
     arm = ArmPlacement(t, "a_", tuple(a_offset), tuple(a_rpy), _COLOURS[0])  # type: ignore[arg-type]
     return multi_arm_urdf([arm], name=t.name)
 
 
 def write_urdf(text: bytes, path: str | Path) -> None:
-    """Write URDF text atomically (temporary file, then rename)."""
-    atomic_write_bytes(path, text)
+    """Write URDF text (bytes) atomically (temporary file, then rename).
+
+    Raises:
+        ArgumentTypeError: ``text`` is not bytes (encode a str first), or ``path`` is
+            not a path.
+
+    """
+    if not isinstance(text, (bytes, bytearray)):
+        raise ArgumentTypeError(f"text must be bytes (the URDF as written by "
+                                f"multi_arm_urdf), got {type(text).__name__}")
+    file_path(path, "path")
+    atomic_write_bytes(path, bytes(text))
