@@ -10,17 +10,20 @@ violating it (:meth:`Constraint.margin`, for the run metrics).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pinodual._validate import require_type, shown
 from pinodual.control.state import KinematicState
+from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
 from pinodual.models.dual_arm import DualArm
 
-__all__ = ["Constraint", "ConstraintRows", "merged_joint_bounds"]
+__all__ = ["Constraint", "ConstraintRows", "check_step", "merged_joint_bounds", "vector"]
 
 
 class ConstraintRows(NamedTuple):
@@ -86,6 +89,50 @@ class Constraint(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
+
+
+def require_arm(arm: Any) -> DualArm:
+    """``arm`` if it is a :class:`DualArm`; ArgumentTypeError otherwise."""
+    require_type(arm, "arm", DualArm, "a DualArm")
+    return arm
+
+
+def check_step(constraint: Constraint, state: Any, dt: Any) -> None:
+    """Raise unless ``state`` is a kinematic state of the constraint's model and dt > 0 [s].
+
+    Raises:
+        ArgumentTypeError: ``state`` is not a :class:`KinematicState`.
+        ModelError: The state is of another model than the constraint's arm.
+        OptionError: ``dt`` is not a finite number > 0.
+
+    """
+    if getattr(state, "model", None) is not constraint.arm.model:
+        if not isinstance(state, KinematicState):
+            raise ArgumentTypeError(f"constraint '{constraint.name}': state must be a "
+                                    f"KinematicState, got {type(state).__name__}")
+        raise ModelError(f"constraint '{constraint.name}': the state is of another model "
+                         "than its arm's")
+    try:
+        ok = 0.0 < dt < math.inf
+    except TypeError:
+        ok = False
+    if not ok:
+        raise OptionError(f"constraint '{constraint.name}': dt must be a finite number > 0 [s], "
+                          f"got {shown(dt)}")
+
+
+def vector(values: Any, n: int, name: str) -> NDArray[np.float64]:
+    """``values`` as a float array of shape (n,) (non-finite entries kept); DimensionError else."""
+    if type(values) is np.ndarray and values.dtype == np.float64:
+        v = values
+    else:
+        try:
+            v = np.asarray(values, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise DimensionError(f"{name} must be {n} numbers, got {shown(values)}") from None
+    if v.shape != (n,):
+        raise DimensionError(f"{name} must have shape ({n},), got {v.shape}")
+    return v
 
 
 def merged_joint_bounds(constraints: Sequence[Constraint], state: KinematicState, dt: float

@@ -34,10 +34,15 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual._validate import finite_float
-from pinodual.control.constraints.constraint import Constraint, ConstraintRows
+from pinodual._validate import finite_float, integer, shown
+from pinodual.control.constraints.constraint import (
+    Constraint,
+    ConstraintRows,
+    check_step,
+    require_arm,
+)
 from pinodual.control.state import KinematicState
-from pinodual.exceptions import ModelError, OptionError
+from pinodual.exceptions import ArgumentTypeError, ModelError, OptionError
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["GJK_TOLERANCE", "ArmDistance", "collision_model"]
@@ -83,6 +88,7 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
     from pinodual.models.geometry import merged_geometry
     from pinodual.models.loading import package_dirs
 
+    require_arm(arm)
     dirs = [str(p) for p in (*arm.package_dirs, *package_dirs())]
     if arm.urdf is not None:
         return _from_text(arm.model, arm.urdf, dirs, arm.urdf_path, arm.package_dirs)
@@ -106,9 +112,11 @@ class ArmDistance(Constraint):
         min_distance: d_s [m], >= 0.
         influence_distance: d_i [m], > d_s: pairs closer than this get a row.
         gain: xi [m/s], > 0: the approach speed allowed at d = d_i.
-        pairs: Pairs of geometry object names (arm A's, arm B's); default every
-            A object against every B object.
-        geometry: The geometry model to use; default :func:`collision_model`.
+        pairs: Pairs of geometry object names (arm A's, arm B's), a list or tuple
+            of distinct pairs of exactly two names each; default every A object
+            against every B object.
+        geometry: The geometry model to use (of ``arm.model``); default
+            :func:`collision_model`.
         name: Name in the stack.
 
     Attributes:
@@ -118,9 +126,13 @@ class ArmDistance(Constraint):
         gain: xi [m/s].
 
     Raises:
+        ArgumentTypeError: ``arm`` is not a :class:`DualArm`, ``geometry`` not a
+            ``pinocchio.GeometryModel``, ``pairs`` not a list or tuple (a ``set``
+            is refused: its order is not fixed), or a pair not two names (str).
         OptionError: Bad distances or gain, an unknown object name, a pair not
-            of one A and one B object, or no pair at all.
-        ModelError: The geometry cannot be built.
+            of one A and one B object, a pair given twice, or no pair at all.
+        ModelError: The geometry cannot be built, or ``geometry`` is of another
+            model (an object on a joint the model does not have).
 
     """
 
@@ -131,14 +143,22 @@ class ArmDistance(Constraint):
                  pairs: Sequence[tuple[str, str]] | None = None,
                  geometry: pin.GeometryModel | None = None,
                  name: str = "arm-distance") -> None:
-        self.arm = arm
+        self.arm = require_arm(arm)
         self.name = str(name)
         self.min_distance = finite_float(min_distance, "min_distance", lo=0.0, unit="m")
         self.influence_distance = finite_float(influence_distance, "influence_distance",
                                                lo=self.min_distance, lo_open=True, unit="m")
         self.gain = finite_float(gain, "gain", lo=0.0, lo_open=True, unit="m/s")
         model = arm.model
+        if geometry is not None and not isinstance(geometry, pin.GeometryModel):
+            raise ArgumentTypeError(f"geometry must be a pinocchio.GeometryModel or None, "
+                                    f"got {type(geometry).__name__}")
         geom = collision_model(arm) if geometry is None else pin.GeometryModel(geometry)
+        for obj in geom.geometryObjects:
+            if not 0 <= int(obj.parentJoint) < model.njoints:
+                raise ModelError(f"geometry: object {obj.name!r} is on joint "
+                                 f"{int(obj.parentJoint)}, which the model does not have "
+                                 "(a geometry of another model?)")
         a_v, b_v = set(int(i) for i in arm.a_idx), set(int(i) for i in arm.b_idx)
 
         def side(obj: pin.GeometryObject) -> str:
@@ -162,12 +182,18 @@ class ArmDistance(Constraint):
             b_objs = [n for n, s in sides.items() if s == "B"]
             chosen = [(a, b) for a in a_objs for b in b_objs]
         else:
+            if not isinstance(pairs, (list, tuple)):
+                raise ArgumentTypeError(f"pairs must be a list or tuple of (A object, B object) "
+                                        f"name pairs, got {type(pairs).__name__}")
             chosen = []
             for k, pair in enumerate(pairs):
-                try:
-                    a, b = (str(pair[0]), str(pair[1]))
-                except (TypeError, IndexError, KeyError):
-                    raise OptionError(f"pairs[{k}] must be two geometry object names") from None
+                if not isinstance(pair, (list, tuple)) or len(pair) != 2 or not all(
+                        isinstance(nm, str) for nm in pair):
+                    raise ArgumentTypeError(f"pairs[{k}] must be exactly two geometry object "
+                                            f"names (str), got {shown(pair)}")
+                a, b = str(pair[0]), str(pair[1])
+                if (a, b) in chosen:
+                    raise OptionError(f"pairs[{k}]: the pair ({a!r}, {b!r}) is given twice")
                 for nm, want in ((a, "A"), (b, "B")):
                     if nm not in sides:
                         raise OptionError(f"pairs[{k}]: no geometry object {nm!r}; objects: "
@@ -204,7 +230,7 @@ class ArmDistance(Constraint):
     def distances(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Distance of every pair at q [m] (negative: penetration depth), shape (npairs,)."""
         pin.computeDistances(self.arm.model, self._data, self.geometry, self._gdata,
-                             np.asarray(q, dtype=float))
+                             self.arm.check_q(q))
         return np.array([r.min_distance for r in self._gdata.distanceResults])
 
     def witnesses(self, q: NDArray[np.float64], pairs: Sequence[int] | None = None
@@ -221,8 +247,8 @@ class ArmDistance(Constraint):
             ``n^T (J_pb - J_pa)`` (k, nv), d_dot = rows @ qdot [m/s].
         """
         model, data, geom, gdata = self.arm.model, self._data, self.geometry, self._gdata
-        q = np.asarray(q, dtype=float)
-        chosen = range(len(self.pairs)) if pairs is None else [int(k) for k in pairs]
+        q = self.arm.check_q(q)
+        chosen = range(len(self.pairs)) if pairs is None else self._pair_indices(pairs)
         pin.computeJointJacobians(model, data, q)  # also the joint placements
         pin.updateGeometryPlacements(model, data, geom, gdata)
         n_p = len(chosen)
@@ -256,13 +282,24 @@ class ArmDistance(Constraint):
         are then at least that far apart, so the pair gets no row.
         """
         model, data, geom, gdata = self.arm.model, self._data, self.geometry, self._gdata
-        pin.forwardKinematics(model, data, np.asarray(q, dtype=float))
+        pin.forwardKinematics(model, data, self.arm.check_q(q))
         pin.updateGeometryPlacements(model, data, geom, gdata)
         centres = np.array([gdata.oMg[i].act(c) for i, c in enumerate(self._centres)])
         ia, ib = self._ids_a, self._ids_b
         gaps = (np.linalg.norm(centres[ia] - centres[ib], axis=1)
                 - self._radii[ia] - self._radii[ib])
         return [int(k) for k in np.flatnonzero(gaps < self.influence_distance)]
+
+    def _pair_indices(self, pairs: Sequence[int]) -> list[int]:
+        if isinstance(pairs, (str, bytes)) or not hasattr(pairs, "__iter__"):
+            raise ArgumentTypeError(f"pairs must be indices into the constraint's pairs, "
+                                    f"got {type(pairs).__name__}")
+        n = len(self.pairs)
+        out = [integer(k, f"pairs[{i}]", lo=0) for i, k in enumerate(pairs)]
+        for i, k in enumerate(out):
+            if k >= n:
+                raise OptionError(f"pairs[{i}] = {k} is not a pair index (0..{n - 1})")
+        return out
 
     def _point_jacobian(self, jid: int, p: NDArray[np.float64], frame: pin.ReferenceFrame
                         ) -> NDArray[np.float64]:
@@ -272,6 +309,7 @@ class ArmDistance(Constraint):
 
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
         """One damper row per pair closer than the influence distance at ``state.q``."""
+        check_step(self, state, dt)
         q = np.array(state.q)
         d, _, _, rows = self.witnesses(q, self.candidates(q))
         near = d < self.influence_distance

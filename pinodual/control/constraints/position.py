@@ -25,7 +25,13 @@ from numba import njit
 from numpy.typing import NDArray
 
 from pinodual._validate import finite_float
-from pinodual.control.constraints.constraint import Constraint, ConstraintRows
+from pinodual.control.constraints.constraint import (
+    Constraint,
+    ConstraintRows,
+    check_step,
+    require_arm,
+    vector,
+)
 from pinodual.control.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
@@ -85,6 +91,7 @@ class JointPositionLimits(Constraint):
         gain: The damper gain.
 
     Raises:
+        ArgumentTypeError: ``arm`` is not a :class:`DualArm`.
         OptionError: A bad margin or gain.
 
     """
@@ -93,7 +100,7 @@ class JointPositionLimits(Constraint):
 
     def __init__(self, arm: DualArm, margin: float = 0.05, gain: float = 0.5,
                  name: str = "joint-position") -> None:
-        self.arm = arm
+        self.arm = require_arm(arm)
         self.name = str(name)
         self.margin_value = finite_float(margin, "margin", lo=0.0, hi=0.5, unit="rad")
         self.gain = finite_float(gain, "gain", lo=0.0, lo_open=True, hi=1.0)
@@ -110,6 +117,7 @@ class JointPositionLimits(Constraint):
 
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
         """Box rows on the joints with a finite range at ``state.q``."""
+        check_step(self, state, dt)
         lo, hi = _damper_bounds(state.q, self._idx, self.lower, self.upper, self.margins,
                                 self.gain / dt)
         return ConstraintRows(self._A, lo, hi)
@@ -117,12 +125,13 @@ class JointPositionLimits(Constraint):
     def joint_bounds(self, state: KinematicState, dt: float
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """:meth:`rows` as per-joint bounds [rad/s] (``-inf``/``inf`` without a finite range)."""
+        check_step(self, state, dt)
         return _damper_joint_bounds(state.q, self._idx, self.lower, self.upper, self.margins,
                                     self.gain / dt, self._A.shape[1])
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
         """Smallest distance of a joint to its position bound [rad] (< 0: outside its range)."""
-        qi = np.asarray(q, dtype=float)[self._idx]
+        qi = vector(q, self.lower.shape[0], "q")[self._idx]
         if qi.size == 0:
             return float("inf")
         return float(min(np.min(qi - self.lower[self._idx]),

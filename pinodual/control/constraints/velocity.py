@@ -6,7 +6,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual._validate import finite_float
-from pinodual.control.constraints.constraint import Constraint, ConstraintRows
+from pinodual.control.constraints.constraint import (
+    Constraint,
+    ConstraintRows,
+    require_arm,
+    vector,
+)
 from pinodual.control.state import KinematicState
 from pinodual.exceptions import ModelError
 from pinodual.models.dual_arm import DualArm
@@ -31,6 +36,7 @@ class JointVelocityLimits(Constraint):
         limits: Per joint with a finite limit, ``scale`` times its limit [rad/s].
 
     Raises:
+        ArgumentTypeError: ``arm`` is not a :class:`DualArm`.
         OptionError: A bad scale.
         ModelError: A joint with a velocity limit of 0 (a URDF without limits).
 
@@ -39,7 +45,7 @@ class JointVelocityLimits(Constraint):
     unit = "rad/s"
 
     def __init__(self, arm: DualArm, scale: float = 1.0, name: str = "joint-velocity") -> None:
-        self.arm = arm
+        self.arm = require_arm(arm)
         self.name = str(name)
         self.scale = finite_float(scale, "scale", lo=0.0, lo_open=True, hi=1.0)
         vmax = np.array(arm.model.velocityLimit, dtype=float)
@@ -77,6 +83,7 @@ class JointVelocityLimits(Constraint):
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
         """Smallest ``scale v_j - |qdot_j|`` [rad/s] (< 0: too fast)."""
+        v = vector(qdot, self._upper.shape[0], "qdot")
         if self._idx.size == 0:
             return float("inf")
-        return float(np.min(self.limits - np.abs(np.asarray(qdot, dtype=float)[self._idx])))
+        return float(np.min(self.limits - np.abs(v[self._idx])))
