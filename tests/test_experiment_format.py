@@ -232,7 +232,7 @@ def test_csv_rotation_interpolates_along_the_geodesic_with_its_angular_velocity(
     ("t,x,y,z,roll,pitch,yaw\n0,0,0,0,0,0,0\n1,nan,0,0,0,0,0\n", "line 3, column x: must be "
      "finite"),
     ("t,x,y,z,roll,pitch,yaw\n0,0,0,0,0,0,0\n1,0,0,inf,0,0,0\n", "column z: must be finite"),
-    ("t,x,y,z,roll,pitch,yaw\n0,0,0,0,0,0,0\n1,0,0,0,0,0,abc\n", "not a number: 'abc'"),
+    ("t,x,y,z,roll,pitch,yaw\n0,0,0,0,0,0,0\n1,0,0,0,0,0,abc\n", "column yaw: not a number"),
     ("t,x,y,z,roll,pitch,yaw\n0,0,0,0,0,0,0\n", "at least two rows"),
     ("t,x,y,z,roll,pitch\n0,0,0,0,0,0\n1,0,0,0,0,0\n", "the header must name the columns"),
     ("t,x,y,z,roll,pitch,yaw\n0,0,0,0,0,0,0\n1,0,0,0,0,0\n", "line 3 has 6 values"),

@@ -7,6 +7,16 @@ target's position [m] and ``roll, pitch, yaw`` its orientation [rad]
 (``R = Rz(yaw) Ry(pitch) Rx(roll)``, the URDF convention), both expressed in
 the task's reference frame. At least two rows; every value finite.
 
+Numbers are ASCII decimals, ``[+-]digits[.digits][(e|E)[+-]digits]`` (``.5``
+and ``5.`` too), with blanks or tabs around them; ``inf``, ``infinity`` and
+``nan`` (any case, with a sign) are read and then refused as not finite.
+Anything else Python's ``float`` would take (``1_0``, Arabic-Indic and other
+non-ASCII digits, Unicode spaces) is refused as not a number. Consecutive times
+differ by at least :data:`MIN_CSV_STEP` (1 us), so the feed-forward (at most
+about ``4 max_position / MIN_CSV_STEP`` m/s and ``pi / MIN_CSV_STEP`` rad/s) is
+finite. Errors name the file, the line (blank lines counted) and the column,
+never the file's text.
+
 Between samples (``t_k <= t <= t_k+1``, ``s = (t - t_k) / (t_k+1 - t_k)``):
 
 - position: linear interpolation ``p = (1 - s) p_k + s p_k+1``;
@@ -34,23 +44,31 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from pinodual._validate import file_path, finite_float, shown
 from pinodual.control.tasks.targets import TargetSample, Trajectory
-from pinodual.exceptions import ConfigError
+from pinodual.exceptions import ArgumentTypeError, ConfigError, OptionError
 from pinodual.io import read_input_file
 from pinodual.models.urdf import rpy_matrix
 
-__all__ = ["COLUMNS", "MAX_CSV_BYTES", "CsvPose", "read_pose_csv"]
+__all__ = ["COLUMNS", "MAX_CSV_BYTES", "MIN_CSV_STEP", "CsvPose", "read_pose_csv"]
 
 COLUMNS = ("t", "x", "y", "z", "roll", "pitch", "yaw")
 """The columns of a pose CSV file."""
 MAX_CSV_BYTES = 64 << 20
 """Largest pose CSV file read [bytes]."""
+MIN_CSV_STEP = 1e-6
+"""Smallest time step between two samples [s]."""
+
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+                     r"|[+-]?(?:inf|infinity|nan)", re.IGNORECASE | re.ASCII)
 
 
 def read_pose_csv(path: str | Path, key: str | None = None, max_position: float = 100.0,
@@ -58,13 +76,19 @@ def read_pose_csv(path: str | Path, key: str | None = None, max_position: float 
     """The samples of a pose CSV file, shape (N, 7) in the order of :data:`COLUMNS`.
 
     Raises:
-        ConfigError: The file cannot be read, lacks or repeats a column, has
-            fewer than two rows, a value that is not a finite number, a
-            position beyond ``max_position`` [m], an angle beyond ``max_angle``
-            [rad], or a ``t`` that does not strictly increase. The message
-            names the file, ``key`` and the row.
+        ArgumentTypeError: ``path`` is not a str or path-like object.
+        OptionError: ``max_position`` or ``max_angle`` is not a number > 0.
+        ConfigError: The file cannot be read, is not CSV, lacks or repeats a
+            column, has fewer than two rows, a value that is not an ASCII
+            decimal number or not finite, a position beyond ``max_position``
+            [m], an angle beyond ``max_angle`` [rad], or a ``t`` that does not
+            increase by at least :data:`MIN_CSV_STEP`. The message names the
+            file, ``key``, the line and the column, never the file's text.
 
     """
+    file_path(path, "path", exc=ConfigError)
+    max_position = finite_float(max_position, "max_position", lo=0.0, lo_open=True, unit="m")
+    max_angle = finite_float(max_angle, "max_angle", lo=0.0, lo_open=True, unit="rad")
     src = str(path)
     try:
         raw = read_input_file(path, MAX_CSV_BYTES)
@@ -74,28 +98,40 @@ def read_pose_csv(path: str | Path, key: str | None = None, max_position: float 
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(f"CSV target {src}: not UTF-8 text", None, key) from None
-    rows = [r for r in csv.reader(io.StringIO(text)) if r and any(c.strip() for c in r)]
+    reader = csv.reader(io.StringIO(text))
+    rows: list[list[str]] = []
+    lines: list[int] = []  # the file line each row ends on (blank lines counted)
+    try:
+        for r in reader:
+            if r and any(c.strip() for c in r):
+                rows.append(r)
+                lines.append(reader.line_num)
+    except csv.Error as exc:  # csv's messages name no content ("field larger than ...")
+        raise ConfigError(f"CSV target {src}: line {reader.line_num}: malformed CSV ({exc})",
+                          None, key) from None
     if not rows:
         raise ConfigError(f"CSV target {src}: empty file", None, key)
     header = [c.strip() for c in rows[0]]
     if sorted(header) != sorted(COLUMNS):
-        raise ConfigError(f"CSV target {src}: the header must name the columns "
-                          f"{', '.join(COLUMNS)}, got {', '.join(header)[:120]}", None, key)
+        raise ConfigError(f"CSV target {src}: line {lines[0]}: the header must name the "
+                          f"columns {', '.join(COLUMNS)}; {_header_problem(header)}",
+                          None, key)
     order = [header.index(c) for c in COLUMNS]
     if len(rows) < 3:
         raise ConfigError(f"CSV target {src}: needs at least two rows of samples", None, key)
     data = np.empty((len(rows) - 1, 7))
     for i, row in enumerate(rows[1:]):
-        line = i + 2
+        line = lines[i + 1]
         if len(row) != 7:
             raise ConfigError(f"CSV target {src}: line {line} has {len(row)} values, "
                               "expected 7", None, key)
         for j, col in enumerate(order):
-            try:
-                value = float(row[col])
-            except ValueError:
+            cell = row[col].strip(" \t")
+            if not _NUMBER.fullmatch(cell):
                 raise ConfigError(f"CSV target {src}: line {line}, column {COLUMNS[j]}: "
-                                  f"not a number: {row[col].strip()[:40]!r}", None, key) from None
+                                  "not a number (an ASCII decimal such as -0.25 or 1.5e-3 "
+                                  "is expected)", None, key)
+            value = float(cell)
             if not math.isfinite(value):
                 raise ConfigError(f"CSV target {src}: line {line}, column {COLUMNS[j]}: "
                                   f"must be finite, got {value!r}", None, key)
@@ -106,11 +142,32 @@ def read_pose_csv(path: str | Path, key: str | None = None, max_position: float 
             data[i, j] = value
     steps = np.diff(data[:, 0])
     if np.any(steps <= 0):
-        bad = int(np.argmax(steps <= 0)) + 3
-        now, before = float(data[bad - 2, 0]), float(data[bad - 3, 0])
-        raise ConfigError(f"CSV target {src}: column t must strictly increase; line {bad} "
-                          f"has t = {now!r} after {before!r}", None, key)
+        k = int(np.argmax(steps <= 0)) + 1
+        now, before = float(data[k, 0]), float(data[k - 1, 0])
+        raise ConfigError(f"CSV target {src}: column t must strictly increase; line "
+                          f"{lines[k + 1]} has t = {now!r} after {before!r}", None, key)
+    if np.any(steps < MIN_CSV_STEP):
+        k = int(np.argmax(steps < MIN_CSV_STEP)) + 1
+        raise ConfigError(f"CSV target {src}: line {lines[k + 1]}, column t: the step from the "
+                          f"previous sample is {float(steps[k - 1]):.3g} s, below the minimum "
+                          f"{MIN_CSV_STEP:g} s (MIN_CSV_STEP)", None, key)
     return data
+
+
+def _header_problem(header: list[str]) -> str:
+    """What is wrong with a header, naming only the expected columns and positions."""
+    missing = [c for c in COLUMNS if c not in header]
+    repeated = [c for c in COLUMNS if header.count(c) > 1]
+    unknown = [i + 1 for i, h in enumerate(header) if h not in COLUMNS]
+    parts = []
+    if missing:
+        parts.append(f"missing: {', '.join(missing)}")
+    if repeated:
+        parts.append(f"repeated: {', '.join(repeated)}")
+    if unknown:
+        shown_cols = ", ".join(str(i) for i in unknown[:5]) + (", ..." if len(unknown) > 5 else "")
+        parts.append(f"column(s) {shown_cols} of {len(header)} name none of them")
+    return "; ".join(parts)
 
 
 class CsvPose(Trajectory):
@@ -119,19 +176,37 @@ class CsvPose(Trajectory):
     See the module docstring for the interpolation and the differentiation.
 
     Args:
-        samples: Shape (N, 7), N >= 2: ``t`` [s] strictly increasing, ``x, y, z``
-            [m], ``roll, pitch, yaw`` [rad], in the task's reference frame
-            (as returned by :func:`read_pose_csv`).
+        samples: Shape (N, 7), N >= 2: ``t`` [s] increasing by at least
+            :data:`MIN_CSV_STEP` per sample, ``x, y, z`` [m], ``roll, pitch,
+            yaw`` [rad], in the task's reference frame (as returned by
+            :func:`read_pose_csv`).
+
+    Raises:
+        ArgumentTypeError: ``samples`` is not an array of numbers.
+        ConfigError: Not finite, of the wrong shape, times closer than
+            :data:`MIN_CSV_STEP`, or a feed-forward that is not finite.
 
     """
 
     def __init__(self, samples: NDArray[np.float64]) -> None:
-        s = np.asarray(samples, dtype=float)
+        if isinstance(samples, (str, bytes)):
+            raise ArgumentTypeError(f"samples must be an array of numbers, got {shown(samples)}")
+        try:
+            s = np.asarray(samples, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise ArgumentTypeError(f"samples must be an array of finite numbers, "
+                                    f"got {type(samples).__name__}") from None
         if s.ndim != 2 or s.shape[1] != 7 or s.shape[0] < 2 or not np.all(np.isfinite(s)):
             raise ConfigError("CSV target samples must be finite, of shape (N >= 2, 7)")
         t = s[:, 0]
-        if np.any(np.diff(t) <= 0):
+        steps = np.diff(t)
+        if np.any(steps <= 0):
             raise ConfigError("CSV target times must strictly increase")
+        if np.any(steps < MIN_CSV_STEP):
+            k = int(np.argmax(steps < MIN_CSV_STEP)) + 1
+            raise ConfigError(f"CSV target samples[{k}]: the time step "
+                              f"{float(steps[k - 1]):.3g} s is below the minimum "
+                              f"{MIN_CSV_STEP:g} s (MIN_CSV_STEP)")
         self.t = t.copy()
         self.p = s[:, 1:4].copy()
         self.R = np.array([rpy_matrix(*row) for row in s[:, 4:7]])
@@ -148,10 +223,21 @@ class CsvPose(Trajectory):
                     + (hp * hp - hm * hm) * self.p[k]) / (hm * hp * (hm + hp))
             w[k] = pin.log3(self.R[k + 1] @ self.R[k - 1].T) / (t[k + 1] - t[k - 1])
         self.velocity = np.hstack([v, w])
+        if not np.isfinite(self.velocity).all():  # positions too far apart for the steps
+            k = int(np.argmax(~np.isfinite(self.velocity).all(axis=1)))
+            raise ConfigError(f"CSV target samples[{k}]: the feed-forward is not finite "
+                              "(positions too far apart for the time steps)")
         self._steps = [pin.log3(self.R[k].T @ self.R[k + 1]) for k in range(n - 1)]
 
     def __call__(self, t: float) -> TargetSample:
-        """The interpolated pose and feed-forward at ``t`` [s]."""
+        """The interpolated pose and feed-forward at ``t`` [s].
+
+        Raises:
+            OptionError: ``t`` is not a finite number.
+
+        """
+        if not _finite_time(t):
+            raise OptionError(f"t must be a finite number [s], got {shown(t)}")
         ts = self.t
         if t < ts[0] or t > ts[-1]:
             k = 0 if t < ts[0] else ts.size - 1
@@ -165,3 +251,10 @@ class CsvPose(Trajectory):
 
     def __repr__(self) -> str:
         return f"CsvPose({self.t.size} samples, t = {self.t[0]:g}..{self.t[-1]:g} s)"
+
+
+def _finite_time(t: Any) -> bool:
+    try:
+        return not isinstance(t, (str, bytes)) and math.isfinite(t)
+    except TypeError:
+        return False
