@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -38,8 +39,12 @@ from numpy.typing import NDArray
 from pinodual._validate import finite_float, integer, require_type
 from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import Task
+from pinodual.exceptions import DimensionError, OptionError, PinodualError
 
-__all__ = ["JacobianCheck", "check_task_jacobian"]
+__all__ = ["MAX_DIRECTIONS", "JacobianCheck", "check_task_jacobian"]
+
+MAX_DIRECTIONS = 10_000
+"""Most random directions :func:`check_task_jacobian` tries (checked before allocating)."""
 
 
 @dataclass(frozen=True)
@@ -101,12 +106,15 @@ def check_task_jacobian(
         rtol: Relative tolerance, applied to the largest ``|J v|``.
         atol: Absolute tolerance [task units].
         directions: Random unit directions to try besides the nv coordinate
-            axes; default nv.
+            axes, 0 to :data:`MAX_DIRECTIONS`; default nv.
         seed: Seed of the random directions.
 
     Raises:
-        OptionError: A bad option. Errors of the task itself (wrong shapes)
-            propagate as the task raises them.
+        ArgumentTypeError: ``task`` is not a :class:`Task`.
+        OptionError: A bad option (``directions`` above :data:`MAX_DIRECTIONS` included).
+        DimensionError: ``q`` is not nq finite numbers, or a term of the task
+            (error, Jacobian, displacement) is not an array of numbers of its
+            shape. Errors the task raises itself propagate as it raises them.
 
     Returns:
         A :class:`JacobianCheck`; its ``ok`` is the verdict.
@@ -121,14 +129,23 @@ def check_task_jacobian(
     model = task.arm.model
     nv = model.nv
     n_extra = nv if directions is None else integer(directions, "directions", lo=0)
+    if n_extra > MAX_DIRECTIONS:
+        raise OptionError(f"directions must be at most {MAX_DIRECTIONS} (MAX_DIRECTIONS), "
+                          f"got {n_extra}")
     frames = task.frames
-    state = KinematicState(model, frames, q)
+    state = KinematicState(model, frames, task.arm.check_q(q))
     e = np.empty(task.dim)
     J = np.empty((task.dim, nv))
     xd = np.empty(task.dim)
-    task.terms_into(state, t, e, J, xd)
-    consistent = _close(np.asarray(task.jacobian(state, t), dtype=float), J) and _close(
-        np.asarray(task.error(state, t), dtype=float), e)
+    try:
+        task.terms_into(state, t, e, J, xd)
+    except PinodualError:
+        raise
+    except (TypeError, ValueError) as exc:  # the default terms_into copying non-numbers
+        raise DimensionError(f"task '{task.name}': terms_into could not write its terms "
+                             f"as numbers ({type(exc).__name__})") from exc
+    consistent = _close(_numbers(task.jacobian(state, t), task, "jacobian()"), J) and _close(
+        _numbers(task.error(state, t), task, "error()"), e)
     rng = np.random.default_rng(seed)
     extra = rng.normal(size=(n_extra, nv))
     dirs = np.vstack([np.eye(nv), extra / np.linalg.norm(extra, axis=1, keepdims=True)])
@@ -141,12 +158,24 @@ def check_task_jacobian(
     for v in dirs:
         minus.update(pin.integrate(model, q0, -eps * v))
         plus.update(pin.integrate(model, q0, eps * v))
-        fd = np.asarray(task.displacement(minus, plus, t), dtype=float) / (2.0 * eps)
+        fd = _numbers(task.displacement(minus, plus, t), task, "displacement()") / (2.0 * eps)
+        if fd.shape != (task.dim,):
+            raise DimensionError(f"task '{task.name}': displacement() has shape {fd.shape}, "
+                                 f"expected ({task.dim},)")
         Jv = J @ v
         gap = np.abs(Jv - fd)
         worst = max(worst, float(np.max(gap)) if np.isfinite(gap).all() else math.inf)
         scale = max(scale, float(np.max(np.abs(Jv))) if np.isfinite(Jv).all() else math.inf)
     return JacobianCheck(task.name, worst, scale, atol + rtol * scale, len(dirs), consistent)
+
+
+def _numbers(value: Any, task: Task, what: str) -> NDArray[np.float64]:
+    """A task's returned term as a float array; DimensionError naming the task if it is not."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise DimensionError(f"task '{task.name}': {what} did not return numbers "
+                             f"(got {type(value).__name__})") from None
 
 
 def _close(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:

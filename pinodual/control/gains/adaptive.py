@@ -39,26 +39,30 @@ unless ``gains`` gives them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pinodual._validate import finite_array, finite_float, integer
+from pinodual._validate import finite_array, finite_float, integer, shown
 from pinodual.control.gains.provider import GainProvider
 from pinodual.exceptions import GainError
 
-__all__ = ["STEP_GAIN", "AdaptiveGain"]
+__all__ = ["MAX_DIM", "STEP_GAIN", "AdaptiveGain"]
 
 STEP_GAIN = 0.75
 """Largest k dt of any gain: the gains are also bounded by ``STEP_GAIN / dt`` [1/s]."""
+
+MAX_DIM = 10_000
+"""Largest error dimension of an :class:`AdaptiveGain` (checked before any array is made)."""
 
 
 class AdaptiveGain(GainProvider):
     """Lambda-tracking adaptive proportional-integral gain (see the module docstring).
 
     Args:
-        dim: Number of error components.
+        dim: Number of error components, 1 to :data:`MAX_DIM`.
         blocks: Sizes of the blocks that share a gain, in component order, summing
             to ``dim`` (a pose task: ``(3, 3)``, translation then rotation);
             ``None``: one block of ``dim``.
@@ -80,8 +84,9 @@ class AdaptiveGain(GainProvider):
         limits_joint_speed: See the argument.
 
     Raises:
-        GainError: A parameter is not finite or out of range, ``blocks`` does not
-            sum to ``dim``, or ``gains`` has the wrong shape or range.
+        GainError: A parameter is not finite or out of range (``dim`` above
+            :data:`MAX_DIM` included), ``blocks`` is not a list or tuple of
+            integers summing to ``dim``, or ``gains`` has the wrong shape or range.
 
     """
 
@@ -99,6 +104,13 @@ class AdaptiveGain(GainProvider):
         limits_joint_speed: bool = True,
     ) -> None:
         self.dim = integer(dim, "dim", lo=1, exc=GainError)
+        if self.dim > MAX_DIM:
+            raise GainError(f"dim must be at most {MAX_DIM} (MAX_DIM), got {self.dim}")
+        if blocks is not None and not (isinstance(blocks, (list, tuple)) or (
+                isinstance(blocks, np.ndarray) and blocks.ndim == 1)):
+            raise GainError(f"blocks must be a list or tuple of block sizes, got {shown(blocks)}")
+        if blocks is not None and len(blocks) > self.dim:
+            raise GainError(f"blocks must sum to dim = {self.dim}, got {len(blocks)} blocks")
         sizes = [self.dim] if blocks is None else [
             integer(b, f"blocks[{i}]", lo=1, exc=GainError) for i, b in enumerate(blocks)]
         if sum(sizes) != self.dim:
@@ -154,12 +166,21 @@ class AdaptiveGain(GainProvider):
 
     def _step(self, error: ArrayLike, dt: float) -> NDArray[np.float64]:
         """Advance the state by one step and return u(t) (a new array)."""
-        e = error if type(error) is np.ndarray and error.dtype == np.float64 else (
-            np.asarray(error, dtype=float))
+        if type(error) is np.ndarray and error.dtype == np.float64:
+            e = error
+        else:
+            try:
+                e = np.asarray(error, dtype=float)
+            except (TypeError, ValueError, OverflowError):
+                raise GainError(f"error must be {self.dim} numbers, got {shown(error)}") from None
         if e.shape != self._shape:
             raise GainError(f"error must have shape ({self.dim},), got {e.shape}")
-        if not dt > 0.0:
-            raise GainError(f"AdaptiveGain needs dt > 0 [s], got {dt!r}")
+        try:
+            ok = 0.0 < dt < math.inf
+        except TypeError:
+            ok = False
+        if not ok:
+            raise GainError(f"AdaptiveGain needs a finite dt > 0 [s], got {shown(dt)}")
         self._k_prev[:] = self._k
         self._z_prev[:] = self._z
         norms = np.sqrt(np.bincount(self._owner, weights=e * e, minlength=len(self.blocks)))
@@ -181,7 +202,8 @@ class AdaptiveGain(GainProvider):
         """One step: returns u(t) for the error e(t) [task units] and the step dt [s].
 
         Raises:
-            GainError: The error has the wrong shape, or dt is not > 0.
+            GainError: The error is not numbers of shape (dim,), or dt is not a
+                finite number > 0.
 
         """
         return self._step(error, dt)
@@ -204,7 +226,11 @@ class AdaptiveGain(GainProvider):
         The gains and the integral return to their values before the step
         (conditional adaptation and integration).
         """
-        if scale < 1.0:
+        try:
+            scaled = scale < 1.0
+        except TypeError:
+            raise GainError(f"scale must be a number, got {shown(scale)}") from None
+        if scaled:
             self._k[:] = self._k_prev
             self._z[:] = self._z_prev
 
