@@ -211,17 +211,18 @@ class CsvPose(Trajectory):
         self.p = s[:, 1:4].copy()
         self.R = np.array([rpy_matrix(*row) for row in s[:, 4:7]])
         n = t.size
-        v = np.empty((n, 3))
-        w = np.empty((n, 3))
-        v[0] = (self.p[1] - self.p[0]) / (t[1] - t[0])
-        v[-1] = (self.p[-1] - self.p[-2]) / (t[-1] - t[-2])
-        w[0] = pin.log3(self.R[1] @ self.R[0].T) / (t[1] - t[0])
-        w[-1] = pin.log3(self.R[-1] @ self.R[-2].T) / (t[-1] - t[-2])
-        for k in range(1, n - 1):
-            hm, hp = t[k] - t[k - 1], t[k + 1] - t[k]
-            v[k] = (hm * hm * self.p[k + 1] - hp * hp * self.p[k - 1]
-                    + (hp * hp - hm * hm) * self.p[k]) / (hm * hp * (hm + hp))
-            w[k] = pin.log3(self.R[k + 1] @ self.R[k - 1].T) / (t[k + 1] - t[k - 1])
+        with np.errstate(over="ignore", invalid="ignore"):  # refused below if so
+            v = np.empty((n, 3))
+            w = np.empty((n, 3))
+            v[0] = (self.p[1] - self.p[0]) / (t[1] - t[0])
+            v[-1] = (self.p[-1] - self.p[-2]) / (t[-1] - t[-2])
+            w[0] = pin.log3(self.R[1] @ self.R[0].T) / (t[1] - t[0])
+            w[-1] = pin.log3(self.R[-1] @ self.R[-2].T) / (t[-1] - t[-2])
+            for k in range(1, n - 1):
+                hm, hp = t[k] - t[k - 1], t[k + 1] - t[k]
+                v[k] = (hm * hm * self.p[k + 1] - hp * hp * self.p[k - 1]
+                        + (hp * hp - hm * hm) * self.p[k]) / (hm * hp * (hm + hp))
+                w[k] = pin.log3(self.R[k + 1] @ self.R[k - 1].T) / (t[k + 1] - t[k - 1])
         self.velocity = np.hstack([v, w])
         if not np.isfinite(self.velocity).all():  # positions too far apart for the steps
             k = int(np.argmax(~np.isfinite(self.velocity).all(axis=1)))
