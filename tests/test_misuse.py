@@ -1,0 +1,422 @@
+"""Library misuse and silent surprises: each bad call raises one clear PinodualError line.
+
+Every case of ``CASES`` calls a public constructor or function of the models, the
+constraints, the adaptive gain, the CSV targets or ``pinodual.testing`` with a wrong
+type, an unordered collection, a non-finite or out-of-range value, a wrong shape or a
+huge size, and checks the exception class, that it is a ``PinodualError``, that the
+message is one line and that it names the argument. The other tests check that the
+valid neighbours of those calls give the right answer.
+"""
+
+import math
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import ROOT
+
+import pinodual as pd
+from pinodual.control.constraints import ArmDistance, JointPositionLimits, JointVelocityLimits
+from pinodual.control.gains.adaptive import MAX_DIM, AdaptiveGain
+from pinodual.models import loading
+from pinodual.models.dh import baxter_table
+from pinodual.models.dual_arm import DualArm
+from pinodual.models.urdf import ArmPlacement, multi_arm_urdf, rpy_matrix, write_urdf
+from pinodual.study.csv_target import MIN_CSV_STEP, CsvPose, read_pose_csv
+from pinodual.testing import MAX_DIRECTIONS, check_task_jacobian
+
+URDF = ROOT / "urdf" / "dual_baxter.urdf"
+ARM = DualArm.baxter()
+GEOMETRY = ArmDistance(ARM).geometry
+ID = pin.SE3.Identity()
+NAN = float("nan")
+HEADER = "t,x,y,z,roll,pitch,yaw\n"
+SECRET = "hunter2-secret"
+
+
+def _posture():
+    return pd.PostureTask(ARM, ARM.q0, pd.FixedGain(1.0))
+
+
+class _StringTask(pd.Task):
+    """A user task whose terms are strings."""
+
+    def __init__(self, arm):
+        super().__init__(arm, "strings", 1, pd.FixedGain(1.0))
+
+    def error(self, state, t):
+        return ["a"]
+
+    def jacobian(self, state, t):
+        return [["x"] * 14]
+
+
+class _ShortDisplacement(pd.Task):
+    """A user task whose displacement has one entry for a 3-row task (would broadcast)."""
+
+    def __init__(self, arm):
+        super().__init__(arm, "short", 3, pd.FixedGain(1.0))
+
+    def error(self, state, t):
+        return np.zeros(3)
+
+    def jacobian(self, state, t):
+        return np.zeros((3, 14))
+
+    def displacement(self, state_from, state_to, t=0.0):
+        return np.zeros(1)
+
+
+def _from_arms(urdf_a=URDF, **kw):
+    args = dict(base_a=ID, base_b=pin.SE3(np.eye(3), np.array([0.0, 0.5, 0.0])), ee="a_ee",
+                base="a_base")
+    args.update(kw)
+    return DualArm.from_arms(urdf_a, **args)
+
+
+def _csv_file(tmp_path, body):
+    path = tmp_path / "target.csv"
+    path.write_bytes(body.encode("utf-8"))
+    return path
+
+
+CASES = [
+    # (id, call, exception, fragment naming the argument)
+    # -- DualArm.from_urdf
+    ("from_urdf(None)", lambda: DualArm.from_urdf(None), pd.ArgumentTypeError,
+     "path must be a file path"),
+    ("from_urdf(5)", lambda: DualArm.from_urdf(5), pd.ArgumentTypeError, "path must be"),
+    ("from_urdf path with NUL", lambda: DualArm.from_urdf("a\x00b.urdf"), pd.ModelError,
+     "path must not hold a NUL"),
+    ("a_joints a set", lambda: DualArm.from_urdf(URDF, a_joints={"a_joint1", "a_joint2"}),
+     pd.ArgumentTypeError, "a_joints must be a list or tuple of joint names"),
+    ("b_joints a frozenset", lambda: DualArm.from_urdf(URDF, b_joints=frozenset({"b_joint1"})),
+     pd.ArgumentTypeError, "b_joints must be a list or tuple"),
+    ("a_joints dict keys", lambda: DualArm.from_urdf(URDF, a_joints={"a_joint1": 0}.keys()),
+     pd.ArgumentTypeError, "a_joints must be a list or tuple"),
+    ("a_joints 5", lambda: DualArm.from_urdf(URDF, a_joints=5), pd.ArgumentTypeError,
+     "a_joints must be a list or tuple of joint names, or a name prefix"),
+    ("a_joints bytes", lambda: DualArm.from_urdf(URDF, a_joints=b"a_"), pd.ArgumentTypeError,
+     "a_joints must be"),
+    ("a_joints holding an int", lambda: DualArm.from_urdf(URDF, a_joints=["a_joint1", 2]),
+     pd.ArgumentTypeError, "a_joints[1] must be a str"),
+    ("integer frame name a_ee", lambda: DualArm.from_urdf(URDF, a_ee=5), pd.ArgumentTypeError,
+     "a_ee must be a frame name (str)"),
+    ("integer frame name b_base", lambda: DualArm.from_urdf(URDF, b_base=4),
+     pd.ArgumentTypeError, "b_base must be a frame name"),
+    ("package_dirs=[5]", lambda: DualArm.from_urdf(URDF, package_dirs=[5]),
+     pd.ArgumentTypeError, "package_dirs[0] must be a file path"),
+    ("package_dirs a set", lambda: DualArm.from_urdf(URDF, package_dirs={"/tmp"}),
+     pd.ArgumentTypeError, "package_dirs must be a folder or a list or tuple"),
+    ("locked not a mapping", lambda: DualArm.from_urdf(URDF, locked=5), pd.ArgumentTypeError,
+     "locked must map joint names to values"),
+    ("q0 outside the limits", lambda: DualArm.from_urdf(URDF, q0=[0.0] * 2 + [4.0] + [0.0] * 11),
+     pd.ModelError, "q0: joint 'a_joint3' = 4 is outside its range [-3.05418, 3.05418]"),
+    ("q0 text", lambda: DualArm.from_urdf(URDF, q0="abc"), pd.DimensionError,
+     "q0 must be 14 numbers"),
+    ("q0 huge integers", lambda: DualArm.from_urdf(URDF, q0=[10**400] * 14), pd.DimensionError,
+     "q0 must be finite"),
+    ("q0 NaN", lambda: DualArm.from_urdf(URDF, q0=[NAN] * 14), pd.DimensionError,
+     "q0 must be finite"),
+    # -- DualArm.from_arms
+    ("from_arms(None, ...)", lambda: _from_arms(None), pd.ArgumentTypeError,
+     "urdf_a must be a file path"),
+    ("from_arms urdf_b 5", lambda: _from_arms(urdf_b=5), pd.ArgumentTypeError,
+     "urdf_b must be a file path"),
+    ("base 2 I", lambda: _from_arms(base_a=pin.SE3(2 * np.eye(3), np.zeros(3))), pd.ModelError,
+     "base_a's rotation is not a rotation matrix"),
+    ("base a reflection", lambda: _from_arms(base_b=pin.SE3(-np.eye(3), np.zeros(3))),
+     pd.ModelError, "base_b's rotation is not a rotation matrix"),
+    ("base a shear", lambda: _from_arms(base_a=pin.SE3(np.array(
+        [[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))), pd.ModelError,
+     "base_a's rotation"),
+    ("ee an int", lambda: _from_arms(ee=5), pd.ArgumentTypeError,
+     "ee must be a frame name or a pair of frame names"),
+    ("ee three names", lambda: _from_arms(ee=("a_ee", "a_ee", "b_ee")), pd.ArgumentTypeError,
+     "ee must be a frame name or a pair"),
+    ("base one name in a tuple", lambda: _from_arms(base=("a_base",)), pd.ArgumentTypeError,
+     "base must be a frame name or a pair"),
+    # -- DualArm itself
+    ("DualArm(None)", lambda: DualArm(None), pd.ArgumentTypeError,
+     "model must be a pinocchio.Model"),
+    ("DualArm frames with an int name", lambda: DualArm(
+        ARM.model, frames={1: 5, 2: "a_ee", 3: "b_ee", 4: "b_base"}), pd.ArgumentTypeError,
+     "frames[1] must be a frame name (str)"),
+    ("DualArm urdf 5", lambda: DualArm(ARM.model, urdf=5), pd.ArgumentTypeError,
+     "urdf must be the URDF text"),
+    ("DualArm urdf_path 5", lambda: DualArm(ARM.model, urdf_path=5), pd.ArgumentTypeError,
+     "urdf_path must be a file path"),
+    ("DualArm parts None", lambda: DualArm(ARM.model, parts=None), pd.ArgumentTypeError,
+     "parts must be a list or tuple of ArmPart"),
+    ("DualArm q0 above a limit", lambda: DualArm(ARM.model, q0=[0.0] * 13 + [3.5]),
+     pd.ModelError, "q0: joint 'b_joint7' = 3.5 is outside its range"),
+    ("baxter table text", lambda: DualArm.baxter(table="x"), pd.ArgumentTypeError,
+     "table must be a DHTable"),
+    ("baxter offset text", lambda: DualArm.baxter(offset="abc"), pd.DimensionError,
+     "base offset needs 3 numbers"),
+    ("placement of frame None", lambda: ARM.placement(ARM.q0, None), pd.ArgumentTypeError,
+     "frame must be a frame name or a paper frame number"),
+    ("check_q huge integers", lambda: ARM.check_q([10**400] * 14), pd.DimensionError,
+     "q must be finite"),
+    ("state of frames 5", lambda: ARM.state(ARM.q0, 5), pd.ArgumentTypeError,
+     "frames must be a list of frame names"),
+    # -- loading and URDF generation
+    ("load_urdf_file(None)", lambda: loading.load_urdf_file(None), pd.ArgumentTypeError,
+     "path must be a file path"),
+    ("decode_urdf(5)", lambda: loading.decode_urdf(5), pd.ArgumentTypeError,
+     "URDF text must be str or bytes"),
+    ("parse_urdf(None)", lambda: loading.parse_urdf(None), pd.ArgumentTypeError,
+     "URDF text must be str or bytes"),
+    ("frame_id integer name", lambda: loading.frame_id(ARM.model, 5), pd.ArgumentTypeError,
+     "frame name must be a str"),
+    ("frame_id of no model", lambda: loading.frame_id(None, "a_ee"), pd.ArgumentTypeError,
+     "model must be a pinocchio.Model"),
+    ("extra_packages=[5]", lambda: loading.load_model_from_string(
+        URDF.read_bytes(), extra_packages=[5]), pd.ArgumentTypeError,
+     "extra_packages[0] must be a file path"),
+    ("mimic_joints(None)", lambda: loading.mimic_joints(None), pd.ArgumentTypeError,
+     "root must be a parsed URDF element"),
+    ("resolve_meshes(None)", lambda: loading.resolve_meshes(None, "x", None),
+     pd.ArgumentTypeError, "root must be a parsed URDF element"),
+    ("rpy_matrix text", lambda: rpy_matrix("a", 0.0, 0.0), pd.DimensionError,
+     "roll must be a number"),
+    ("rpy_matrix NaN", lambda: rpy_matrix(0.0, NAN, 0.0), pd.DimensionError,
+     "pitch must be a finite number"),
+    ("ArmPlacement table text", lambda: ArmPlacement("x", "a_"), pd.ArgumentTypeError,
+     "table must be a DHTable"),
+    ("ArmPlacement prefix 5", lambda: ArmPlacement(baxter_table(), 5), pd.ArgumentTypeError,
+     "prefix must be a str"),
+    ("ArmPlacement colour 2", lambda: ArmPlacement(baxter_table(), "a_", colour=(2, 0, 0, 1)),
+     pd.DimensionError, "colour must be 4 values (RGBA) in [0, 1]"),
+    ("two arms with one prefix", lambda: multi_arm_urdf(
+        [ArmPlacement(baxter_table(), "a_"), ArmPlacement(baxter_table(), "a_")]),
+     pd.DimensionError, "arms[1]: prefix 'a_' is already used by arms[0]"),
+    ("multi_arm_urdf(None)", lambda: multi_arm_urdf(None), pd.ArgumentTypeError,
+     "arms must be a list or tuple of ArmPlacement"),
+    ("write_urdf of a str", lambda: write_urdf("<robot/>", "/nonexistent/x.urdf"),
+     pd.ArgumentTypeError, "text must be bytes"),
+    # -- constraints
+    ("JointPositionLimits(None)", lambda: JointPositionLimits(None), pd.ArgumentTypeError,
+     "arm must be a DualArm"),
+    ("JointVelocityLimits(None)", lambda: JointVelocityLimits(None), pd.ArgumentTypeError,
+     "arm must be a DualArm"),
+    ("ArmDistance(None)", lambda: ArmDistance(None), pd.ArgumentTypeError,
+     "arm must be a DualArm"),
+    ("ArmDistance pair of three names", lambda: ArmDistance(
+        ARM, pairs=[("a_link4_0", "b_link4_0", "b_link5_0")], geometry=GEOMETRY),
+     pd.ArgumentTypeError, "pairs[0] must be exactly two geometry object names"),
+    ("ArmDistance pair of one name", lambda: ArmDistance(
+        ARM, pairs=[("a_link4_0",)], geometry=GEOMETRY), pd.ArgumentTypeError,
+     "pairs[0] must be exactly two"),
+    ("ArmDistance pair as a string", lambda: ArmDistance(
+        ARM, pairs=["ab"], geometry=GEOMETRY), pd.ArgumentTypeError, "pairs[0] must be exactly"),
+    ("ArmDistance pair of integers", lambda: ArmDistance(
+        ARM, pairs=[(1, 2)], geometry=GEOMETRY), pd.ArgumentTypeError, "pairs[0] must be"),
+    ("ArmDistance pairs a set", lambda: ArmDistance(
+        ARM, pairs={("a_link4_0", "b_link4_0")}, geometry=GEOMETRY), pd.ArgumentTypeError,
+     "pairs must be a list or tuple"),
+    ("ArmDistance pair given twice", lambda: ArmDistance(
+        ARM, pairs=[("a_link4_0", "b_link4_0")] * 2, geometry=GEOMETRY), pd.OptionError,
+     "pairs[1]: the pair ('a_link4_0', 'b_link4_0') is given twice"),
+    ("ArmDistance geometry 5", lambda: ArmDistance(ARM, geometry=5), pd.ArgumentTypeError,
+     "geometry must be a pinocchio.GeometryModel"),
+    ("ArmDistance distances at a short q", lambda: ArmDistance(
+        ARM, geometry=GEOMETRY).distances(np.zeros(3)), pd.DimensionError,
+     "q must have shape (14,)"),
+    ("ArmDistance witnesses of pair 10**6", lambda: ArmDistance(
+        ARM, geometry=GEOMETRY).witnesses(ARM.q0, [10**6]), pd.OptionError,
+     "pairs[0] = 1000000 is not a pair index"),
+    ("JointPositionLimits margin at a short q", lambda: JointPositionLimits(ARM).margin(
+        np.zeros(3), np.zeros(14)), pd.DimensionError, "q must have shape (14,)"),
+    ("JointVelocityLimits margin of text", lambda: JointVelocityLimits(ARM).margin(
+        ARM.q0, "fast"), pd.DimensionError, "qdot must be 14 numbers"),
+    ("JointPositionLimits rows dt 0", lambda: JointPositionLimits(ARM).rows(
+        ARM.state(ARM.q0), 0.0), pd.OptionError, "dt must be a finite number > 0"),
+    ("JointPositionLimits rows of None", lambda: JointPositionLimits(ARM).joint_bounds(
+        None, 0.01), pd.ArgumentTypeError, "state must be a KinematicState"),
+    ("JointPositionLimits rows of another model", lambda: JointPositionLimits(ARM).rows(
+        DualArm.baxter().state(ARM.q0), 0.01), pd.ModelError, "another model"),
+    # -- adaptive gain
+    ("AdaptiveGain(10**9)", lambda: AdaptiveGain(10**9), pd.GainError,
+     f"dim must be at most {MAX_DIM}"),
+    ("AdaptiveGain blocks text", lambda: AdaptiveGain(6, blocks="33"), pd.GainError,
+     "blocks must be a list or tuple"),
+    ("AdaptiveGain blocks a set", lambda: AdaptiveGain(6, blocks={3}), pd.GainError,
+     "blocks must be a list or tuple"),
+    ("AdaptiveGain a million blocks", lambda: AdaptiveGain(6, blocks=[1] * 10**6),
+     pd.GainError, "blocks must sum to dim = 6"),
+    ("AdaptiveGain dt text", lambda: AdaptiveGain(6)(np.zeros(6), "0.01"), pd.GainError,
+     "finite dt > 0"),
+    ("AdaptiveGain dt inf", lambda: AdaptiveGain(6)(np.zeros(6), math.inf), pd.GainError,
+     "finite dt > 0"),
+    ("AdaptiveGain error text", lambda: AdaptiveGain(6)("abcdef", 0.01), pd.GainError,
+     "error must be 6 numbers"),
+    ("AdaptiveGain scale text", lambda: AdaptiveGain(6).command_scaled("half"),
+     pd.GainError, "scale must be a number"),
+    # -- check_task_jacobian
+    ("check_task_jacobian directions 10**9", lambda: check_task_jacobian(
+        _posture(), ARM.q0, directions=10**9), pd.OptionError,
+     f"directions must be at most {MAX_DIRECTIONS}"),
+    ("check_task_jacobian of a string task", lambda: check_task_jacobian(
+        _StringTask(ARM), ARM.q0), pd.DimensionError, "task 'strings'"),
+    ("check_task_jacobian at q None", lambda: check_task_jacobian(_posture(), None),
+     pd.DimensionError, "q must have shape (14,)"),
+    ("check_task_jacobian short displacement", lambda: check_task_jacobian(
+        _ShortDisplacement(ARM), ARM.q0), pd.DimensionError,
+     "task 'short': displacement() has shape (1,), expected (3,)"),
+    # -- CSV targets (in code)
+    ("CsvPose of text", lambda: CsvPose("abc"), pd.ArgumentTypeError,
+     "samples must be an array of numbers"),
+    ("CsvPose step 1e-300", lambda: CsvPose(np.array([[0.0] * 7, [1e-300, 1.0] + [0.0] * 5])),
+     pd.ConfigError, "samples[1]: the time step 1e-300 s is below the minimum 1e-06 s"),
+    ("CsvPose positions too far apart", lambda: CsvPose(np.array(
+        [[0.0, -1e308] + [0.0] * 5, [1.0, 1e308] + [0.0] * 5])), pd.ConfigError,
+     "feed-forward is not finite"),
+    ("CsvPose sampled at NaN", lambda: CsvPose(np.array([[0.0] * 7, [1.0] * 7]))(NAN),
+     pd.OptionError, "t must be a finite number"),
+    ("read_pose_csv(None)", lambda: read_pose_csv(None), pd.ArgumentTypeError,
+     "path must be a file path"),
+    ("read_pose_csv max_position NaN", lambda: read_pose_csv(URDF, max_position=NAN),
+     pd.OptionError, "max_position must be a finite number"),
+]
+
+
+@pytest.mark.parametrize("call, exc, fragment", [c[1:] for c in CASES],
+                         ids=[c[0] for c in CASES])
+def test_misuse_raises_one_clear_line(call, exc, fragment):
+    with pytest.raises(exc) as info:
+        call()
+    assert isinstance(info.value, pd.PinodualError)
+    message = str(info.value)
+    assert fragment in message, message
+    assert "\n" not in message
+
+
+CSV_CASES = [
+    # (id, body, exception message fragment) -- each names the file, the line and the column
+    ("step 1e-300", HEADER + "0,0,0,0,0,0,0\n1e-300,1,0,0,0,0,0\n",
+     "line 3, column t: the step from the previous sample is 1e-300 s, below the minimum"),
+    ("step below 1 us", HEADER + "0,0,0,0,0,0,0\n1,0,0,0,0,0,0\n1.0000005,0,0,0,0,0,0\n",
+     "line 4, column t: the step"),
+    ("underscore digits", HEADER + "0,0,0,0,0,0,0\n1_0,0,0,0,0,0,0\n",
+     "line 3, column t: not a number"),
+    ("Arabic-Indic digit", HEADER + "0,0,0,0,0,0,0\n1,\u0661,0,0,0,0,0\n",
+     "line 3, column x: not a number"),
+    ("full-width digit", HEADER + "0,0,0,0,0,0,0\n1,0,\uff11,0,0,0,0\n",
+     "line 3, column y: not a number"),
+    ("Unicode space", HEADER + "0,0,0,0,0,0,0\n1,0,0,\u20031,0,0,0\n",
+     "line 3, column z: not a number"),
+    ("hexadecimal", HEADER + "0,0,0,0,0,0,0\n1,0,0,0,0x1,0,0\n",
+     "line 3, column roll: not a number"),
+    ("text in a cell", HEADER + f"0,0,0,0,0,0,0\n1,0,0,0,0,{SECRET},0\n",
+     "line 3, column pitch: not a number"),
+    ("infinity", HEADER + "0,0,0,0,0,0,0\n1,0,0,0,0,0,-Infinity\n",
+     "line 3, column yaw: must be finite"),
+    ("nan", HEADER + "0,0,0,0,0,0,0\n1,NaN,0,0,0,0,0\n", "line 3, column x: must be finite"),
+    ("blank lines counted", HEADER + "\n0,0,0,0,0,0,0\n\n\n1,0,0,0,0,0,x\n",
+     "line 6, column yaw: not a number"),
+    ("blank lines before a step", "\n" + HEADER + "0,0,0,0,0,0,0\n\n0,0,0,0,0,0,0\n",
+     "line 5 has t = 0.0 after 0.0"),
+    ("header of another file", f"{SECRET}:x:0:0:{SECRET}\n1,2\n3,4\n",
+     "line 1: the header must name the columns t, x, y, z, roll, pitch, yaw; missing: t"),
+    ("header with a foreign column",
+     f"t,x,y,z,roll,pitch,{SECRET}\n0,0,0,0,0,0,0\n1,0,0,0,0,0,0\n",
+     "missing: yaw; column(s) 7 of 7 name none of them"),
+    ("header repeating a column",
+     "t,x,y,z,roll,pitch,yaw,x\n0,0,0,0,0,0,0,0\n1,0,0,0,0,0,0,0\n", "repeated: x"),
+    ("field beyond csv's limit", HEADER + "0,0,0,0,0,0,0\n1," + "7" * 200_000 + ",0,0,0,0,0\n",
+     "line 3: malformed CSV (field larger than field limit"),
+]
+
+
+@pytest.mark.parametrize("body, fragment", [c[1:] for c in CSV_CASES],
+                         ids=[c[0] for c in CSV_CASES])
+def test_bad_csv_targets_name_file_line_and_column_but_not_the_text(tmp_path, body, fragment):
+    path = _csv_file(tmp_path, body)
+    with pytest.raises(pd.ConfigError) as info:
+        read_pose_csv(path, "levels[1].tasks[0].target.csv")
+    message = str(info.value)
+    assert fragment in message, message
+    assert str(path) in message and "'levels[1].tasks[0].target.csv'" in message
+    assert "\n" not in message and len(message) < 400
+    # nothing of the file's text: no cell, no foreign header name
+    assert SECRET not in message and "777" not in message
+    for token in ("1_0", "\u0661", "\uff11", "\u2003", "0x1"):
+        assert token not in message
+
+
+def test_csv_numbers_are_ascii_decimals_with_their_values(tmp_path):
+    body = HEADER + "0,.5,5.,+1e-3,\t-2.5E-1 , 0 ,1\n2.0,0,0,0,0,0,0\n"
+    data = read_pose_csv(_csv_file(tmp_path, body))
+    np.testing.assert_array_equal(data[0], [0.0, 0.5, 5.0, 0.001, -0.25, 0.0, 1.0])
+    assert data.shape == (2, 7)
+
+
+def test_csv_step_at_the_minimum_gives_a_finite_bounded_feedforward(tmp_path):
+    """Two samples MIN_CSV_STEP apart: the feed-forward is the difference quotient."""
+    dx, dyaw = 1e-6, 1e-7  # [m], [rad]
+    body = HEADER + f"0,0,0,0,0,0,0\n{MIN_CSV_STEP!r},{dx!r},0,0,0,0,{dyaw!r}\n"
+    target = CsvPose(read_pose_csv(_csv_file(tmp_path, body)))
+    vel = target(MIN_CSV_STEP / 2).velocity
+    np.testing.assert_allclose(vel, [dx / MIN_CSV_STEP, 0, 0, 0, 0, dyaw / MIN_CSV_STEP],
+                               rtol=1e-9, atol=1e-12)
+    assert np.isfinite(target.velocity).all()
+    # the documented bound: 4 max_position / MIN_CSV_STEP [m/s], pi / MIN_CSV_STEP [rad/s]
+    worst = CsvPose(np.array([[0.0, -100.0] + [0.0] * 5, [MIN_CSV_STEP, 100.0] + [0.0] * 5,
+                              [2 * MIN_CSV_STEP, -100.0] + [0.0] * 5]))
+    assert np.abs(worst.velocity[:, :3]).max() <= 4 * 100.0 / MIN_CSV_STEP
+
+
+def test_joint_lists_keep_their_order():
+    names = [f"a_joint{i}" for i in range(1, 8)]
+    as_list = DualArm.from_urdf(URDF, a_joints=names)
+    as_tuple = DualArm.from_urdf(URDF, a_joints=tuple(names))
+    reverse = DualArm.from_urdf(URDF, a_joints=names[::-1])
+    assert as_list.a_joints == as_tuple.a_joints == tuple(names)
+    assert reverse.a_joints == tuple(names[::-1])
+    # a_idx follows the list: the velocity index of each named joint in the model
+    model = as_list.model
+    want = [model.joints[model.getJointId(n)].idx_v for n in names[::-1]]
+    np.testing.assert_array_equal(reverse.a_idx, want)
+
+
+def test_q0_on_the_joint_limits_is_kept_and_the_default_is_clamped():
+    model = DualArm.from_urdf(URDF).model
+    lower = np.array(model.lowerPositionLimit)
+    upper = np.array(model.upperPositionLimit)
+    for q0 in (lower, upper):
+        arm = DualArm.from_urdf(URDF, q0=q0)
+        np.testing.assert_array_equal(arm.q0, q0)  # kept, not moved
+    np.testing.assert_array_equal(DualArm.from_urdf(URDF).q0, np.clip(0.0, lower, upper))
+
+
+def test_base_rotations_within_the_tolerance_are_accepted():
+    R = pin.rpy.rpyToMatrix(0.1, -0.2, 0.3)
+    tilted = R + 1e-9 * np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    base_a = pin.SE3(tilted, np.array([0.1, 0.2, 0.3]))
+    arm = _from_arms(base_a=base_a)
+    T_w1 = arm.placement(arm.q0, 1)
+    np.testing.assert_allclose(T_w1.homogeneous, base_a.homogeneous, atol=1e-8)
+
+
+def test_arm_distance_keeps_the_pairs_given_in_their_order():
+    pairs = [("a_link5_0", "b_link4_0"), ("a_link4_0", "b_link4_0")]
+    c = ArmDistance(ARM, pairs=pairs, geometry=GEOMETRY)
+    assert c.pairs == tuple(pairs)
+    every = ArmDistance(ARM, geometry=GEOMETRY)
+    d_all = dict(zip(every.pairs, every.distances(ARM.q0), strict=True))
+    np.testing.assert_array_equal(c.distances(ARM.q0), [d_all[p] for p in pairs])
+
+
+def test_sizes_at_their_caps_work_and_are_checked_before_allocating():
+    gain = AdaptiveGain(MAX_DIM, seed=0)
+    assert gain(np.zeros(MAX_DIM), 0.01).shape == (MAX_DIM,)
+    report = check_task_jacobian(_posture(), ARM.q0 + 0.1, directions=0)
+    assert report.ok and report.directions == ARM.nv
+    t0 = time.perf_counter()
+    for call in (lambda: AdaptiveGain(10**12),
+                 lambda: check_task_jacobian(_posture(), ARM.q0, directions=10**12)):
+        with pytest.raises(pd.PinodualError):
+            call()
+    assert time.perf_counter() - t0 < 1.0
