@@ -111,6 +111,12 @@ CASES = [
      pd.ArgumentTypeError, "package_dirs must be a folder or a list or tuple"),
     ("locked not a mapping", lambda: DualArm.from_urdf(URDF, locked=5), pd.ArgumentTypeError,
      "locked must map joint names to values"),
+    ("locked with an integer name", lambda: DualArm.from_urdf(
+        URDF, a_joints=["a_joint1"], locked={5: 0.1}), pd.ArgumentTypeError,
+     "locked: joint names must be str"),
+    ("locked at a huge integer", lambda: DualArm.from_urdf(
+        URDF, a_joints=["a_joint1"], b_joints=["b_joint1"], locked={"a_joint2": 10**400}),
+     pd.ModelError, "locked value of joint 'a_joint2' must be finite"),
     ("q0 outside the limits", lambda: DualArm.from_urdf(URDF, q0=[0.0] * 2 + [4.0] + [0.0] * 11),
      pd.ModelError, "q0: joint 'a_joint3' = 4 is outside its range [-3.05418, 3.05418]"),
     ("q0 text", lambda: DualArm.from_urdf(URDF, q0="abc"), pd.DimensionError,
@@ -154,7 +160,9 @@ CASES = [
     ("baxter table text", lambda: DualArm.baxter(table="x"), pd.ArgumentTypeError,
      "table must be a DHTable"),
     ("baxter offset text", lambda: DualArm.baxter(offset="abc"), pd.DimensionError,
-     "base offset needs 3 numbers"),
+     "base offset needs 3 numbers, got 'abc'"),
+    ("baxter rpy None", lambda: DualArm.baxter(rpy=None), pd.DimensionError,
+     "base rpy needs 3 numbers, got None"),
     ("placement of frame None", lambda: ARM.placement(ARM.q0, None), pd.ArgumentTypeError,
      "frame must be a frame name or a paper frame number"),
     ("check_q huge integers", lambda: ARM.check_q([10**400] * 14), pd.DimensionError,
@@ -252,6 +260,9 @@ CASES = [
      "finite dt > 0"),
     ("AdaptiveGain error text", lambda: AdaptiveGain(6)("abcdef", 0.01), pd.GainError,
      "error must be 6 numbers"),
+    ("AdaptiveGain command_into without buffers", lambda: AdaptiveGain(6).command_into(
+        np.zeros(6), 0.01, None, np.zeros(6), np.zeros(6)), pd.GainError,
+     "feed-forward, output and command must be arrays of shape (6,)"),
     ("AdaptiveGain scale text", lambda: AdaptiveGain(6).command_scaled("half"),
      pd.GainError, "scale must be a number"),
     # -- check_task_jacobian

@@ -194,9 +194,12 @@ def _lock_configuration(
         if given:
             try:
                 value = float(locked[n])
+            except OverflowError:
+                raise ModelError(f"{source}: locked value of joint '{n}' must be finite (an "
+                                 "integer is too large for a float)") from None
             except (TypeError, ValueError):
                 raise ModelError(f"{source}: locked value of joint '{n}' must be a number, "
-                                 f"got {locked[n]!r:.40}") from None
+                                 f"got {shown(locked[n])}") from None
         elif n in mimics and mimics[n].master in keep:
             raise ModelError(f"{source}: joint '{n}' mimics arm joint '{mimics[n].master}', "
                              "which a locked joint cannot follow; give its value in locked= "
@@ -559,6 +562,9 @@ class DualArm:
         if locked is not None and not isinstance(locked, Mapping):
             raise ArgumentTypeError(f"locked must map joint names to values, "
                                     f"got {type(locked).__name__}")
+        for name in locked or {}:
+            if not isinstance(name, str):
+                raise ArgumentTypeError(f"locked: joint names must be str, got {shown(name)}")
         full, text, mimics = _load(path, _dirs(package_dirs))
         frames = {1: FRAMES[1] if a_base is None else a_base,
                   2: FRAMES[2] if a_ee is None else a_ee,

@@ -96,7 +96,7 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
 
 
 def _vec3(values: Sequence[float], what: str) -> tuple[float, float, float]:
-    if isinstance(values, (str, bytes)):
+    if values is None or isinstance(values, (str, bytes)):
         raise DimensionError(f"{what} needs 3 numbers, got {shown(values)}")
     try:
         arr = np.asarray(values, dtype=float).reshape(-1)
@@ -450,8 +450,8 @@ def dual_arm_urdf(
     """
     t = _table(table) if table is not None else baxter_table()
     arms = [
-        ArmPlacement(t, "a_", tuple(a_offset), tuple(a_rpy), _COLOURS[0]),  # type: ignore[arg-type]
-        ArmPlacement(t, "b_", tuple(offset), tuple(rpy), _COLOURS[1]),  # type: ignore[arg-type]
+        ArmPlacement(t, "a_", a_offset, a_rpy, _COLOURS[0]),  # type: ignore[arg-type]
+        ArmPlacement(t, "b_", offset, rpy, _COLOURS[1]),  # type: ignore[arg-type]
     ]
     return multi_arm_urdf(arms, name=f"dual_{t.name}")
 
@@ -463,7 +463,7 @@ def single_arm_urdf(
 ) -> bytes:
     """URDF text of one arm with the ``a_`` prefix (default: Baxter, Table 1)."""
     t = _table(table) if table is not None else baxter_table()
-    arm = ArmPlacement(t, "a_", tuple(a_offset), tuple(a_rpy), _COLOURS[0])  # type: ignore[arg-type]
+    arm = ArmPlacement(t, "a_", a_offset, a_rpy, _COLOURS[0])  # type: ignore[arg-type]
     return multi_arm_urdf([arm], name=t.name)
 
 

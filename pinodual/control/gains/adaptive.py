@@ -213,10 +213,15 @@ class AdaptiveGain(GainProvider):
         out: NDArray[np.float64], u: NDArray[np.float64],
     ) -> None:
         """One step like :meth:`__call__`, into the caller's buffers."""
-        if feedforward.shape != self._shape or out.shape != self._shape or (
-                u.shape != self._shape):
-            raise GainError(f"AdaptiveGain: feed-forward, output and command must have shape "
-                            f"{self._shape}, got {feedforward.shape}, {out.shape}, {u.shape}")
+        try:
+            bad = feedforward.shape != self._shape or out.shape != self._shape or (
+                u.shape != self._shape)
+        except AttributeError:  # not arrays
+            bad = True
+        if bad:
+            shapes = tuple(getattr(b, "shape", None) for b in (feedforward, out, u))
+            raise GainError(f"AdaptiveGain: feed-forward, output and command must be arrays of "
+                            f"shape {self._shape}, got {', '.join(map(str, shapes))}")
         u[:] = self._step(error, dt)
         np.add(feedforward, u, out=out)
 
