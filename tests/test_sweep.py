@@ -586,11 +586,7 @@ def test_a_bad_journal_row_is_recomputed(tiny, tmp_path, case):
     assert (summary["resumed"], summary["recomputed"]) == (TINY_STOP - 1, 1)
     assert notes == ["1 journal row was invalid and is recomputed"]
     _same_results(out, tiny.fresh)
-    if kind == "sparse_20_GiB":  # a regular file where pinodual wrote its journal: removed
-        assert not journal.parent.exists()
-    else:  # something pinodual did not write took the journal's place: it is left alone
-        assert sorted(os.listdir(journal.parent)) == [JOURNAL]
-        assert os.path.lexists(journal)
+    assert not journal.parent.exists()
 
 
 def test_invalid_journal_rows_are_one_note_on_resume(tiny, tmp_path):
