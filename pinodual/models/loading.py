@@ -37,6 +37,8 @@ from lxml import etree
 from pinodual._validate import file_path, folders
 from pinodual.exceptions import ArgumentTypeError, FrameNotFound, ModelError
 from pinodual.io import read_input_file
+from pinodual.models.native_stderr import parse_quietly
+from pinodual.models.xml_screen import markup_declaration
 
 __all__ = [
     "MAX_URDF_BYTES",
@@ -76,8 +78,6 @@ _SIGNATURES = (
 _DECLARED = re.compile(
     rb"""^<\?xml[^>]*?\sencoding\s*=\s*["']([A-Za-z][A-Za-z0-9._-]{0,39})["']""")
 _DECLARATION = re.compile(r"^<\?xml\b[^>]*\?>")
-_COMMENT = re.compile(r"<!--.*?(?:-->|\Z)", re.DOTALL)
-_DOCTYPE = re.compile(r"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
 _MOVING = ("revolute", "continuous", "prismatic", "planar")
 _LIMITED = ("revolute", "prismatic")
 
@@ -150,8 +150,12 @@ def _screen(
     text: str | bytes, source: str, allow_mimic: bool = False
 ) -> tuple[str, etree._Element]:
     xml = decode_urdf(text, source)
-    if _DOCTYPE.search(_COMMENT.sub("", xml)):
-        raise ModelError(f"{source}: URDF declares a DOCTYPE or entities, which is refused")
+    found = markup_declaration(xml)
+    if found is not None and found.startswith("an unterminated"):
+        raise ModelError(f"{source}: not well-formed XML ({found})")
+    if found is not None:
+        raise ModelError(f"{source}: URDF declares a DOCTYPE or entities, which is refused "
+                         f"({found})")
     parser = etree.XMLParser(
         resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False
     )
@@ -426,11 +430,7 @@ def load_model_from_string(
     """
     xml, root = _screen(text, source, allow_mimic)
     resolve_meshes(root, source, urdf_dir, strict=False, extra_packages=extra_packages)
-    try:
-        return pin.buildModelFromXML(xml)
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelError(f"{source}: Pinocchio cannot build the model ({first})") from None
+    return parse_quietly(lambda: pin.buildModelFromXML(xml), source)
 
 
 def load_urdf_file(

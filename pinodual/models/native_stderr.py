@@ -28,13 +28,16 @@ _LOCK = threading.Lock()  # descriptor 2 is one per process
 
 
 def _parser_error(text: str) -> str | None:
-    """The first ``Error:`` line urdfdom printed, without its prefix, at most 200 characters."""
-    for line in text.splitlines():
-        stripped = line.strip()
-        if stripped.startswith("Error:"):
-            reason = " ".join(stripped[len("Error:"):].split())
-            return reason[:200] or "unspecified"
-    return None
+    """The first two ``Error:`` lines urdfdom printed, without prefix, joined by ``"; "``.
+
+    urdfdom's first line says what is wrong (``Unable to parse component
+    [nan] ...``), its second where (``... for joint [a_joint2]``).
+    """
+    reasons = [" ".join(line.strip()[len("Error:"):].split()) for line in text.splitlines()
+               if line.strip().startswith("Error:")]
+    if not reasons:
+        return None
+    return "; ".join(r for r in reasons[:2] if r)[:300] or "unspecified"
 
 
 def parse_quietly(call: Callable[[], T], source: str) -> T:

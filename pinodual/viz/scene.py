@@ -32,7 +32,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from pinocchio.visualize import MeshcatVisualizer
 
-from pinodual.exceptions import ResultsError, VisualizationError
+from pinodual.exceptions import ModelError, ResultsError, VisualizationError
 from pinodual.io import atomic_write_text
 from pinodual.models.dual_arm import DualArm
 from pinodual.viz.meshes import MeshData, load_mesh
@@ -216,11 +216,14 @@ def _visual_model(model: pin.Model, urdf: str | bytes | None,
     xml, meshes = urdf_with_checked_meshes(urdf, source, urdf_path, extra_packages)
     for resolved in dict.fromkeys(meshes.values()):
         load_mesh(resolved)  # a mesh that cannot be read is named before Pinocchio sees it
+    from pinodual.models.native_stderr import parse_quietly
+
     try:
-        return pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL)
-    except Exception as exc:  # Pinocchio raises RuntimeError/ValueError
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise VisualizationError(f"cannot build the visual model ({first})") from None
+        return parse_quietly(
+            lambda: pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL),
+            "the visual model")
+    except ModelError as exc:
+        raise VisualizationError(f"cannot build {exc}") from None
 
 
 def _merged_visual_model(arm: DualArm) -> pin.GeometryModel:

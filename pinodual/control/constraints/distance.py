@@ -64,16 +64,15 @@ def _from_text(model: pin.Model, text: bytes | str, dirs: list[str],
 
     source = str(urdf_path) if urdf_path is not None else "the model's URDF"
     xml, _ = urdf_with_checked_meshes(text, source, urdf_path, extra)
-    try:
-        geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION,
-                                           package_dirs=dirs)
-        if geom.ngeoms == 0:
-            geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
-                                               package_dirs=dirs)
-    except Exception as exc:  # Pinocchio raises RuntimeError/ValueError
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelError(f"cannot build the collision geometry ({first})") from None
-    return geom
+    from pinodual.models.native_stderr import parse_quietly
+
+    def build(kind: pin.GeometryType) -> pin.GeometryModel:
+        return parse_quietly(
+            lambda: pin.buildGeomFromUrdfString(model, xml, kind, package_dirs=dirs),
+            f"{source}: the collision geometry")
+
+    geom = build(pin.GeometryType.COLLISION)
+    return geom if geom.ngeoms else build(pin.GeometryType.VISUAL)
 
 
 def collision_model(arm: DualArm) -> pin.GeometryModel:
