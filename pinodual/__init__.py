@@ -27,9 +27,10 @@ _EXPORTS: dict[str, str] = {
     "FRAMES": "pinodual.models.dual_arm",
     "DualArm": "pinodual.models.dual_arm",
     "presets": "pinodual.models.presets",
+    # kinematics
+    "KinematicState": "pinodual.kinematics.state",
     # control
     "orientation_error": "pinodual.control.pose_error",
-    "KinematicState": "pinodual.control.state",
     "PseudoInverse": "pinodual.control.linalg",
     "pseudo_inverse": "pinodual.control.linalg",
     "NIPID": "pinodual.control.gains",
@@ -71,7 +72,7 @@ _EXPORTS: dict[str, str] = {
     "ResultsError": "pinodual.exceptions",
     "VisualizationError": "pinodual.exceptions",
 }
-_SUBMODULES = ("viz", "models", "control", "study", "testing")
+_SUBMODULES = ("viz", "kinematics", "models", "control", "study", "testing")
 
 __all__ = [
     "FRAMES",
@@ -163,7 +164,6 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from pinodual.control.pose_error import orientation_error
     from pinodual.control.simulate import Result, simulate
     from pinodual.control.stack import TaskStack
-    from pinodual.control.state import KinematicState
     from pinodual.control.tasks import (
         ConstantPose,
         FramePoseTask,
@@ -190,6 +190,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         ResultsError,
         VisualizationError,
     )
+    from pinodual.kinematics.state import KinematicState
     from pinodual.models.dh import (
         DHJoint,
         DHTable,

@@ -36,8 +36,8 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import finite_float, integer, require_type
-from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import Task
+from pinodual.kinematics.state import KinematicState
 
 __all__ = ["JacobianCheck", "check_task_jacobian"]
 

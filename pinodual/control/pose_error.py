@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual._validate import finite_array
-from pinodual.control._kernels import orientation_error_into
+from pinodual.kinematics.kernels import orientation_error_into
 
 __all__ = ["orientation_error"]
 

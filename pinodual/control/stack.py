@@ -34,7 +34,7 @@ square root of its task's ``weight``, so the level is solved in the weighted
 least-squares sense (``min sum_i w_i |J_i qdot - r_i|^2``, soft priority inside
 the level, strict priority between levels). A level of one task is unweighted.
 
-At each step the stack computes one :class:`~pinodual.control.state.KinematicState`
+At each step the stack computes one :class:`~pinodual.kinematics.state.KinematicState`
 (the frames its tasks ask for) and hands it to every task.
 
 Built-in tasks with built-in gains (:meth:`Task.kernel_terms`,
@@ -78,10 +78,10 @@ from pinodual.control.hierarchy import (
     solve_hierarchy,
 )
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
-from pinodual.control.state import KinematicState
 from pinodual.control.tasks.targets import Trajectory
 from pinodual.control.tasks.task import _EPOCH, Task, plan_epoch
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
+from pinodual.kinematics.state import KinematicState
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
 

@@ -41,9 +41,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.control.state import KinematicState
-from pinodual.control.tasks.frame import frame_pose, frame_relative_jacobian
 from pinodual.exceptions import DimensionError, FrameNotFound, ModelError
+from pinodual.kinematics.frames import frame_pose, frame_relative_jacobian
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dh import DHTable
 from pinodual.models.loading import (
     MimicJoint,

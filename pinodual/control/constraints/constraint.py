@@ -3,7 +3,7 @@
 A :class:`Constraint` turns the kinematic state of one control step into rows
 on qdot [rad/s] that the hierarchical solver (:mod:`pinodual.control.hierarchy`)
 keeps above every task level. Every concrete constraint declares the frames it
-reads from the :class:`~pinodual.control.state.KinematicState` (``frames``; the
+reads from the :class:`~pinodual.kinematics.state.KinematicState` (``frames``; the
 stack adds them to its state) and reports how far a configuration is from
 violating it (:meth:`Constraint.margin`, for the run metrics).
 """
@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from pinodual.control.state import KinematicState
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["Constraint", "ConstraintRows", "merged_joint_bounds"]

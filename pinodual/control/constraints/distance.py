@@ -36,8 +36,9 @@ from numpy.typing import NDArray
 
 from pinodual._validate import finite_float
 from pinodual.control.constraints.constraint import Constraint, ConstraintRows
-from pinodual.control.state import KinematicState
 from pinodual.exceptions import ModelError, OptionError
+from pinodual.kinematics.spatial import skew
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["GJK_TOLERANCE", "ArmDistance", "collision_model"]
@@ -92,10 +93,6 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
     return merged_geometry(
         arm, lambda single, raw, path: _from_text(single, raw, dirs, path, arm.package_dirs),
         ModelError, "collision")
-
-
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 class ArmDistance(Constraint):
@@ -268,7 +265,7 @@ class ArmDistance(Constraint):
                         ) -> NDArray[np.float64]:
         J = pin.getJointJacobian(self.arm.model, self._data, jid, frame)
         o = self._data.oMi[jid].translation
-        return np.asarray(J[:3] - _skew(p - o) @ J[3:])
+        return np.asarray(J[:3] - skew(p - o) @ J[3:])
 
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
         """One damper row per pair closer than the influence distance at ``state.q``."""

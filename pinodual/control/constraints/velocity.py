@@ -7,8 +7,8 @@ from numpy.typing import NDArray
 
 from pinodual._validate import finite_float
 from pinodual.control.constraints.constraint import Constraint, ConstraintRows
-from pinodual.control.state import KinematicState
 from pinodual.exceptions import ModelError
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["JointVelocityLimits"]

@@ -31,6 +31,10 @@ Errors (``error=``):
   ``P(t) = [[I, S(t)], [0, I]]`` (the change from ``[d/dt t; w]`` to the
   spatial twist). In both, ``d/dt e = xdot_d - J qdot`` exactly. The
   translation-only mode is the same for both error types.
+
+:func:`frame_pose` and :func:`frame_relative_jacobian` (T_rf and J_rf of a state)
+belong to the kinematics layer, :mod:`pinodual.kinematics.frames`; they are
+importable from here as well.
 """
 
 from __future__ import annotations
@@ -42,12 +46,14 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import choice
-from pinodual.control._kernels import frame_terms
 from pinodual.control.gains.provider import GainProvider
-from pinodual.control.state import KinematicState
 from pinodual.control.tasks.targets import TargetLike, Trajectory, as_trajectory
 from pinodual.control.tasks.task import KernelTerms, Mode, Task, TaskTerms, _touch, mode_rows
 from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound, ModelError
+from pinodual.kinematics.frames import frame_pose, frame_relative_jacobian
+from pinodual.kinematics.kernels import frame_terms
+from pinodual.kinematics.spatial import to_spatial
+from pinodual.kinematics.state import KinematicState
 
 if TYPE_CHECKING:
     from pinodual.models.dual_arm import DualArm
@@ -59,17 +65,6 @@ ERRORS: tuple[ErrorType, ...] = ("paper", "log")
 
 _EYE4 = np.eye(4)
 _EYE4.setflags(write=False)
-
-
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _to_spatial(t: NDArray[np.float64]) -> NDArray[np.float64]:
-    """P(t) = [[I, S(t)], [0, I]]: [d/dt t; w] -> spatial twist [d/dt t - w x t; w]."""
-    P = np.eye(6)
-    P[:3, 3:] = _skew(t)
-    return P
 
 
 def _frame_name(arm: DualArm, frame: object, what: str) -> str:
@@ -194,8 +189,8 @@ class FrameTask(Task):
         M = pin.SE3(np.array(H_d)) * pin.SE3(np.array(T)).inverse()
         Jl6 = pin.Jlog6(M)
         e[:] = pin.log6(M).vector
-        J[:] = Jl6 @ (_to_spatial(T[:3, 3]) @ self._J6)
-        xd[:] = Jl6 @ (M.inverse().action @ (_to_spatial(H_d[:3, 3]) @ vel))
+        J[:] = Jl6 @ (to_spatial(T[:3, 3]) @ self._J6)
+        xd[:] = Jl6 @ (M.inverse().action @ (to_spatial(H_d[:3, 3]) @ vel))
 
     # -- the task interface -----------------------------------------------------------
     def terms_into(
@@ -282,28 +277,3 @@ class FrameTask(Task):
         return (f"{type(self).__name__}(name={self.name!r}, frame={self.frame!r}, "
                 f"reference={ref!r}, mode={self.mode!r}, error={self.error_type!r}, "
                 f"gain={self.gain!r})")
-
-
-def frame_pose(state: KinematicState, frame: str, reference: str | None = None) -> pin.SE3:
-    """T_rf: the pose of ``frame`` in ``reference`` (the world when ``None``) at the state."""
-    H_f = state.homogeneous(frame)
-    if reference is None:
-        return pin.SE3(np.array(H_f))
-    return pin.SE3(np.array(state.homogeneous(reference))).actInv(pin.SE3(np.array(H_f)))
-
-
-def frame_relative_jacobian(
-    state: KinematicState, frame: str, reference: str | None = None
-) -> NDArray[np.float64]:
-    """J_rf (6 x nv): qdot -> [d/dt t_rf; w_rf] in r axes (the module docstring's formula)."""
-    nv = state.model.nv
-    if reference is None:
-        H_r, J_r, moves = _EYE4, np.zeros((6, nv)), False
-    else:
-        H_r, J_r, moves = (state.homogeneous(reference), state.jacobian(reference),
-                           state.moves(reference))
-    J = np.empty((6, nv))
-    frame_terms(H_r, state.homogeneous(frame), J_r, state.jacobian(frame), moves, _EYE4,
-                np.zeros(6), 0, 6,
-                np.empty(6), J, np.empty(6), np.eye(4))
-    return J

@@ -11,9 +11,9 @@ from numpy.typing import ArrayLike, NDArray
 from pinodual._validate import finite_array
 from pinodual.control._kernels import joint_terms
 from pinodual.control.gains.provider import GainProvider
-from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import KernelTerms, Task, TaskTerms, _touch
 from pinodual.exceptions import DimensionError, ModelError
+from pinodual.kinematics.state import KinematicState
 
 if TYPE_CHECKING:
     from pinodual.models.dual_arm import DualArm

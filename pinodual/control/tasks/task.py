@@ -1,7 +1,7 @@
 """The task interface: an error, its Jacobian, a feed-forward velocity and a gain.
 
 A task of dimension m on a model with nv velocity coordinates reads the
-step's :class:`~pinodual.control.state.KinematicState` and supplies:
+step's :class:`~pinodual.kinematics.state.KinematicState` and supplies:
 
 - ``error(state, t)``: e, shape (m,), pointing from the actual towards the
   desired value [task units: m, rad];
@@ -39,8 +39,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from pinodual._validate import choice, finite_float, require_type
 from pinodual.control.gains.provider import GainProvider
-from pinodual.control.state import KinematicState
 from pinodual.exceptions import DimensionError, GainError
+from pinodual.kinematics.state import KinematicState
 
 if TYPE_CHECKING:
     from pinodual.control.tasks.targets import Trajectory

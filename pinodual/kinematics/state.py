@@ -19,7 +19,7 @@ called with a new q. Its accessors hand out read-only copies, so one read
 before an update keeps its values; ``q`` is a read-only view refreshed in place.
 
 An update is one Pinocchio call (``computeJointJacobians``) and one compiled
-call (:func:`pinodual.control._kernels.frames_into`) that forms the frame
+call (:func:`pinodual.kinematics.kernels.frames_into`) that forms the frame
 placements and ``LOCAL_WORLD_ALIGNED`` Jacobians from Pinocchio's joint
 placements and joint Jacobian, with the same arithmetic as Pinocchio's
 ``updateFramePlacement`` and ``getFrameJacobian`` (the tests check equality to
@@ -38,8 +38,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.control._kernels import copy_finite, frames_into
 from pinodual.exceptions import DimensionError, FrameNotFound
+from pinodual.kinematics.kernels import copy_finite, frames_into
 
 __all__ = ["KinematicState"]
 
