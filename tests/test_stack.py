@@ -191,3 +191,46 @@ def test_a_copied_stack_steps_like_the_original(how):
     np.testing.assert_array_equal(state.q, twin.state.q)
     frame = arm.frames[2]
     np.testing.assert_array_equal(state.jacobian(frame), twin.state.jacobian(frame))
+
+
+def _twin_stacks(arm, gains):
+    """Two stacks of the same relative and absolute tasks with the given gain factories."""
+    T23, T12 = _targets(arm, arm.q0)
+    return [TaskStack([RelativePoseTask(arm, T23, gains[0]()),
+                       FramePoseTask(arm, T12, gains[1]())]) for _ in range(2)]
+
+
+def test_replacing_a_gain_or_target_is_seen_at_the_next_step(arm, rng):
+    """A replaced target or gain changes the next qdot exactly as a stack built with it;
+    the task's revision counts the replacements."""
+    import pinodual as pd
+
+    stack, fresh_source = _twin_stacks(arm, (lambda: FixedGain(1.0), lambda: FixedGain(1.0)))
+    q = arm.q0 + rng.uniform(-0.2, 0.2, 14)
+    stack.velocity(q, 0.0, 0.01)
+    relative = stack.tasks[0]
+    assert relative.revision == 0
+    new_target = arm.relative_placement(arm.q0 + 0.1)
+    relative.target = new_target
+    assert relative.revision == 1
+    relative.gain = FixedGain(2.0)
+    assert relative.revision == 2
+    T12 = arm.absolute_placement(arm.q0)
+    fresh = TaskStack([RelativePoseTask(arm, new_target, FixedGain(2.0)),
+                       FramePoseTask(arm, T12, FixedGain(1.0))])
+    np.testing.assert_array_equal(stack.velocity(q, 0.01, 0.01), fresh.velocity(q, 0.01, 0.01))
+    assert stack.compiled == [True, True]
+
+    class Halving(pd.GainProvider):  # a user provider: the stack calls it, not the kernel
+        def __call__(self, error, dt):
+            return 0.5 * np.asarray(error)
+
+    relative.gain = Halving()
+    qdot = stack.velocity(q, 0.02, 0.01)
+    assert stack.compiled == [False, True]
+    same = TaskStack([RelativePoseTask(arm, new_target, FixedGain(0.5)),
+                      FramePoseTask(arm, T12, FixedGain(1.0))])
+    np.testing.assert_allclose(qdot, same.velocity(q, 0.02, 0.01), rtol=1e-12, atol=1e-12)
+    # the other stack's tasks were not touched
+    assert [t.revision for t in fresh_source.tasks] == [0, 0]
+

@@ -44,7 +44,9 @@ solution); other tasks and providers are called through :meth:`Task.terms_into`
 and :meth:`GainProvider.command_into` first, writing into the same buffers. A
 provider shared by several tasks keeps them all on that path when one of them is
 on it, so that it steps in task order. The plan is rebuilt when a task's gain or
-target object is replaced (:func:`~pinodual.control.tasks.task.plan_epoch`).
+target object is replaced: every task advances the stack's
+:class:`~pinodual.control.tasks.task.ChangeCounter` (:meth:`Task.watch`,
+:meth:`Task.mark_changed`), which the stack compares with the value it planned at.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ from pinodual.control.hierarchy import (
 )
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
 from pinodual.control.tasks.targets import Trajectory
-from pinodual.control.tasks.task import _EPOCH, Task, plan_epoch
+from pinodual.control.tasks.task import ChangeCounter, Task
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
 from pinodual.kinematics.state import KinematicState
 
@@ -277,7 +279,11 @@ class TaskStack:
         self.commands: list[NDArray[np.float64]] = [item[6] for item in self._items]
         self._n_levels = len(self.levels)
         self._plan_frames: tuple[str, ...] | None = None
-        self._plan_epoch = -1
+        self._changes = ChangeCounter()
+        for task in self.tasks:
+            task.watch(self._changes)
+        self._planned_changes = -1
+        self._joint_data: pin.Data | None = None
         self._plan = np.zeros(K.HEADER, dtype=np.int64)
         self._pinned: list[object] = []
         self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
@@ -379,7 +385,7 @@ class TaskStack:
         self._dynamic = dynamic
         self._external = external
         self._plan_frames = state.frames
-        self._plan_epoch = plan_epoch()
+        self._planned_changes = self._changes.value
         # after the solution: the speed limits some providers ask for, then the constraints
         self._limits_speed = any(task.gain.limits_joint_speed for task in self.tasks)
         self._post = self._limits_speed or bool(self.constraints)
@@ -454,7 +460,7 @@ class TaskStack:
         # a contiguous float64 array of the right shape (planned_step checks it finite);
         # two compiled calls around the other tasks' terms_into / command_into; the
         # same steps one by one otherwise, and for every error message.
-        if (self._plan_epoch != _EPOCH[0] or type(q) is not np.ndarray
+        if (self._planned_changes != self._changes.value or type(q) is not np.ndarray
                 or q.dtype is not _F64 or q.shape != self._q_shape
                 or not q.flags.c_contiguous
                 or not (0.0 < dt < _INF and -_INF < t < _INF)):
@@ -507,7 +513,7 @@ class TaskStack:
             raise OptionError(f"t must be finite and dt finite and > 0 [s], got t={t!r}, "
                               f"dt={dt!r}")
         if (state.frames is not self._plan_frames and state.frames != self._plan_frames) \
-                or self._plan_epoch != plan_epoch():
+                or self._planned_changes != self._changes.value:
             self._build_plan(state)
         self._sample_targets(t)
         for task, e, J, xd, r, u in self._external:

@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from pinodual._validate import choice
 from pinodual.control.gains.provider import GainProvider
 from pinodual.control.tasks.targets import TargetLike, Trajectory, as_trajectory
-from pinodual.control.tasks.task import KernelTerms, Mode, Task, TaskTerms, _touch, mode_rows
+from pinodual.control.tasks.task import KernelTerms, Mode, Task, TaskTerms, mode_rows
 from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound, ModelError
 from pinodual.kinematics.frames import frame_pose, frame_relative_jacobian
 from pinodual.kinematics.kernels import frame_terms
@@ -147,7 +147,7 @@ class FrameTask(Task):
     @target.setter
     def target(self, target: TargetLike) -> None:
         self._target = as_trajectory(target)
-        _touch()
+        self.mark_changed()
 
     # -- the state's entries for this task, looked up once per state object ---------
     def _check_buffers(self, *buffers: NDArray[np.float64]) -> None:

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from pinodual._validate import finite_array
 from pinodual.control._kernels import joint_terms
 from pinodual.control.gains.provider import GainProvider
-from pinodual.control.tasks.task import KernelTerms, Task, TaskTerms, _touch
+from pinodual.control.tasks.task import KernelTerms, Task, TaskTerms
 from pinodual.exceptions import DimensionError, ModelError
 from pinodual.kinematics.state import KinematicState
 
@@ -88,7 +88,7 @@ class JointTask(Task):
     @target.setter
     def target(self, target: ArrayLike) -> None:
         self._target = finite_array(target, "joint target", (self.dim,))
-        _touch()
+        self.mark_changed()
 
     def kernel_terms(self, state: KinematicState) -> KernelTerms | None:
         """The compiled description (``None`` for a subclass overriding :meth:`terms_into`)."""

@@ -22,7 +22,11 @@ frames it reads. Everything else has a default built on those:
 - :meth:`Task.displacement` is what the Jacobian maps ``qdot dt`` to, used by
   :func:`pinodual.testing.check_task_jacobian`;
 - :meth:`Task.kernel_terms` describes the task to the stack's compiled step;
-  ``None`` (the default) keeps it on the :meth:`Task.terms_into` path.
+  ``None`` (the default) keeps it on the :meth:`Task.terms_into` path;
+- :meth:`Task.mark_changed`, :attr:`Task.revision` and :meth:`Task.watch`: a
+  stack describes its tasks to its compiled step once, gives each task its
+  :class:`ChangeCounter`, and describes them again after a task has advanced it,
+  which replacing the task's gain (or a built-in task's target) does.
 
 A user task is fastest when it overrides :meth:`Task.terms_into` and writes
 straight into the buffers it is given (the stack's own rows, no copy).
@@ -30,9 +34,10 @@ straight into the buffers it is given (the stack's own rows, no copy).
 
 from __future__ import annotations
 
+import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,25 +51,34 @@ if TYPE_CHECKING:
     from pinodual.control.tasks.targets import Trajectory
     from pinodual.models.dual_arm import DualArm
 
-__all__ = ["MODES", "KernelTerms", "Mode", "Task", "TaskTerms", "mode_rows", "plan_epoch"]
-
-_EPOCH = [0]
+__all__ = ["MODES", "ChangeCounter", "KernelTerms", "Mode", "Task", "TaskTerms", "mode_rows"]
 
 
 def _shape(value: ArrayLike) -> tuple[int, ...]:
     return value.shape if type(value) is np.ndarray else np.shape(value)
 
 
-def plan_epoch() -> int:
-    """A counter that grows whenever a task's gain or target object is replaced.
+class ChangeCounter:
+    """A count of changes to tasks, advanced by each task that watches it (:meth:`Task.watch`).
 
-    A stack compares it with the value it planned at, and plans again when it moved.
+    A :class:`~pinodual.TaskStack` gives one counter to all its tasks and, at each
+    step, compares :attr:`value` with the value it planned at (one attribute read):
+    a task that changed in a way the plan depends on has advanced it. Tasks hold
+    their counters weakly, so a counter lives as long as its stack.
+
+    Attributes:
+        value: How many changes the watched tasks have reported.
+
     """
-    return _EPOCH[0]
 
+    __slots__ = ("__weakref__", "value")
 
-def _touch() -> None:
-    _EPOCH[0] += 1
+    def __init__(self) -> None:
+        self.value = 0
+
+    def __repr__(self) -> str:
+        return f"ChangeCounter(value={self.value})"
+
 
 Mode = Literal["pose", "position", "orientation"]
 MODES: tuple[Mode, ...] = ("pose", "position", "orientation")
@@ -171,6 +185,8 @@ class Task(ABC):
         self.nv = int(arm.nv)
         self._zeros = np.zeros(self.dim)
         self._zeros.setflags(write=False)
+        self._revision = 0
+        self._watchers: weakref.WeakSet[ChangeCounter] = weakref.WeakSet()
 
     @property
     def gain(self) -> GainProvider:
@@ -185,7 +201,42 @@ class Task(ABC):
             raise GainError(f"task '{self.name}' has {self.dim} rows but its gain {gain!r} "
                             f"has dimension {gain.dim}")
         self._gain = gain
-        _touch()
+        self.mark_changed()
+
+    @property
+    def revision(self) -> int:
+        """How many times :meth:`mark_changed` was called on this task."""
+        return self._revision
+
+    def watch(self, counter: ChangeCounter) -> None:
+        """Advance ``counter`` at every :meth:`mark_changed` (held weakly).
+
+        A :class:`~pinodual.TaskStack` calls it with its own counter when it is built.
+        """
+        self._watchers.add(counter)
+
+    def mark_changed(self) -> None:
+        """Tell every stack holding this task to describe it again at its next step.
+
+        Advances :attr:`revision` and every watching :class:`ChangeCounter`. Called
+        when the task's gain is replaced and, for built-in tasks, when their target
+        is (what the stack's compiled step reads, :meth:`kernel_terms` and the gain's
+        ``kernel_gain``, is described once per change); a task whose
+        :meth:`kernel_terms` depends on other attributes calls it when it replaces them.
+        """
+        self._revision += 1
+        for counter in self._watchers:
+            counter.value += 1
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A copy (``copy``, ``pickle``) is watched by no stack: the stacks watch the original."""
+        state = self.__dict__.copy()
+        state["_watchers"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._watchers = weakref.WeakSet()
 
     def kernel_terms(self, state: KinematicState) -> KernelTerms | None:
         """How the stack's compiled step computes this task at ``state``, or ``None``.
