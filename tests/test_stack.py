@@ -234,3 +234,27 @@ def test_replacing_a_gain_or_target_is_seen_at_the_next_step(arm, rng):
     # the other stack's tasks were not touched
     assert [t.revision for t in fresh_source.tasks] == [0, 0]
 
+
+def test_a_failed_compiled_gain_raises_its_providers_error(arm):
+    """NI-PID weights that sum to zero stop the compiled step; the stack raises the error
+    of the provider of that task (GainProvider.kernel_error), naming the component."""
+    import pinodual as pd
+
+    def zero_in(component):
+        weights = np.full((6, 3), 0.5)
+        weights[component] = 0.0
+        return weights
+
+    class Named(pd.NIPID):
+        def kernel_error(self, component):
+            return pd.GainError(f"the second task's provider, component {component}")
+
+    for gain, message in (
+            (lambda: pd.NIPID(6, 1.0, 0.1, 0.1, 0.1, weights=zero_in(4)),
+             r"NI-PID weights sum to zero for component\(s\) \[4\]"),
+            (lambda: Named(6, 1.0, 0.1, 0.1, 0.1, weights=zero_in(2)),
+             "the second task's provider, component 2")):
+        stack, _ = _twin_stacks(arm, (lambda: FixedGain(1.0), gain))
+        assert stack.compiled == [True, True]
+        with pytest.raises(pd.GainError, match=message):
+            stack.velocity(arm.q0 + 0.05, 0.0, 0.01)

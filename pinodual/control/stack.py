@@ -47,6 +47,9 @@ on it, so that it steps in task order. The plan is rebuilt when a task's gain or
 target object is replaced: every task advances the stack's
 :class:`~pinodual.control.tasks.task.ChangeCounter` (:meth:`Task.watch`,
 :meth:`Task.mark_changed`), which the stack compares with the value it planned at.
+A provider that cannot step a component in the compiled step (NI-PID weights that
+sum to zero) names the error the stack raises, through
+:meth:`GainProvider.kernel_error`.
 """
 
 from __future__ import annotations
@@ -72,7 +75,6 @@ from pinodual.control._kernels import (
     stack_step,
 )
 from pinodual.control.constraints.constraint import Constraint, merged_joint_bounds
-from pinodual.control.gains.nipid import zero_weights_error
 from pinodual.control.hierarchy import (
     HIERARCHY_METHODS,
     HierarchyMethod,
@@ -543,7 +545,8 @@ class TaskStack:
         if code == self._n_levels and self.solver == "fast":
             return self._qdot.copy()
         if code == K.STEP_GAIN_FAILED:
-            raise zero_weights_error(int(self._plan[K.HDR_ERR_COMP]))
+            task = self._items[int(self._plan[K.HDR_ERR_ITEM])][0]
+            raise task.gain.kernel_error(int(self._plan[K.HDR_ERR_COMP]))
         if code < 0:
             raise DimensionError("the stack's compiled step does not fit its buffers "
                                  f"(state frames {state.frames})")

@@ -165,6 +165,10 @@ class NIPID(GainProvider):
     def _bad(self, component: int) -> GainError:
         return zero_weights_error(component)
 
+    def kernel_error(self, component: int) -> GainError:
+        """Eq. (7) cannot normalise: the weights of ``component`` sum to zero."""
+        return zero_weights_error(component)
+
     def kernel_gain(self, dim: int) -> KernelGain | None:
         """``("nipid", (S, P))``: the packed state this provider steps, read in place.
 

@@ -56,7 +56,9 @@ class GainProvider(ABC):
       (the stack reads the flag when it builds its step: at construction and
       after a task's gain or target is replaced);
     - :meth:`kernel_gain`: the description the stack's compiled step uses for
-      built-in providers; ``None`` (the default) keeps :meth:`command_into`.
+      built-in providers; ``None`` (the default) keeps :meth:`command_into`;
+    - :meth:`kernel_error`: the error the stack raises when the compiled step
+      could not apply the provider to a component.
     """
 
     dim: int | None = None
@@ -109,6 +111,17 @@ class GainProvider(ABC):
         stack calls :meth:`command_into` at each step.
         """
         return None
+
+    def kernel_error(self, component: int) -> GainError:
+        """The error for a compiled step that could not apply this provider to ``component``.
+
+        The stack raises it when its compiled step (which applies the providers
+        that :meth:`kernel_gain` describes) stops at this provider's row
+        ``component`` (0-based); :class:`~pinodual.NIPID` says that its weights sum
+        to zero there.
+        """
+        return GainError(f"{type(self).__name__} could not compute the command of "
+                         f"component {component}")
 
     def log_state(self) -> Mapping[str, NDArray[np.float64]]:
         """Internal state after the last step, by name (arrays are copied by the logger).
