@@ -378,7 +378,7 @@ class TaskStack:
         # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
         # the stack's own state, which reads Pinocchio's joint data in place
         own = self.state
-        addressed = (own._any_moving and state.frames is own.frames
+        addressed = (own.buffers.moving and state.frames is own.frames
                      and self._state_into_plan(header, own))
         fused = addressed and not external
         self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
@@ -396,7 +396,9 @@ class TaskStack:
         self._fused_state = own if fused else None
         # the state velocity(q) steps in two compiled calls around the tasks outside them
         self._split_state = own if addressed and not fused else None
-        self._q_shape = own._q.shape
+        self._q_shape = own.q.shape
+        # the Pinocchio data whose joint pass those two paths run (the state's own)
+        self._joint_data = own.buffers.data
         self._plain = self._fast and not self._post
 
     def _state_into_plan(self, header: NDArray[np.int64], own: KinematicState) -> bool:
@@ -408,17 +410,18 @@ class TaskStack:
         workspace lives as long as the stack. False, with nothing written, when
         the state cannot be stepped that way.
         """
-        oMi = own._oMi
+        b = own.buffers
+        oMi = b.joint_placements
         if oMi is None:
             return False
         nv, k = int(self.arm.nv), len(own.frames)
-        arrays = ((K.HDR_S_Q, own._q, (int(own._q.shape[0]),), _F64),
-                  (K.HDR_S_JWT, own._JwT, (nv, 6), _F64),
+        arrays = ((K.HDR_S_Q, b.q, (int(b.q.shape[0]),), _F64),
+                  (K.HDR_S_JWT, b.joint_jacobian_T, (nv, 6), _F64),
                   (K.HDR_S_OMI, oMi, (oMi.shape[0], 12), _F64),
-                  (K.HDR_S_META, own._meta, (k, 2 + nv), np.dtype(np.int64)),
-                  (K.HDR_S_PLACEMENT, own._placement, (k, 12), _F64),
-                  (K.HDR_S_H, own._H, (k, 4, 4), _F64),
-                  (K.HDR_S_J, own._J, (k, 6, nv), _F64),
+                  (K.HDR_S_META, b.frame_meta, (k, 2 + nv), np.dtype(np.int64)),
+                  (K.HDR_S_PLACEMENT, b.frame_placements, (k, 12), _F64),
+                  (K.HDR_S_H, b.H, (k, 4, 4), _F64),
+                  (K.HDR_S_J, b.J, (k, 6, nv), _F64),
                   (K.HDR_S_W, self._W, (int(self._W.shape[0]),), _F64))
         for _key, arr, shape, dtype in arrays:
             if (arr.dtype != dtype or arr.shape != shape or not arr.flags.c_contiguous
@@ -427,7 +430,7 @@ class TaskStack:
         for key, arr, _shape, _dtype in arrays:
             header[key] = int(arr.ctypes.data)
         header[K.HDR_S_NQ], header[K.HDR_S_NJ], header[K.HDR_S_K] = (
-            own._q.shape[0], oMi.shape[0], k)
+            b.q.shape[0], oMi.shape[0], k)
         header[K.HDR_S_SICILIANO] = int(self._siciliano)
         header[K.HDR_S_COND] = self._wstart["cond"]
         header[K.HDR_S_READY] = 1
@@ -471,7 +474,7 @@ class TaskStack:
             return self._split_velocity(state, q, t, dt)
         if state is not self._fused_state:
             return self.velocity_at(state.update(q), t, dt)
-        pin.computeJointJacobians(self.arm.model, state._data, q)
+        pin.computeJointJacobians(self.arm.model, self._joint_data, q)
         if self._dynamic:
             self._sample_targets(t)
         code = planned_step(q, self._plan, dt, self.damping)
@@ -489,7 +492,7 @@ class TaskStack:
         addresses (the same arithmetic, bit for bit); the tasks outside the
         compiled step run between them.
         """
-        pin.computeJointJacobians(self.arm.model, state._data, q)
+        pin.computeJointJacobians(self.arm.model, self._joint_data, q)
         code = planned_frames(q, self._plan)
         if code == K.STEP_BAD_Q:
             raise DimensionError("q must be finite")  # the state is left as it was
@@ -521,7 +524,8 @@ class TaskStack:
         for task, e, J, xd, r, u in self._external:
             task.terms_into(state, t, e, J, xd)
             task.gain.command_into(e, dt, xd, r, u)
-        code = stack_step(state._H, state._J, state._q, self._plan, self._W, dt,
+        b = state.buffers
+        code = stack_step(b.H, b.J, b.q, self._plan, self._W, dt,
                           self._siciliano, self.damping, self._step_cond)
         return self._after(state, self._finish(code, state), dt)
 

@@ -26,13 +26,18 @@ placements and joint Jacobian, with the same arithmetic as Pinocchio's
 the last bit). The joint placements are read in place from the ``Data`` the
 state owns; if Pinocchio's memory layout is not the one expected (checked when
 the state is built), the update calls those two functions per frame instead.
+
+Compiled code that completes an update in place (the control stack's one-call
+step) reads the state's own arrays through :attr:`KinematicState.buffers`, a
+documented, typed view (:class:`StateBuffers`); nothing outside this module reads
+the state's private attributes.
 """
 
 from __future__ import annotations
 
 import ctypes
 from collections.abc import Iterable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -41,7 +46,7 @@ from numpy.typing import NDArray
 from pinodual.exceptions import DimensionError, FrameNotFound
 from pinodual.kinematics.kernels import copy_finite, frames_into
 
-__all__ = ["KinematicState"]
+__all__ = ["KinematicState", "StateBuffers"]
 
 
 def _read_only_copy(arr: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -82,6 +87,48 @@ def _joint_placements(model: pin.Model, data: pin.Data) -> NDArray[np.float64] |
                 and np.array_equal(view[j, 9:], data.oMi[j].translation)):
             return None
     return view
+
+
+class StateBuffers(NamedTuple):
+    """The arrays a :class:`KinematicState` computes into, as they are (no copies).
+
+    For compiled code that reads the state in place or completes its update
+    (``computeJointJacobians`` on :attr:`data`, then
+    :func:`~pinodual.kinematics.kernels.frames_into` on the arrays below, with
+    :attr:`q` copied in): every array is made once, when the state is built, and
+    lives as long as the state. They are writable; writing anything but a
+    complete update into them corrupts the state. Frame i is ``state.frames[i]``.
+
+    Attributes:
+        q: The state's configuration, shape (nq,) [rad].
+        H: World placements H_wf, shape (k, 4, 4) [m].
+        J: ``LOCAL_WORLD_ALIGNED`` Jacobians J_f, shape (k, 6, nv): ``J_f qdot =
+            [v; w]`` of f's origin, world axes [m/s, rad/s].
+        data: The Pinocchio ``Data`` the state owns (its joint placements and joint
+            Jacobian are the input of :func:`~pinodual.kinematics.kernels.frames_into`).
+        joint_jacobian_T: ``data.J`` transposed, shape (nv, 6): row c is joint
+            velocity c's world spatial twist [v; w] at the world origin.
+        joint_placements: ``data.oMi`` as one (njoints, 12) array [R (column-major), t]
+            over Pinocchio's memory, or ``None`` when Pinocchio's layout is not the
+            expected one (the state then updates through Pinocchio's per-frame calls).
+        frame_meta: Per frame, [parent joint (-1: fixed to the world), number c of
+            support columns, the c velocity indices of the parent's support, ...],
+            shape (k, 2 + nv), int64.
+        frame_placements: Per frame, [R (row-major), t] of the frame in its parent
+            joint, shape (k, 12) [m].
+        moving: Whether any frame moves (False: every update leaves H and J as they are).
+
+    """
+
+    q: NDArray[np.float64]
+    H: NDArray[np.float64]
+    J: NDArray[np.float64]
+    data: pin.Data
+    joint_jacobian_T: NDArray[np.float64]
+    joint_placements: NDArray[np.float64] | None
+    frame_meta: NDArray[np.int64]
+    frame_placements: NDArray[np.float64]
+    moving: bool
 
 
 class KinematicState:
@@ -155,6 +202,8 @@ class KinematicState:
         self._update_moving = [(i, fid) for i, fid in enumerate(ids) if self._moving[i]]
         self._views = [(_read_only_view(self._H[i]), _read_only_view(self._J[i]))
                        for i in range(k)]
+        self._buffers = StateBuffers(self._q, self._H, self._J, self._data, self._JwT,
+                                     self._oMi, self._meta, self._placement, self._any_moving)
         self.update(self._q if q is None else q)
 
     def _moves(self, fid: int) -> bool:
@@ -213,6 +262,11 @@ class KinematicState:
             self._H[i] = pin.updateFramePlacement(model, data, fid).homogeneous
             self._J[i] = pin.getFrameJacobian(model, data, fid, lwa)
         return self
+
+    @property
+    def buffers(self) -> StateBuffers:
+        """The state's own arrays, not copied (see :class:`StateBuffers`; do not write them)."""
+        return self._buffers
 
     @property
     def H(self) -> NDArray[np.float64]:

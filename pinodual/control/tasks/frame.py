@@ -205,7 +205,8 @@ class FrameTask(Task):
             slot = self._slot
         assert slot is not None
         _, f, r, moves = slot
-        Hs, Js = state._H, state._J
+        buffers = state.buffers  # this step's H_wf and J_f of every frame, in place
+        Hs, Js = buffers.H, buffers.J
         H_r, J_r = (_EYE4, self._Jzero) if r < 0 else (Hs[r], Js[r])
         if self._log:
             ok = frame_terms(H_r, Hs[f], J_r, Js[f], moves, H_d, vel, 0, 6, self._e6,
