@@ -43,7 +43,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.exceptions import DimensionError, FrameNotFound
+from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound
 from pinodual.kinematics.kernels import copy_finite, frames_into
 
 __all__ = ["KinematicState", "StateBuffers"]
@@ -87,6 +87,21 @@ def _joint_placements(model: pin.Model, data: pin.Data) -> NDArray[np.float64] |
                 and np.array_equal(view[j, 9:], data.oMi[j].translation)):
             return None
     return view
+
+
+def _frame_names(frames: object) -> list[str]:
+    """The frame names of ``frames`` (a name or an iterable of names), duplicates dropped."""
+    if isinstance(frames, str):
+        return [frames]
+    if isinstance(frames, bytes) or not isinstance(frames, Iterable):
+        raise ArgumentTypeError(f"frames must be a frame name or a sequence of frame names, "
+                                f"got {type(frames).__name__}")
+    names = list(frames)
+    for i, name in enumerate(names):
+        if not isinstance(name, str):
+            raise ArgumentTypeError(f"frames[{i}] must be a frame name (str), got "
+                                    f"{type(name).__name__}")
+    return list(dict.fromkeys(names))
 
 
 class StateBuffers(NamedTuple):
@@ -147,16 +162,19 @@ class KinematicState:
             :meth:`update` refreshes in place; copy it to keep it).
 
     Raises:
+        ArgumentTypeError: ``model`` is not a ``pinocchio.Model``, or ``frames`` is not
+            a frame name or a sequence of them.
         FrameNotFound: A frame is not in the model.
+        DimensionError: ``q`` is not nq finite numbers.
 
     """
 
     def __init__(
         self, model: pin.Model, frames: Iterable[str], q: NDArray[np.float64] | None = None
     ) -> None:
-        if isinstance(frames, str):
-            frames = [frames]
-        names = list(dict.fromkeys(str(f) for f in frames))
+        if not isinstance(model, pin.Model):
+            raise ArgumentTypeError(f"model must be a pinocchio.Model, got {type(model).__name__}")
+        names = _frame_names(frames)
         existing = [f.name for f in model.frames]
         ids = []
         for name in names:
