@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from pinodual.control._kernels import COND_LIMIT, _solve, solve_scratch_size
+from pinodual.control._kernels import COND_LIMIT, solve_scratch_size, solve_with_scratch
 
 __all__ = [
     "BOX_CROSSED",
@@ -579,8 +579,8 @@ def held_solve(J: NDArray[np.float64], r: NDArray[np.float64], offsets: NDArray[
     qdot = np.zeros(nv)
     Qa = np.zeros((nv, nv))
     cond = COND_LIMIT if rcond == 0.0 else min(COND_LIMIT, 1.0 / (rcond * m_max))
-    solved = _solve(Jf, rf, offsets, True, 0.0, qdot, Qa, cond,
-                    np.empty(solve_scratch_size(nv, m_max)))
+    solved = solve_with_scratch(Jf, rf, offsets, True, 0.0, qdot, Qa, cond,
+                                np.empty(solve_scratch_size(nv, m_max)))
     if solved != nl:
         empty = np.zeros(0)
         y, _ = on_active_set(J, r, offsets, np.zeros((0, nv)), empty, empty, lb, ub,

@@ -50,6 +50,7 @@ __all__ = [
     "planned_step",
     "planned_terms",
     "solve_scratch_size",
+    "solve_with_scratch",
     "stack_solve",
     "stack_step",
     "step_from_q",
@@ -476,7 +477,7 @@ def solve_scratch_size(n: int, m_max: int) -> int:
 
 
 @_jit
-def _solve(
+def solve_with_scratch(
     J_all: np.ndarray, r_all: np.ndarray, offsets: np.ndarray, siciliano: bool,
     damping: float, qdot: np.ndarray, Qa: np.ndarray, cond_limit: float, ws: np.ndarray,
 ) -> int:
@@ -617,7 +618,7 @@ def stack_solve(
     m_max = 1
     for k in range(offsets.shape[0] - 1):
         m_max = max(m_max, offsets[k + 1] - offsets[k])
-    return _solve(J_all, r_all, offsets, siciliano, damping, qdot, Qa, cond_limit,
+    return solve_with_scratch(J_all, r_all, offsets, siciliano, damping, qdot, Qa, cond_limit,
                   np.empty(solve_scratch_size(n, m_max)))
 
 
@@ -877,7 +878,8 @@ def stack_step(Hs: np.ndarray, Js: np.ndarray, q: np.ndarray, plan: np.ndarray,
                 r_i[i] *= s
     if cond_limit < 0.0:  # the caller solves (the SVD path)
         return 0
-    return _solve(J, r, plan[o_off:o_off + L + 1], siciliano, damping, qdot, Qa, cond_limit,
+    return solve_with_scratch(J, r, plan[o_off:o_off + L + 1], siciliano, damping, qdot, Qa,
+                              cond_limit,
                   sscr)
 
 
