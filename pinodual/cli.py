@@ -15,16 +15,21 @@ from __future__ import annotations
 import argparse
 import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, NoReturn
 
+from pinodual._cli_common import (
+    EXIT_DIVERGED,
+    EXIT_OK,
+    EXIT_USAGE,
+    NUMERIC_TYPES,
+    finite_float,
+    path_arg,
+    print_error,
+)
 from pinodual.exceptions import PinodualError
 
 __all__ = ["EXIT_DIVERGED", "EXIT_OK", "EXIT_USAGE", "main"]
-
-EXIT_OK = 0
-EXIT_USAGE = 2
-EXIT_DIVERGED = 3
 
 _NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|infinity|nan)$",
                      re.IGNORECASE)
@@ -43,37 +48,6 @@ def _on_sigterm(signum: int, frame: object) -> None:
 
     mark_interrupted()
     raise _Terminated()
-
-
-def print_error(message: str, kind: str = "error") -> None:
-    """Print ``message`` as one line ``pinodual: <kind>: ...`` on stderr."""
-    line = " ".join(str(message).split())
-    print(f"pinodual: {kind}: {line}", file=sys.stderr)
-
-
-def finite_float(text: str) -> float:
-    """Argument type: a finite number (surrounding blanks ignored)."""
-    text = text.strip()
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if value != value or value in (float("inf"), float("-inf")):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return value
-
-
-def path_arg(text: str) -> str:
-    """Argument type: a non-empty path, kept as typed (a trailing slash matters)."""
-    if not text:
-        raise argparse.ArgumentTypeError("empty path")
-    if "\0" in text:
-        raise argparse.ArgumentTypeError(f"not a valid path: {text!r}")
-    return text
-
-
-NUMERIC_TYPES: set[Callable[[str], Any]] = {finite_float}
-"""Argument types whose values may be negative numbers (``-1e-3``); see :class:`_Parser`."""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from pinodual.cli import EXIT_DIVERGED, EXIT_OK, NUMERIC_TYPES, path_arg, print_error
+from pinodual._cli_common import EXIT_DIVERGED, EXIT_OK, NUMERIC_TYPES, path_arg, print_error
 from pinodual.exceptions import ConfigError
 
 __all__ = ["register"]
