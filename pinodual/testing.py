@@ -37,9 +37,9 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import finite_float, integer, require_type
-from pinodual.control.state import KinematicState
 from pinodual.control.tasks.task import Task
 from pinodual.exceptions import DimensionError, OptionError, PinodualError
+from pinodual.kinematics.state import KinematicState
 
 __all__ = ["MAX_DIRECTIONS", "JacobianCheck", "check_task_jacobian"]
 

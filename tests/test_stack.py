@@ -191,3 +191,70 @@ def test_a_copied_stack_steps_like_the_original(how):
     np.testing.assert_array_equal(state.q, twin.state.q)
     frame = arm.frames[2]
     np.testing.assert_array_equal(state.jacobian(frame), twin.state.jacobian(frame))
+
+
+def _twin_stacks(arm, gains):
+    """Two stacks of the same relative and absolute tasks with the given gain factories."""
+    T23, T12 = _targets(arm, arm.q0)
+    return [TaskStack([RelativePoseTask(arm, T23, gains[0]()),
+                       FramePoseTask(arm, T12, gains[1]())]) for _ in range(2)]
+
+
+def test_replacing_a_gain_or_target_is_seen_at_the_next_step(arm, rng):
+    """A replaced target or gain changes the next qdot exactly as a stack built with it;
+    the task's revision counts the replacements."""
+    import pinodual as pd
+
+    stack, fresh_source = _twin_stacks(arm, (lambda: FixedGain(1.0), lambda: FixedGain(1.0)))
+    q = arm.q0 + rng.uniform(-0.2, 0.2, 14)
+    stack.velocity(q, 0.0, 0.01)
+    relative = stack.tasks[0]
+    assert relative.revision == 0
+    new_target = arm.relative_placement(arm.q0 + 0.1)
+    relative.target = new_target
+    assert relative.revision == 1
+    relative.gain = FixedGain(2.0)
+    assert relative.revision == 2
+    T12 = arm.absolute_placement(arm.q0)
+    fresh = TaskStack([RelativePoseTask(arm, new_target, FixedGain(2.0)),
+                       FramePoseTask(arm, T12, FixedGain(1.0))])
+    np.testing.assert_array_equal(stack.velocity(q, 0.01, 0.01), fresh.velocity(q, 0.01, 0.01))
+    assert stack.compiled == [True, True]
+
+    class Halving(pd.GainProvider):  # a user provider: the stack calls it, not the kernel
+        def __call__(self, error, dt):
+            return 0.5 * np.asarray(error)
+
+    relative.gain = Halving()
+    qdot = stack.velocity(q, 0.02, 0.01)
+    assert stack.compiled == [False, True]
+    same = TaskStack([RelativePoseTask(arm, new_target, FixedGain(0.5)),
+                      FramePoseTask(arm, T12, FixedGain(1.0))])
+    np.testing.assert_allclose(qdot, same.velocity(q, 0.02, 0.01), rtol=1e-12, atol=1e-12)
+    # the other stack's tasks were not touched
+    assert [t.revision for t in fresh_source.tasks] == [0, 0]
+
+
+def test_a_failed_compiled_gain_raises_its_providers_error(arm):
+    """NI-PID weights that sum to zero stop the compiled step; the stack raises the error
+    of the provider of that task (GainProvider.kernel_error), naming the component."""
+    import pinodual as pd
+
+    def zero_in(component):
+        weights = np.full((6, 3), 0.5)
+        weights[component] = 0.0
+        return weights
+
+    class Named(pd.NIPID):
+        def kernel_error(self, component):
+            return pd.GainError(f"the second task's provider, component {component}")
+
+    for gain, message in (
+            (lambda: pd.NIPID(6, 1.0, 0.1, 0.1, 0.1, weights=zero_in(4)),
+             r"NI-PID weights sum to zero for component\(s\) \[4\]"),
+            (lambda: Named(6, 1.0, 0.1, 0.1, 0.1, weights=zero_in(2)),
+             "the second task's provider, component 2")):
+        stack, _ = _twin_stacks(arm, (lambda: FixedGain(1.0), gain))
+        assert stack.compiled == [True, True]
+        with pytest.raises(pd.GainError, match=message):
+            stack.velocity(arm.q0 + 0.05, 0.0, 0.01)

@@ -34,7 +34,7 @@ square root of its task's ``weight``, so the level is solved in the weighted
 least-squares sense (``min sum_i w_i |J_i qdot - r_i|^2``, soft priority inside
 the level, strict priority between levels). A level of one task is unweighted.
 
-At each step the stack computes one :class:`~pinodual.control.state.KinematicState`
+At each step the stack computes one :class:`~pinodual.kinematics.state.KinematicState`
 (the frames its tasks ask for) and hands it to every task.
 
 Built-in tasks with built-in gains (:meth:`Task.kernel_terms`,
@@ -44,7 +44,12 @@ solution); other tasks and providers are called through :meth:`Task.terms_into`
 and :meth:`GainProvider.command_into` first, writing into the same buffers. A
 provider shared by several tasks keeps them all on that path when one of them is
 on it, so that it steps in task order. The plan is rebuilt when a task's gain or
-target object is replaced (:func:`~pinodual.control.tasks.task.plan_epoch`).
+target object is replaced: every task advances the stack's
+:class:`~pinodual.control.tasks.task.ChangeCounter` (:meth:`Task.watch`,
+:meth:`Task.mark_changed`), which the stack compares with the value it planned at.
+A provider that cannot step a component in the compiled step (NI-PID weights that
+sum to zero) names the error the stack raises, through
+:meth:`GainProvider.kernel_error`.
 """
 
 from __future__ import annotations
@@ -70,7 +75,6 @@ from pinodual.control._kernels import (
     stack_step,
 )
 from pinodual.control.constraints.constraint import Constraint, merged_joint_bounds
-from pinodual.control.gains.nipid import zero_weights_error
 from pinodual.control.hierarchy import (
     HIERARCHY_METHODS,
     HierarchyMethod,
@@ -78,10 +82,10 @@ from pinodual.control.hierarchy import (
     solve_hierarchy,
 )
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
-from pinodual.control.state import KinematicState
 from pinodual.control.tasks.targets import Trajectory
-from pinodual.control.tasks.task import _EPOCH, Task, plan_epoch
+from pinodual.control.tasks.task import ChangeCounter, Task
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
+from pinodual.kinematics.state import KinematicState
 
 __all__ = ["PROJECTIONS", "SOLVERS", "Projection", "Solver", "TaskStack"]
 
@@ -277,7 +281,11 @@ class TaskStack:
         self.commands: list[NDArray[np.float64]] = [item[6] for item in self._items]
         self._n_levels = len(self.levels)
         self._plan_frames: tuple[str, ...] | None = None
-        self._plan_epoch = -1
+        self._changes = ChangeCounter()
+        for task in self.tasks:
+            task.watch(self._changes)
+        self._planned_changes = -1
+        self._joint_data: pin.Data | None = None
         self._plan = np.zeros(K.HEADER, dtype=np.int64)
         self._pinned: list[object] = []
         self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
@@ -370,7 +378,7 @@ class TaskStack:
         # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
         # the stack's own state, which reads Pinocchio's joint data in place
         own = self.state
-        addressed = (own._any_moving and state.frames is own.frames
+        addressed = (own.buffers.moving and state.frames is own.frames
                      and self._state_into_plan(header, own))
         fused = addressed and not external
         self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
@@ -379,7 +387,7 @@ class TaskStack:
         self._dynamic = dynamic
         self._external = external
         self._plan_frames = state.frames
-        self._plan_epoch = plan_epoch()
+        self._planned_changes = self._changes.value
         # after the solution: the speed limits some providers ask for, then the constraints
         self._limits_speed = any(task.gain.limits_joint_speed for task in self.tasks)
         self._post = self._limits_speed or bool(self.constraints)
@@ -388,7 +396,9 @@ class TaskStack:
         self._fused_state = own if fused else None
         # the state velocity(q) steps in two compiled calls around the tasks outside them
         self._split_state = own if addressed and not fused else None
-        self._q_shape = own._q.shape
+        self._q_shape = own.q.shape
+        # the Pinocchio data whose joint pass those two paths run (the state's own)
+        self._joint_data = own.buffers.data
         self._plain = self._fast and not self._post
 
     def _state_into_plan(self, header: NDArray[np.int64], own: KinematicState) -> bool:
@@ -400,17 +410,18 @@ class TaskStack:
         workspace lives as long as the stack. False, with nothing written, when
         the state cannot be stepped that way.
         """
-        oMi = own._oMi
+        b = own.buffers
+        oMi = b.joint_placements
         if oMi is None:
             return False
         nv, k = int(self.arm.nv), len(own.frames)
-        arrays = ((K.HDR_S_Q, own._q, (int(own._q.shape[0]),), _F64),
-                  (K.HDR_S_JWT, own._JwT, (nv, 6), _F64),
+        arrays = ((K.HDR_S_Q, b.q, (int(b.q.shape[0]),), _F64),
+                  (K.HDR_S_JWT, b.joint_jacobian_T, (nv, 6), _F64),
                   (K.HDR_S_OMI, oMi, (oMi.shape[0], 12), _F64),
-                  (K.HDR_S_META, own._meta, (k, 2 + nv), np.dtype(np.int64)),
-                  (K.HDR_S_PLACEMENT, own._placement, (k, 12), _F64),
-                  (K.HDR_S_H, own._H, (k, 4, 4), _F64),
-                  (K.HDR_S_J, own._J, (k, 6, nv), _F64),
+                  (K.HDR_S_META, b.frame_meta, (k, 2 + nv), np.dtype(np.int64)),
+                  (K.HDR_S_PLACEMENT, b.frame_placements, (k, 12), _F64),
+                  (K.HDR_S_H, b.H, (k, 4, 4), _F64),
+                  (K.HDR_S_J, b.J, (k, 6, nv), _F64),
                   (K.HDR_S_W, self._W, (int(self._W.shape[0]),), _F64))
         for _key, arr, shape, dtype in arrays:
             if (arr.dtype != dtype or arr.shape != shape or not arr.flags.c_contiguous
@@ -419,7 +430,7 @@ class TaskStack:
         for key, arr, _shape, _dtype in arrays:
             header[key] = int(arr.ctypes.data)
         header[K.HDR_S_NQ], header[K.HDR_S_NJ], header[K.HDR_S_K] = (
-            own._q.shape[0], oMi.shape[0], k)
+            b.q.shape[0], oMi.shape[0], k)
         header[K.HDR_S_SICILIANO] = int(self._siciliano)
         header[K.HDR_S_COND] = self._wstart["cond"]
         header[K.HDR_S_READY] = 1
@@ -454,7 +465,7 @@ class TaskStack:
         # a contiguous float64 array of the right shape (planned_step checks it finite);
         # two compiled calls around the other tasks' terms_into / command_into; the
         # same steps one by one otherwise, and for every error message.
-        if (self._plan_epoch != _EPOCH[0] or type(q) is not np.ndarray
+        if (self._planned_changes != self._changes.value or type(q) is not np.ndarray
                 or q.dtype is not _F64 or q.shape != self._q_shape
                 or not q.flags.c_contiguous
                 or not (0.0 < dt < _INF and -_INF < t < _INF)):
@@ -463,7 +474,7 @@ class TaskStack:
             return self._split_velocity(state, q, t, dt)
         if state is not self._fused_state:
             return self.velocity_at(state.update(q), t, dt)
-        pin.computeJointJacobians(self.arm.model, state._data, q)
+        pin.computeJointJacobians(self.arm.model, self._joint_data, q)
         if self._dynamic:
             self._sample_targets(t)
         code = planned_step(q, self._plan, dt, self.damping)
@@ -481,7 +492,7 @@ class TaskStack:
         addresses (the same arithmetic, bit for bit); the tasks outside the
         compiled step run between them.
         """
-        pin.computeJointJacobians(self.arm.model, state._data, q)
+        pin.computeJointJacobians(self.arm.model, self._joint_data, q)
         code = planned_frames(q, self._plan)
         if code == K.STEP_BAD_Q:
             raise DimensionError("q must be finite")  # the state is left as it was
@@ -507,13 +518,14 @@ class TaskStack:
             raise OptionError(f"t must be finite and dt finite and > 0 [s], got t={t!r}, "
                               f"dt={dt!r}")
         if (state.frames is not self._plan_frames and state.frames != self._plan_frames) \
-                or self._plan_epoch != plan_epoch():
+                or self._planned_changes != self._changes.value:
             self._build_plan(state)
         self._sample_targets(t)
         for task, e, J, xd, r, u in self._external:
             task.terms_into(state, t, e, J, xd)
             task.gain.command_into(e, dt, xd, r, u)
-        code = stack_step(state._H, state._J, state._q, self._plan, self._W, dt,
+        b = state.buffers
+        code = stack_step(b.H, b.J, b.q, self._plan, self._W, dt,
                           self._siciliano, self.damping, self._step_cond)
         return self._after(state, self._finish(code, state), dt)
 
@@ -537,7 +549,8 @@ class TaskStack:
         if code == self._n_levels and self.solver == "fast":
             return self._qdot.copy()
         if code == K.STEP_GAIN_FAILED:
-            raise zero_weights_error(int(self._plan[K.HDR_ERR_COMP]))
+            task = self._items[int(self._plan[K.HDR_ERR_ITEM])][0]
+            raise task.gain.kernel_error(int(self._plan[K.HDR_ERR_COMP]))
         if code < 0:
             raise DimensionError("the stack's compiled step does not fit its buffers "
                                  f"(state frames {state.frames})")

@@ -42,9 +42,9 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from pinodual._validate import check_rotation, file_path, folders, ordered_names, shown
-from pinodual.control.state import KinematicState
-from pinodual.control.tasks.frame import frame_pose, frame_relative_jacobian
 from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound, ModelError
+from pinodual.kinematics.frames import frame_pose, frame_relative_jacobian
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dh import DHTable
 from pinodual.models.loading import (
     MimicJoint,

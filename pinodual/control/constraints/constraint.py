@@ -3,7 +3,7 @@
 A :class:`Constraint` turns the kinematic state of one control step into rows
 on qdot [rad/s] that the hierarchical solver (:mod:`pinodual.control.hierarchy`)
 keeps above every task level. Every concrete constraint declares the frames it
-reads from the :class:`~pinodual.control.state.KinematicState` (``frames``; the
+reads from the :class:`~pinodual.kinematics.state.KinematicState` (``frames``; the
 stack adds them to its state) and reports how far a configuration is from
 violating it (:meth:`Constraint.margin`, for the run metrics).
 """
@@ -19,8 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual._validate import require_type, shown
-from pinodual.control.state import KinematicState
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["Constraint", "ConstraintRows", "check_step", "merged_joint_bounds", "vector"]

@@ -32,7 +32,7 @@ from pinodual.control.constraints.constraint import (
     require_arm,
     vector,
 )
-from pinodual.control.state import KinematicState
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["JointPositionLimits"]

@@ -12,8 +12,8 @@ from pinodual.control.constraints.constraint import (
     require_arm,
     vector,
 )
-from pinodual.control.state import KinematicState
 from pinodual.exceptions import ModelError
+from pinodual.kinematics.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
 __all__ = ["JointVelocityLimits"]
