@@ -16,7 +16,10 @@ closest valid one), a wrong type, NaN or infinity, or an out-of-range value
 raises :class:`~pinodual.ConfigError` naming the file and the dotted key
 (``levels[1].tasks[0].target.translation[2]``). Units: metres, radians,
 seconds, hertz. Relative paths (URDF, DH table, CSV targets, package folders)
-are relative to the experiment file's folder.
+are relative to the experiment file's folder. They are resolved once, when the
+file is read (:func:`absolute_path`): the validated configuration, what runs
+and what a run folder records, holds absolute paths, so neither the current
+folder nor a worker's changes which file is read.
 
 Physical bounds (a value beyond them is refused as above):
 
@@ -40,6 +43,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,9 +81,11 @@ __all__ = [
     "MAX_TASKS",
     "TASK_TYPES",
     "Experiment",
+    "absolute_path",
     "arm_from_model_section",
     "build_stack",
     "experiment_from_dict",
+    "input_files",
     "load_experiment",
     "make_arm",
     "run_experiment",
@@ -365,13 +371,30 @@ def _str(value: Any, key: str, src: str) -> str:
     return value
 
 
+def absolute_path(path: str | Path, base: str | Path = ".") -> Path:
+    """``path`` as an absolute, normalised path; a relative one is taken from folder ``base``.
+
+    The join happens here, once: the result does not depend on the current
+    folder any more (a relative ``base`` is taken from the current folder
+    now). The folders on the way are resolved as the operating system follows
+    them when it opens the file (``..``, symbolic links); the last part is kept
+    as named, so a linked URDF keeps its own folder for relative meshes.
+    """
+    joined = Path(base) / path  # an absolute ``path`` ignores ``base``
+    try:
+        if joined.name in ("", ".."):
+            return joined.resolve()
+        return joined.parent.resolve() / joined.name
+    except (OSError, RuntimeError):  # a symbolic-link loop: the path as written
+        return Path(os.path.abspath(joined))
+
+
 def _path(value: Any, key: str, src: str, base: Path) -> str:
-    """A file path, relative paths taken from ``base`` (the experiment file's folder)."""
+    """A file path, absolute; relative paths taken from ``base`` (the experiment file's folder)."""
     text = _str(value, key, src)
     if "\0" in text:
         raise ConfigError(f"not a valid path: {shown(text)}", src, key)
-    path = Path(text)
-    return str(path if path.is_absolute() else base / path)
+    return str(absolute_path(text, base))
 
 
 def _numbers(value: Any, key: str, src: str, bound: float, most: int = _MAX_JOINTS
@@ -691,7 +714,12 @@ def _from_v1(old: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _validate(data: Mapping[str, Any], src: str, base: Path | None = None) -> dict[str, Any]:
-    """Validate either format; returns format 2 with every optional key filled in."""
+    """Validate either format; returns format 2 with every optional key filled in.
+
+    Every path comes out absolute: a relative one is taken from ``base``
+    (default: the folder of ``src``); an absolute one, as already validated
+    data holds, is kept, so validating again joins nothing twice.
+    """
     folder = Path(src).parent if base is None else base
     if isinstance(data, Mapping) and "levels" not in data and (
             "model" in data or "primary" in data or "fixed" in data):
@@ -726,6 +754,8 @@ class Experiment:
 
         The configuration is validated again (``data`` may have been changed
         since loading), so every bound of the file format holds for the run.
+        Its paths are the absolute ones of ``data``; a relative path set since
+        loading is taken from the folder of ``source``.
         ``"model"`` repeats ``"robot"`` (the key readers of older run folders
         look for).
 
@@ -813,7 +843,8 @@ def experiment_from_dict(data: Mapping[str, Any], source: str = "<dict>",
                          base: str | Path | None = None) -> Experiment:
     """Validate an experiment given as a mapping (the parsed TOML).
 
-    Relative paths are taken from ``base`` (default: the current folder).
+    Relative paths are taken from ``base`` (default: the current folder), once:
+    the experiment's ``data`` holds absolute paths.
     """
     return Experiment(_validate(data, source, Path(base) if base is not None else Path(".")),
                       source)
@@ -914,7 +945,9 @@ def arm_from_model_section(section: Any, source: str) -> DualArm:
     """The robot of a ``[robot]`` section (or of a first-format ``[model]`` section).
 
     Used to rebuild the model of a run folder from its ``metrics.json``
-    (``config.robot``, repeated as ``config.model``).
+    (``config.robot``, repeated as ``config.model``), which records absolute
+    paths; a relative one (a folder written by an older pinodual) is taken
+    from the current folder.
 
     Raises:
         ConfigError: The section is invalid (the message names ``source`` and the key).
@@ -935,6 +968,41 @@ def task_layout(cfg: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
             out[task["name"]] = {"level": i, "type": task["type"],
                                  "mode": task.get("mode", "joint"),
                                  "threshold": task["threshold"]}
+    return out
+
+
+def input_files(data: Mapping[str, Any], source: str) -> list[tuple[str, Path, bool]]:
+    """The files and folders an experiment's configuration reads, before anything runs.
+
+    Each is ``(dotted key, absolute path, is a folder)``: ``robot.urdf``,
+    ``robot.dh`` (a table file), ``robot.package_dirs[i]`` and every
+    ``levels[i].tasks[j].target.csv``. ``data`` is a validated configuration
+    (format 2), possibly with keys changed since (a sweep's overrides): a
+    relative path among them is taken from the folder of ``source``, as
+    :meth:`Experiment.resolved` takes it.
+    """
+    folder = Path(source).parent
+    out: list[tuple[str, Path, bool]] = []
+
+    def add(key: str, value: Any, is_folder: bool = False) -> None:
+        if isinstance(value, str) and value and "\0" not in value:
+            out.append((key, absolute_path(value, folder), is_folder))
+
+    robot = data.get("robot")
+    if isinstance(robot, Mapping):
+        add("robot.urdf", robot.get("urdf"))
+        if robot.get("dh") != "baxter":
+            add("robot.dh", robot.get("dh"))
+        dirs = robot.get("package_dirs")
+        for i, d in enumerate(dirs if isinstance(dirs, list) else []):
+            add(f"robot.package_dirs[{i}]", d, True)
+    levels = data.get("levels")
+    for i, level in enumerate(levels if isinstance(levels, list) else []):
+        tasks = level.get("tasks") if isinstance(level, Mapping) else None
+        for j, task in enumerate(tasks if isinstance(tasks, list) else []):
+            target = task.get("target") if isinstance(task, Mapping) else None
+            if isinstance(target, Mapping):
+                add(f"levels[{i}].tasks[{j}].target.csv", target.get("csv"))
     return out
 
 

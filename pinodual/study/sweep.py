@@ -53,6 +53,7 @@ from pinodual.io import (
 from pinodual.study.experiments import (
     GAINS,
     Experiment,
+    absolute_path,
     build_stack,
     check_table,
     load_experiment,
@@ -387,12 +388,11 @@ def _objective(data: Any, src: str) -> Objective:
 
 
 def _experiment_file(entry: str, folder: Path, key: str, src: str) -> Path:
-    """A grid's experiment: ``*.toml`` relative to the sweep file, else a shipped name."""
+    """A grid's experiment: ``*.toml`` from the sweep's folder (absolute), else a shipped name."""
     from pinodual.study.reproduce import default_experiment_dir
 
     if entry.endswith(".toml"):
-        path = Path(entry)
-        return path if path.is_absolute() else folder / path
+        return absolute_path(entry, folder)
     shipped = default_experiment_dir()
     names = sorted(p.stem for p in shipped.glob("*.toml"))
     if entry not in names:
