@@ -27,17 +27,19 @@ from __future__ import annotations
 import copy
 import csv
 import difflib
+import functools
 import hashlib
 import io
 import itertools
 import json
 import math
+import os
 import re
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ParamSpec
 
 import numpy as np
 
@@ -56,6 +58,7 @@ from pinodual.study.experiments import (
     absolute_path,
     build_stack,
     check_table,
+    input_files,
     load_experiment,
     make_arm,
     read_toml_file,
@@ -614,11 +617,22 @@ def run_point(spec: RunSpec) -> dict[str, Any]:
     ``secondary.*`` and of every task ``tasks.<name>.*`` (with
     ``tasks.<name>.converged``). Values are JSON types; metrics that cannot be
     computed (a diverged run) are None.
+
+    Raises:
+        ConfigError: A file or folder the experiment names (URDF, DH table,
+            package folder, CSV target) cannot be read in this process (a
+            worker that does not see it): not a row error, since
+            :func:`load_sweep` read them all; :func:`run_sweep` stops.
     """
     from pinodual.study.experiments import run_experiment
     from pinodual.study.results import result_metrics
 
     exp = spec.experiment_with_overrides()
+    for key, path, is_folder in input_files(exp.data, exp.source):
+        if not ((path.is_dir() if is_folder else path.is_file()) and os.access(path, os.R_OK)):
+            raise ConfigError(f"run {spec.index} cannot read {path} on its worker (every "
+                              "worker must see the files an experiment names at the same "
+                              "absolute path)", exp.source, key)
     row: dict[str, Any] = {"run": spec.index, "grid": spec.grid, "experiment": exp.name,
                            "gains": spec.gains, "seed": spec.seed}
     row.update(dict(spec.params))
@@ -737,6 +751,35 @@ class _Journal:
 
 
 # --- the sweep ----------------------------------------------------------------------
+_P = ParamSpec("_P")
+
+
+class _KeepJournal(BaseException):
+    """A run's :class:`ConfigError`, carried through :func:`~pinodual.io.atomic_dir`.
+
+    Like Ctrl-C or SIGTERM (a ``BaseException``), it leaves the partial folder
+    and its journal in place for the next sweep into the same folder to resume;
+    :func:`_journal_kept` turns it back into a one-line ``ConfigError``.
+    """
+
+    def __init__(self, error: ConfigError, source: str, done: int, total: int) -> None:
+        super().__init__(str(error))
+        self.error = ConfigError(f"{error}; the sweep stopped with {done} of {total} runs "
+                                 "done, kept for the same command to resume", source)
+
+
+def _journal_kept(fn: Callable[_P, dict[str, Any]]) -> Callable[_P, dict[str, Any]]:
+    @functools.wraps(fn)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> dict[str, Any]:
+        try:
+            return fn(*args, **kwargs)
+        except _KeepJournal as stop:
+            raise stop.error from None
+
+    return wrapper
+
+
+@_journal_kept
 def run_sweep(
     sweep: Sweep,
     out: str | Path,
@@ -772,7 +815,10 @@ def run_sweep(
         rows taken from an interrupted sweep.
 
     Raises:
-        ConfigError: The cluster cannot be reached, or a run raised one.
+        ConfigError: The cluster cannot be reached, or a run raised one (a file
+            a worker cannot see, see :func:`run_point`): the sweep stops, and
+            its partial folder keeps the journal of the finished runs, which
+            the next sweep into ``out`` resumes from.
         ResultsError: ``out`` is refused or cannot be written.
     """
     from pinodual.study.results import json_text, versions
@@ -799,7 +845,10 @@ def run_sweep(
                     if progress is not None:
                         progress(count["n"], total)
 
-                rows = run_tasks(run, runs, client, done=done, on_result=finished)
+                try:
+                    rows = run_tasks(run, runs, client, done=done, on_result=finished)
+                except ConfigError as exc:  # e.g. a file a worker cannot see: stop, keep
+                    raise _KeepJournal(exc, sweep.source, count["n"], total) from None
             finally:
                 journal.close()
             labels = sweep.labels
