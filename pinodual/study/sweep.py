@@ -62,8 +62,10 @@ from pinodual.study.csv_target import MAX_CSV_BYTES
 from pinodual.study.experiments import (
     GAINS,
     Experiment,
+    absolute_path,
     build_stack,
     check_table,
+    input_files,
     load_experiment,
     make_arm,
     read_toml_file,
@@ -441,12 +443,11 @@ def _objective(data: Any, src: str) -> Objective:
 
 
 def _experiment_file(entry: str, folder: Path, key: str, src: str) -> Path:
-    """A grid's experiment: ``*.toml`` relative to the sweep file, else a shipped name."""
+    """A grid's experiment: ``*.toml`` from the sweep's folder (absolute), else a shipped name."""
     from pinodual.study.reproduce import default_experiment_dir
 
     if entry.endswith(".toml"):
-        path = Path(entry)
-        return path if path.is_absolute() else folder / path
+        return absolute_path(entry, folder)
     shipped = default_experiment_dir()
     names = sorted(p.stem for p in shipped.glob("*.toml"))
     if entry not in names:
@@ -701,11 +702,22 @@ def run_point(spec: RunSpec) -> dict[str, Any]:
     ``secondary.*`` and of every task ``tasks.<name>.*`` (with
     ``tasks.<name>.converged``). Values are JSON types; metrics that cannot be
     computed (a diverged run) are None.
+
+    Raises:
+        ConfigError: A file or folder the experiment names (URDF, DH table,
+            package folder, CSV target) cannot be read in this process (a
+            worker that does not see it): not a row error, since
+            :func:`load_sweep` read them all; :func:`run_sweep` stops.
     """
     from pinodual.study.experiments import run_experiment
     from pinodual.study.results import result_metrics
 
     exp = spec.experiment_with_overrides()
+    for key, path, is_folder in input_files(exp.data, exp.source):
+        if not ((path.is_dir() if is_folder else path.is_file()) and os.access(path, os.R_OK)):
+            raise ConfigError(f"run {spec.index} cannot read {path} on its worker (every "
+                              "worker must see the files an experiment names at the same "
+                              "absolute path)", exp.source, key)
     row: dict[str, Any] = {"run": spec.index, "grid": spec.grid, "experiment": exp.name,
                            "gains": spec.gains, "seed": spec.seed}
     row.update(dict(spec.params))
@@ -1105,7 +1117,8 @@ def run_sweep(
         of invalid journal rows.
 
     Raises:
-        ConfigError: The cluster cannot be reached, or a run raised one.
+        ConfigError: The cluster cannot be reached, or a run raised one (a file
+            a worker cannot see, see :func:`run_point`): the sweep stops.
         ResultsError: ``out`` is refused or cannot be written (a full disk:
             the message names the journal that keeps the finished rows).
         Any error after the journal is opened leaves the partial folder and
@@ -1135,6 +1148,10 @@ def run_sweep(
                     text += (f"; {rows} stay in {kept.journal} for the next sweep into "
                              f"{target} to resume")
                 raise ResultsError(text) from None
+            if isinstance(error, ConfigError) and kept.rows < len(runs):
+                raise ConfigError(f"{error}; the sweep stopped with {kept.rows} of {len(runs)} "
+                                  "runs done, kept for the same command to resume",
+                                  sweep.source) from None
             raise error from None
     return {**summary, "resumed": len(recovered.done), "recomputed": recovered.invalid}
 
