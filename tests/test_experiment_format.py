@@ -159,7 +159,8 @@ def test_invalid_files_are_refused_with_the_key(tmp_path, change, fragment):
     with pytest.raises(ConfigError) as info:
         run_experiment(load_experiment(path), "fixed", duration=0.02)
     text = str(info.value)
-    assert fragment in text and "\n" not in text and len(text) < 400, text
+    # the message's own length, whatever the length of the temporary folder's path
+    assert fragment in text and "\n" not in text and len(text.replace(str(path), "")) < 400, text
 
 
 def test_fixed_gains_need_every_K(tmp_path):
