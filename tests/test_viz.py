@@ -118,7 +118,8 @@ def test_animate_errors_exit_2(tmp_path, run_dir):
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "timeseries.csv").write_text("t,q0\n0.0,abc\n")
-    assert_usage_error(run_cli("animate", str(bad), "--out", str(out)), "malformed CSV")
+    assert_usage_error(run_cli("animate", str(bad), "--out", str(out)),
+                       "timeseries.csv: line 2, column 2: expected 2 numbers")
     assert_usage_error(run_cli("animate", str(run_dir), "--out", str(tmp_path / "no" / "x.html")),
                        "does not exist")
     assert_usage_error(run_cli("animate", str(run_dir), "--out", str(out), "--fps", "0"),
