@@ -32,7 +32,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from pinocchio.visualize import MeshcatVisualizer
 
-from pinodual.exceptions import ModelError, ResultsError, VisualizationError
+from pinodual.exceptions import ResultsError, VisualizationError
 from pinodual.io import atomic_write_text
 from pinodual.models.dual_arm import DualArm
 from pinodual.viz.meshes import MeshData, load_mesh
@@ -200,45 +200,21 @@ def _allowed_roots(urdf_path: str | Path | None, extra: Sequence[Path] = ()) -> 
     return roots + [Path(p).resolve() for p in extra] + package_dirs()
 
 
-def _visual_model(model: pin.Model, urdf: str | bytes | None,
-                  urdf_path: str | Path | None = None,
-                  extra_packages: Sequence[Path] = ()) -> pin.GeometryModel:
-    """The visual geometry of URDF text ``urdf``, every mesh checked by :func:`resolve_meshes`.
+def _visual_model(arm: DualArm | pin.Model, urdf_path: str | Path | None) -> pin.GeometryModel:
+    """The visual geometry of ``arm``, by :func:`pinodual.models.geometry.build_geometry`.
 
-    Mesh filenames are replaced by the files they were checked as, so Pinocchio
+    Every mesh is checked (see :func:`resolve_meshes`) and read before Pinocchio
+    sees it, and its filename replaced by the file it was checked as, so Pinocchio
     (and assimp) open exactly those.
     """
-    from pinodual.models.loading import urdf_with_checked_meshes
+    from pinodual.models.geometry import build_geometry
 
-    if urdf is None:
-        raise VisualizationError("this model has no URDF text to take visual geometry from")
-    source = str(urdf_path) if urdf_path is not None else "the model's URDF"
-    xml, meshes = urdf_with_checked_meshes(urdf, source, urdf_path, extra_packages)
-    for resolved in dict.fromkeys(meshes.values()):
-        load_mesh(resolved)  # a mesh that cannot be read is named before Pinocchio sees it
-    from pinodual.models.native_stderr import parse_quietly
+    def read(files: list[Path]) -> None:
+        for path in files:
+            load_mesh(path)  # a mesh that cannot be read is named before Pinocchio sees it
 
-    try:
-        return parse_quietly(
-            lambda: pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL),
-            "the visual model")
-    except ModelError as exc:
-        raise VisualizationError(f"cannot build {exc}") from None
-
-
-def _merged_visual_model(arm: DualArm) -> pin.GeometryModel:
-    """The visual geometry of a model merged by ``DualArm.from_arms``, built the same way.
-
-    Each arm's URDF is loaded again, its geometry built (meshes checked by
-    :func:`_visual_model`), reduced with the same locked joints, renamed with the
-    arm's prefix and appended at the same placement, so the geometry's parent
-    joints and frames are those of ``arm.model``.
-    """
-    from pinodual.models.geometry import merged_geometry
-
-    return merged_geometry(
-        arm, lambda single, raw, path: _visual_model(single, raw, path, arm.package_dirs),
-        VisualizationError, "visual")
+    return build_geometry(arm, "visual", urdf_path=urdf_path, check_meshes=read,
+                          error=VisualizationError)
 
 
 def _mesh_file(obj: pin.GeometryObject) -> Path | None:
@@ -466,18 +442,11 @@ class Recorder:
         extra = arm.package_dirs if isinstance(arm, DualArm) else ()
         if isinstance(arm, DualArm) and urdf_path is None:
             urdf_path = arm.urdf_path
-        if visual is None and isinstance(arm, DualArm) and arm.urdf is None and arm.parts:
-            visual = _merged_visual_model(arm)
         if visual is None:
-            urdf: str | bytes | None
-            if isinstance(arm, DualArm):
-                urdf = arm.urdf
-            elif urdf_path is not None:
-                urdf = _read_urdf(urdf_path)
-            else:
+            if not isinstance(arm, DualArm) and urdf_path is None:
                 raise VisualizationError("a plain model needs its visual geometry or the "
                                          "URDF file it was read from")
-            visual = _visual_model(model, urdf, urdf_path, extra)
+            visual = _visual_model(arm, urdf_path)
         else:
             _check_visual(visual, urdf_path, extra)
             for obj in visual.geometryObjects:
@@ -594,18 +563,6 @@ class Recorder:
 def _paper_frames(arm: DualArm) -> list[str]:
     """Names of frames {1}..{4}, from the arm's own mapping ``arm.frames``."""
     return [str(arm.frames[k]) for k in sorted(arm.frames)]
-
-
-def _read_urdf(urdf_path: str | Path) -> bytes:
-    """The bytes of URDF file ``urdf_path`` (at most MAX_URDF_BYTES)."""
-    from pinodual.exceptions import ModelError
-    from pinodual.io import read_input_file
-    from pinodual.models.loading import MAX_URDF_BYTES
-
-    try:
-        return read_input_file(urdf_path, MAX_URDF_BYTES)
-    except OSError as exc:
-        raise ModelError(f"{urdf_path}: {exc.strerror}") from None
 
 
 def _frame_count(t: NDArray[np.float64], fps: float) -> int:

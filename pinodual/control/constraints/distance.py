@@ -28,7 +28,6 @@ order, with xi dt < d_i - d_s) d never falls below d_s.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -53,31 +52,11 @@ GJK_TOLERANCE = 1e-10
 that size in the distances and witness points, hence in the rows' bounds)."""
 
 
-def _from_text(model: pin.Model, text: bytes | str, dirs: list[str],
-               urdf_path: Path | None, extra: Sequence[Path]) -> pin.GeometryModel:
-    """Collision (else visual) geometry of URDF text, every mesh checked first.
-
-    Meshes go through :func:`pinodual.models.loading.resolve_meshes` (inside the
-    URDF's folder or a package folder, symbolic links resolved) and are replaced
-    by the files they were checked as, so Pinocchio opens exactly those.
-    """
-    from pinodual.models.loading import urdf_with_checked_meshes
-
-    source = str(urdf_path) if urdf_path is not None else "the model's URDF"
-    xml, _ = urdf_with_checked_meshes(text, source, urdf_path, extra)
-    from pinodual.models.native_stderr import parse_quietly
-
-    def build(kind: pin.GeometryType) -> pin.GeometryModel:
-        return parse_quietly(
-            lambda: pin.buildGeomFromUrdfString(model, xml, kind, package_dirs=dirs),
-            f"{source}: the collision geometry")
-
-    geom = build(pin.GeometryType.COLLISION)
-    return geom if geom.ngeoms else build(pin.GeometryType.VISUAL)
-
-
 def collision_model(arm: DualArm) -> pin.GeometryModel:
     """The geometry :class:`ArmDistance` measures on (see the module docstring).
+
+    Built by :func:`pinodual.models.geometry.build_geometry` (``kind="collision"``),
+    the builder the viewer uses for the visual geometry.
 
     Raises:
         ModelError: The model has neither URDF text nor arm parts, a mesh is
@@ -85,19 +64,9 @@ def collision_model(arm: DualArm) -> pin.GeometryModel:
             geometry cannot be built.
 
     """
-    from pinodual.models.geometry import merged_geometry
-    from pinodual.models.loading import package_dirs
+    from pinodual.models.geometry import build_geometry
 
-    require_arm(arm)
-    dirs = [str(p) for p in (*arm.package_dirs, *package_dirs())]
-    if arm.urdf is not None:
-        return _from_text(arm.model, arm.urdf, dirs, arm.urdf_path, arm.package_dirs)
-    if not arm.parts:
-        raise ModelError("this model has no URDF text and no arm parts to take the "
-                         "collision geometry from")
-    return merged_geometry(
-        arm, lambda single, raw, path: _from_text(single, raw, dirs, path, arm.package_dirs),
-        ModelError, "collision")
+    return build_geometry(require_arm(arm), "collision")
 
 
 class ArmDistance(Constraint):
