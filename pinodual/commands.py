@@ -399,7 +399,7 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 
 def _cmd_animate(args: argparse.Namespace) -> int:
     from pinodual.io import MANIFEST, check_output_file
-    from pinodual.viz import record_run
+    from pinodual.study.animation import record_run
 
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():

@@ -9,6 +9,12 @@ are not edges of their own. Imports under ``if TYPE_CHECKING:`` count for the la
 run, and that block is the standard way to name a type without importing its module
 (``pinodual/__init__.py`` names every public class there and loads them on first use).
 
+Imports inside a module-level ``def __getattr__`` (PEP 562) are deprecated forwards, not
+edges: they run only when an old name is asked for, and
+:func:`test_forwards_are_deprecated_aliases` checks that asking for each one warns with a
+``DeprecationWarning`` and hands back the object where it lives now (``pinodual.viz.
+record_run`` is :func:`pinodual.study.animation.record_run`).
+
 The layers, bottom first (STYLE.md, "layers that only look down"):
 
 - bottom helpers: :mod:`pinodual.exceptions`, :mod:`pinodual._validate`;
@@ -26,7 +32,9 @@ its package: modules inside that package may import it, modules outside may not.
 from __future__ import annotations
 
 import ast
+import importlib
 import re
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,12 +60,7 @@ arrays and never reads an experiment file: STYLE.md)."""
 KINEMATICS = "pinodual.kinematics"
 """The bottom layer: it imports itself and :data:`BOTTOM`, nothing else of pinodual."""
 
-KNOWN_LAYER_CROSSINGS: dict[tuple[str, str], str] = {
-    # The viewer still reads experiment files (the viz <-> study split is a later point
-    # of the same architecture issue): these are the imports of study by viz today.
-    ("pinodual.viz.scene", "pinodual.study.experiments"): "viz reads experiment files",
-    ("pinodual.viz.scene", "pinodual.study.results"): "viz reads a run's results",
-}
+KNOWN_LAYER_CROSSINGS: dict[tuple[str, str], str] = {}
 """Imports that break :data:`FORBIDDEN` today, each named with the reason it remains.
 
 An entry that no longer occurs fails :func:`test_known_exceptions_still_exist`, so the
@@ -136,14 +139,26 @@ def _type_checking_only(tree: ast.Module) -> set[int]:
     return inside
 
 
-def _targets(module: Module, runtime_only: bool = False
+def _in_getattr(tree: ast.Module) -> set[int]:
+    """ids of the nodes inside a module-level ``def __getattr__`` (deprecated forwards)."""
+    return {id(n) for node in tree.body
+            if isinstance(node, ast.FunctionDef) and node.name == "__getattr__"
+            for stmt in node.body for n in ast.walk(stmt)}
+
+
+def _targets(module: Module, runtime_only: bool = False, forwards: bool = False
              ) -> Iterator[tuple[str, str | None, int]]:
     """(imported module, imported name or None, line) for every pinodual import in ``module``.
 
-    With ``runtime_only``, without the imports under ``if TYPE_CHECKING:``.
+    Without the deprecated forwards (imports inside a module-level ``__getattr__``), or
+    only those with ``forwards``; with ``runtime_only``, without the imports under
+    ``if TYPE_CHECKING:``.
     """
     skip = _type_checking_only(module.tree) if runtime_only else set()
+    in_getattr = _in_getattr(module.tree)
     for node in ast.walk(module.tree):
+        if (id(node) in in_getattr) != forwards:
+            continue
         if id(node) in skip:
             continue
         if isinstance(node, ast.Import):
@@ -269,8 +284,35 @@ def test_kinematics_imports_only_itself_and_the_bottom_helpers():
 
 
 def test_layers_only_look_down():
-    """models imports no control/study/viz; control no study/viz (less the named list)."""
+    """models imports no control/study/viz; control no study/viz; viz no study (less the list)."""
     assert [c for c in _crossings() if c not in KNOWN_LAYER_CROSSINGS] == []
+
+
+FORWARDS = sorted((name, target, imported) for name, m in MODULES.items()
+                  for target, imported, _ in _targets(m, forwards=True))
+"""(module, module imported, name imported) of every import in a module-level ``__getattr__``."""
+
+
+def test_forward_finder_sees_the_viewers_old_record_run():
+    """The finder sees the one forward there is, and it is no layer edge."""
+    assert ("pinodual.viz", "pinodual.study.animation", "record_run") in FORWARDS
+    assert not any(_in(t, "pinodual.study") for name, targets in GRAPH.items()
+                   if _in(name, "pinodual.viz") for t in targets)
+
+
+@pytest.mark.parametrize(("module", "target", "name"), FORWARDS)
+def test_forwards_are_deprecated_aliases(module, target, name):
+    """Asking ``module`` for an old name warns and gives the object where it lives now."""
+    assert name is not None, f"{module} forwards a whole module ({target})"
+    mod = importlib.import_module(module)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        value = getattr(mod, name)
+    assert [w.category for w in caught] == [DeprecationWarning]
+    assert f"use {target}.{name}" in str(caught[0].message)
+    assert caught[0].filename == __file__  # stacklevel: the warning names the caller
+    assert value is getattr(importlib.import_module(target), name)
+    assert name not in getattr(mod, "__all__", ())
 
 
 def test_known_exceptions_still_exist():
@@ -351,7 +393,7 @@ def _unlined(finding: str) -> str:
 def _private_reads(module: Module) -> list[str]:
     """What ``module`` reads of other modules' private names, one line per finding."""
     found = []
-    for target, name, line in _targets(module):
+    for target, name, line in [*_targets(module), *_targets(module, forwards=True)]:
         if name is not None and _private(name):
             found.append(f"{module.name}: from {target} import {name} (line {line})")
         elif not _private_module_ok(module.name, target):

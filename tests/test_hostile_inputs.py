@@ -33,10 +33,11 @@ from pinodual.models.loading import (
     load_urdf_file,
     package_dirs,
 )
+from pinodual.study.animation import record_run
 from pinodual.study.experiments import load_experiment, run_experiment
 from pinodual.study.metrics import run_metrics, task_metrics
 from pinodual.study.reproduce import default_experiment_dir
-from pinodual.viz import record, record_run
+from pinodual.viz import record
 
 GOOD_URDF = dual_arm_urdf().decode()
 BODY = GOOD_URDF.split("?>", 1)[1]  # without the XML declaration
@@ -717,7 +718,7 @@ def test_animate_model_urdf_is_a_folder(tmp_path):
 
 
 def _capture_record(monkeypatch):
-    import pinodual.viz.scene as scene
+    import pinodual.study.animation as animation
 
     seen = {}
 
@@ -725,7 +726,7 @@ def _capture_record(monkeypatch):
         seen.update(arm=arm, urdf_path=urdf_path, t=t)
         return 0.0
 
-    monkeypatch.setattr(scene, "record", fake)
+    monkeypatch.setattr(animation, "record", fake)
     return seen
 
 

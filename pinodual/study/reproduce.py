@@ -255,7 +255,7 @@ def reproduce(
                 with atomic_dir(tmp / run) as run_dir:
                     fill_run_folder(run_dir, result, text, run_urdf(make_arm(cfg), cfg))
                     if animate:
-                        from pinodual.viz import record_run
+                        from pinodual.study.animation import record_run
 
                         record_run(run_dir, run_dir / "animation.html")
                 t_div = diverged_at(result)
