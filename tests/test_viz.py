@@ -110,6 +110,22 @@ def test_recorded_animation_plays_in_chromium(run_dir, tmp_path, root):
         shutil.copy(shot, keep / "browser-screenshot.png")
 
 
+def test_viz_record_run_is_the_study_layers_behind_a_deprecation_warning(tmp_path, run_dir):
+    """The old name still records a run folder: the same function, asked for with a warning."""
+    import pinodual.viz as viz
+    from pinodual.study import animation
+
+    with pytest.warns(DeprecationWarning, match=r"use pinodual\.study\.animation\.record_run"):
+        old = viz.record_run
+    assert old is animation.record_run
+    t = np.loadtxt(run_dir / "timeseries.csv", delimiter=",", skiprows=1, usecols=0)
+    out = tmp_path / "a.html"
+    assert old(run_dir, out, fps=10) == pytest.approx(round((t[-1] - t[0]) * 10) / 10)
+    assert "MeshCat" in out.read_text()
+    with pytest.raises(AttributeError, match="has no attribute 'recordrun'"):
+        viz.recordrun  # noqa: B018
+
+
 def test_animate_errors_exit_2(tmp_path, run_dir):
     empty = tmp_path / "empty"
     empty.mkdir()
