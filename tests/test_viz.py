@@ -110,6 +110,34 @@ def test_recorded_animation_plays_in_chromium(run_dir, tmp_path, root):
         shutil.copy(shot, keep / "browser-screenshot.png")
 
 
+def test_record_run_draws_the_arrays_of_the_run_folder(tmp_path, run_dir):
+    """study.animation.record_run gives the page viz.record draws from the folder's arrays."""
+    from test_relative_paths import _scene
+
+    from pinodual.study.animation import record_run
+
+    csv = run_dir / "timeseries.csv"
+    header = csv.read_text().split("\n", 1)[0].split(",")
+    table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
+    arm = DualArm.from_urdf(run_dir / "model.urdf")
+
+    def columns(prefix, n):
+        return table[:, [header.index(f"{prefix}{i}") for i in range(n)]]
+
+    q = columns("q", arm.nq)
+    pad = np.zeros((q.shape[0], 3))
+    prim, sec = targets_from_errors(arm, q, np.hstack([columns("eR", 3), pad]),
+                                    np.hstack([columns("ek", 3), pad]))
+    expected = tmp_path / "expected.html"
+    record(arm, table[:, header.index("t")], q, expected, 10, prim, sec,
+           title=f"pinodual: {run_dir.name}", urdf_path=run_dir / "model.urdf")
+    page = tmp_path / "a.html"
+    record_run(run_dir, page, fps=10)
+    assert _scene(page) == _scene(expected)
+    outside = [p.read_text().split("var pinodualCommands = [")[0] for p in (page, expected)]
+    assert outside[0] == outside[1] and f"<title>pinodual: {run_dir.name}</title>" in outside[0]
+
+
 def test_viz_record_run_is_the_study_layers_behind_a_deprecation_warning(tmp_path, run_dir):
     """The old name still records a run folder: the same function, asked for with a warning."""
     import pinodual.viz as viz
