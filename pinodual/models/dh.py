@@ -48,6 +48,7 @@ from pinodual.io import parse_toml, read_input_file
 __all__ = [
     "CONVENTIONS",
     "MAX_JOINTS",
+    "MAX_LENGTH_M",
     "DHJoint",
     "DHParameters",
     "DHTable",
@@ -64,6 +65,10 @@ CONVENTIONS = ("standard", "modified")
 
 MAX_JOINTS = 64
 """Largest number of joints a table may have."""
+MAX_LENGTH_M = 100.0
+"""Largest magnitude of a length ``a`` or ``d`` of a joint or the flange [m]: the URDF of a
+table with lengths near 1e300 overflowed to NaN (a cylinder's direction) and could not be
+loaded."""
 
 _JOINT_KEYS = ("a", "alpha", "d", "theta_offset", "lower", "upper", "velocity", "effort")
 _REQUIRED_KEYS = ("a", "alpha", "d")
@@ -81,11 +86,16 @@ def _is_finite(value: int | float) -> bool:
 
 
 def _check_number(name: str, value: object) -> None:
-    """Raise DHTableError unless ``value`` is a finite int or float (booleans refused)."""
+    """Raise DHTableError unless ``value`` is a finite int or float (booleans refused).
+
+    A length (``a``, ``d``) must also be within +-:data:`MAX_LENGTH_M`.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise DHTableError(f"'{name}' must be a number, got {shown(value)}")
     if not _is_finite(value):
         raise DHTableError(f"'{name}' must be finite, got {shown(value)}")
+    if name in ("a", "d") and abs(value) > MAX_LENGTH_M:
+        raise DHTableError(f"'{name}' must be within +-{MAX_LENGTH_M:g} m, got {shown(value)}")
 
 
 def dh_transform(a: float, alpha: float, d: float, theta: float) -> NDArray[np.float64]:

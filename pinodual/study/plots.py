@@ -19,11 +19,23 @@ import numpy as np
 from pinodual.control.simulate import Result
 from pinodual.io import atomic_write_bytes
 
-__all__ = ["plot_comparison", "plot_run", "plot_weights"]
+__all__ = ["MAX_PLOTTED_TASKS", "plot_comparison", "plot_run", "plot_weights"]
 
 _AXES = ("x", "y", "z")
 _TASKS = (("R", "primary e_R (frame {2})"), ("k", "secondary e_k (frame {1})"))
 _LABELS = dict(_TASKS)
+MAX_PLOTTED_TASKS = 12
+"""Most tasks a run's figure draws (the first ones, in priority order): every row costs
+matplotlib about half a second, and the 64 tasks an experiment may hold took a minute."""
+_MAX_TEXT = 60
+"""Longest title or label drawn [characters]: matplotlib lays out text in time that grows
+with its length (a 200 000-character experiment name took more than a minute)."""
+
+
+def _text(text: str, limit: int = _MAX_TEXT) -> str:
+    """``text`` on one line, shortened to ``limit`` characters (names come from user files)."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 def _save(fig: plt.Figure, path: str | Path) -> None:
@@ -53,15 +65,20 @@ def plot_run(result: Result, title: str, path: str | Path,
              layout: Mapping[str, Mapping[str, Any]] | None = None) -> None:
     """Each component of every task's error against time (the paper's Figs. 4-7).
 
-    One row per task (in priority order); a pose task has a translation [m]
+    One row per task (in priority order, at most :data:`MAX_PLOTTED_TASKS`,
+    the title says when there are more); a pose task has a translation [m]
     and a rotation [rad] panel, other tasks one panel. ``layout`` gives each
     task's ``type`` and ``mode`` (see :func:`pinodual.study.experiments.task_layout`).
+    Titles and task names are drawn on one line of at most 60 characters.
     """
     names = list(result.errors)
+    if len(names) > MAX_PLOTTED_TASKS:
+        title = f"{_text(title)} (the first {MAX_PLOTTED_TASKS} of {len(names)} tasks)"
+        names = names[:MAX_PLOTTED_TASKS]
     fig, axes = plt.subplots(len(names), 2, figsize=(11, 3.25 * max(2, len(names))),
                              sharex=True, squeeze=False)
     for row, name in enumerate(names):
-        label = _LABELS.get(name, f"task {name}")
+        label = _LABELS.get(name, f"task {_text(name, 40)}")
         e = result.errors[name]
         panels = _panels(name, e.shape[1], layout)
         for col, (cols, unit, part) in enumerate(panels):
@@ -79,7 +96,7 @@ def plot_run(result: Result, title: str, path: str | Path,
             axes[row, 1].set_visible(False)
     for ax in axes[-1]:
         ax.set_xlabel("time t [s]")
-    fig.suptitle(title)
+    fig.suptitle(_text(title, 2 * _MAX_TEXT))
     fig.tight_layout()
     _save(fig, path)
 
@@ -102,7 +119,7 @@ def plot_comparison(results: Mapping[str, Result], title: str, path: str | Path)
         ax.legend(fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel("time t [s]")
-    fig.suptitle(title)
+    fig.suptitle(_text(title, 2 * _MAX_TEXT))
     fig.tight_layout()
     _save(fig, path)
 
@@ -124,12 +141,12 @@ def plot_weights(result: Result, title: str, path: str | Path) -> None:
             for j in range(w.shape[1]):
                 ax.plot(result.t, omega[:, j, m], lw=1.0,
                         label=comp[j] if w.shape[1] == 6 else str(j))
-            ax.set_title(f"task {name}: {inputs[m]}", fontsize=9)
+            ax.set_title(f"task {_text(name, 40)}: {inputs[m]}", fontsize=9)
             ax.set_ylabel("normalised weight [-]")
             ax.grid(alpha=0.3)
         axes[row, 0].legend(fontsize=7, ncol=2)
     for ax in axes[-1]:
         ax.set_xlabel("time t [s]")
-    fig.suptitle(title)
+    fig.suptitle(_text(title, 2 * _MAX_TEXT))
     fig.tight_layout()
     _save(fig, path)
