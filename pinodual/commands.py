@@ -15,7 +15,15 @@ from typing import Any
 
 import numpy as np
 
-from pinodual._cli_common import EXIT_DIVERGED, EXIT_OK, NUMERIC_TYPES, path_arg, print_error
+from pinodual._cli_common import (
+    EXIT_DIVERGED,
+    EXIT_OK,
+    NUMERIC_TYPES,
+    decimal,
+    integer,
+    path_arg,
+    print_error,
+)
 from pinodual.exceptions import ConfigError
 
 __all__ = ["register"]
@@ -23,10 +31,7 @@ __all__ = ["register"]
 
 def _int_at_least(text: str, low: int) -> int:
     text = text.strip()
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    value = integer(text)
     if value < low:
         raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
     return value
@@ -42,10 +47,7 @@ def _int_at_least_1(text: str) -> int:
 
 def _positive_float(text: str) -> float:
     text = text.strip()
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    value = decimal(text)
     if not (value > 0 and value < float("inf")):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
     return value
@@ -53,10 +55,7 @@ def _positive_float(text: str) -> float:
 
 def _port(text: str) -> int:
     text = text.strip()
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    value = integer(text)
     if not 1024 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"port must be between 1024 and 65535, got {value}")
     return value
@@ -77,13 +76,34 @@ def _host(text: str) -> str:
 
 
 def _scheduler(text: str) -> str:
-    """A Dask scheduler address tcp://HOST:PORT."""
+    """A Dask scheduler address tcp://HOST:PORT: HOST an IP address or a DNS name.
+
+    A host that is neither (``a..b``, a label of 64 characters, ``-x``) is refused here:
+    the name lookup would raise a UnicodeError from the IDNA codec.
+    """
+    import ipaddress
+
     from pinodual.study.parallel import scheduler_address
 
     try:
-        return scheduler_address(text)
+        address = scheduler_address(text)
     except ConfigError as exc:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("--scheduler ")) from None
+    host, _, port = address.removeprefix("tcp://").rpartition(":")
+    if not port.isascii():
+        raise argparse.ArgumentTypeError(f"the port must be ASCII digits, got {port!r}")
+    if host.startswith("["):  # an IPv6 literal, checked by the address's pattern
+        return address
+    try:
+        ipaddress.ip_address(host)
+        return address
+    except ValueError:
+        pass
+    name = host.removesuffix(".")
+    if len(name) > 253 or not all(_HOST_LABEL.match(label) for label in name.split(".")):
+        raise argparse.ArgumentTypeError(f"not an IP address or a host name: {host!r} "
+                                         "(e.g. tcp://127.0.0.1:8786)")
+    return address
 
 
 NUMERIC_TYPES.update({_nonneg_int, _int_at_least_1, _positive_float, _port})
