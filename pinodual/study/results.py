@@ -263,6 +263,10 @@ def write_run(folder: str | Path, result: Result, config: dict[str, Any],
 
 TIMESERIES_MAX_BYTES = 256 << 20
 """Largest ``timeseries.csv`` read back (bytes): about 10^6 samples of the paper's runs."""
+TIMESERIES_MAX_VALUES = 1 << 25
+"""Most numbers of a ``timeseries.csv`` read back (their array takes 256 MiB): a file within
+the byte limit whose numbers average fewer than 8 characters is refused before it is parsed
+(200 MiB of ``0,`` made 2.3 GB of arrays and text)."""
 
 _HEADER_FIELD = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]-]{0,127}$")
 _AT_ROW = re.compile(r"at row (\d+), column (\d+)")
@@ -293,6 +297,8 @@ def read_timeseries(folder: str | Path) -> tuple[list[str], NDArray[np.float64]]
         text = raw.decode("ascii")
     except UnicodeDecodeError:
         raise ResultsError(f"{path}: not a pinodual time series (not ASCII text)") from None
+    if text.count(",") + text.count("\n") > TIMESERIES_MAX_VALUES:  # before any copy
+        raise ResultsError(f"{path}: holds more than {TIMESERIES_MAX_VALUES} numbers")
     head, _, body = text.partition("\n")
     header = head.rstrip("\r").split(",")
     if not head.strip():
