@@ -1338,7 +1338,7 @@ SWEEP_REFUSALS = [
     (f"{G}.set", {"simulation.dt": "x"}, "'simulation.dt'"),
     (f"{G}.set", {"robot.urdf": "/dev/zero"}, "give exactly one of preset, urdf or dh"),
     (f"{G}.set", {"robot": {"urdf": "/dev/zero"}}, f"'{G}.set.robot'"),
-    (f"{G}.set", {"robot.preset": "panda-pair"}, "'levels[1].tasks[0]'"),
+    (f"{G}.set", {"robot.preset": "panda-pair"}, "'robot.q0': q0 entries [3, 10]"),
     (f"{G}.set", {"nosuch.key": 1}, "no key 'nosuch'"),
     ("set", {"simulation.duration": 1e300}, "'simulation.dt'"),
     ("set", {"simulation.duration": 0.001}, "'simulation.dt'"),
