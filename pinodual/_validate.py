@@ -17,7 +17,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pinodual.exceptions import ArgumentTypeError, DimensionError, OptionError, PinodualError
+from pinodual.exceptions import (
+    ArgumentTypeError,
+    DimensionError,
+    DimensionTypeError,
+    OptionError,
+    PinodualError,
+)
 
 __all__ = [
     "ROTATION_TOLERANCE",
@@ -99,15 +105,20 @@ def finite_array(
     *,
     exc: type[PinodualError] = DimensionError,
 ) -> NDArray[np.float64]:
-    """``value`` as a new float array, of ``shape`` when given, every entry finite."""
+    """``value`` as a new float array, of ``shape`` when given, every entry finite.
+
+    With the default ``exc``, a value that is not numbers raises
+    :class:`~pinodual.errors.DimensionTypeError` (an ArgumentTypeError).
+    """
+    type_exc = DimensionTypeError if exc is DimensionError else exc
     if isinstance(value, (str, bytes)):
-        raise exc(f"{name} must be numbers, got {shown(value)}")
+        raise type_exc(f"{name} must be numbers, got {shown(value)}")
     try:
         arr = np.array(value, dtype=float)
     except OverflowError:
         raise exc(f"{name} must be finite (an integer is too large for a float)") from None
     except (TypeError, ValueError):
-        raise exc(f"{name} must be numbers, got {shown(value)}") from None
+        raise type_exc(f"{name} must be numbers, got {shown(value)}") from None
     if shape is not None and arr.shape != shape:
         raise exc(f"{name} must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):

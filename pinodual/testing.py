@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from pinodual._validate import finite_float, integer, require_type
 from pinodual.control.tasks.task import Task
-from pinodual.exceptions import DimensionError, OptionError, PinodualError
+from pinodual.exceptions import DimensionError, DimensionTypeError, OptionError, PinodualError
 from pinodual.kinematics.state import KinematicState
 
 __all__ = ["MAX_DIRECTIONS", "JacobianCheck", "check_task_jacobian"]
@@ -142,8 +142,8 @@ def check_task_jacobian(
     except PinodualError:
         raise
     except (TypeError, ValueError) as exc:  # the default terms_into copying non-numbers
-        raise DimensionError(f"task '{task.name}': terms_into could not write its terms "
-                             f"as numbers ({type(exc).__name__})") from exc
+        raise DimensionTypeError(f"task '{task.name}': terms_into could not write its terms "
+                                 f"as numbers ({type(exc).__name__})") from exc
     consistent = _close(_numbers(task.jacobian(state, t), task, "jacobian()"), J) and _close(
         _numbers(task.error(state, t), task, "error()"), e)
     rng = np.random.default_rng(seed)
@@ -170,12 +170,12 @@ def check_task_jacobian(
 
 
 def _numbers(value: Any, task: Task, what: str) -> NDArray[np.float64]:
-    """A task's returned term as a float array; DimensionError naming the task if it is not."""
+    """A task's returned term as a float array; DimensionTypeError naming the task if not."""
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise DimensionError(f"task '{task.name}': {what} did not return numbers "
-                             f"(got {type(value).__name__})") from None
+        raise DimensionTypeError(f"task '{task.name}': {what} did not return numbers "
+                                 f"(got {type(value).__name__})") from None
 
 
 def _close(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:

@@ -43,7 +43,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound
+from pinodual.exceptions import (
+    ArgumentTypeError,
+    DimensionError,
+    DimensionTypeError,
+    FrameNotFound,
+)
 from pinodual.kinematics.kernels import copy_finite, frames_into
 
 __all__ = ["KinematicState", "StateBuffers"]
@@ -236,8 +241,8 @@ class KinematicState:
             try:
                 qa = np.asarray(q, dtype=float)
             except (TypeError, ValueError):
-                raise DimensionError(f"q must be {self._q.shape[0]} numbers, got "
-                                     f"{type(q).__name__}") from None
+                raise DimensionTypeError(f"q must be {self._q.shape[0]} numbers, got "
+                                         f"{type(q).__name__}") from None
         if qa.shape != self._q.shape:
             raise DimensionError(f"q must have shape {self._q.shape}, got {qa.shape}")
         return qa

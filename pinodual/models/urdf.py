@@ -44,7 +44,7 @@ from lxml import etree
 from numpy.typing import NDArray
 
 from pinodual._validate import file_path, finite_array, finite_float, shown
-from pinodual.exceptions import ArgumentTypeError, DimensionError
+from pinodual.exceptions import ArgumentTypeError, DimensionError, DimensionTypeError
 from pinodual.io import atomic_write_bytes
 from pinodual.models.dh import DHParameters, DHTable, baxter_table, mdh_transform
 
@@ -97,14 +97,14 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
 
 def _vec3(values: Sequence[float], what: str) -> tuple[float, float, float]:
     if values is None or isinstance(values, (str, bytes)):
-        raise DimensionError(f"{what} needs 3 numbers, got {shown(values)}")
+        raise DimensionTypeError(f"{what} needs 3 numbers, got {shown(values)}")
     try:
         arr = np.asarray(values, dtype=float).reshape(-1)
     except OverflowError:
         raise DimensionError(f"{what} must be finite (an integer is too large for a float)"
                              ) from None
     except (TypeError, ValueError):
-        raise DimensionError(f"{what} needs 3 numbers, got {shown(values)}") from None
+        raise DimensionTypeError(f"{what} needs 3 numbers, got {shown(values)}") from None
     if arr.shape != (3,):
         raise DimensionError(f"{what} needs 3 values, got {arr.shape[0]}")
     if not np.all(np.isfinite(arr)):

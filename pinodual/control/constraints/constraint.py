@@ -19,7 +19,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual._validate import require_type, shown
-from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
+from pinodual.exceptions import (
+    ArgumentTypeError,
+    DimensionError,
+    DimensionTypeError,
+    ModelError,
+    OptionError,
+)
 from pinodual.kinematics.state import KinematicState
 from pinodual.models.dual_arm import DualArm
 
@@ -129,7 +135,8 @@ def vector(values: Any, n: int, name: str) -> NDArray[np.float64]:
         try:
             v = np.asarray(values, dtype=float)
         except (TypeError, ValueError, OverflowError):
-            raise DimensionError(f"{name} must be {n} numbers, got {shown(values)}") from None
+            raise DimensionTypeError(f"{name} must be {n} numbers, got {shown(values)}"
+                                     ) from None
     if v.shape != (n,):
         raise DimensionError(f"{name} must have shape ({n},), got {v.shape}")
     return v

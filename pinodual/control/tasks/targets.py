@@ -19,7 +19,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import finite_float
-from pinodual.exceptions import ArgumentTypeError, DimensionError
+from pinodual.exceptions import ArgumentTypeError, DimensionError, DimensionTypeError
 
 __all__ = [
     "ConstantPose",
@@ -197,7 +197,7 @@ class _CallableTrajectory(Trajectory):
             if vel.shape != (6,):
                 raise DimensionError(f"target velocity must have shape (6,), got {vel.shape}")
             return TargetSample(out[0], vel)
-        raise DimensionError(
+        raise DimensionTypeError(
             "a target callable must return pin.SE3, (pin.SE3, velocity) or TargetSample, "
             f"got {type(out).__name__}"
         )
