@@ -45,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from pinodual._deprecation import keyword_options
 from pinodual._validate import choice
 from pinodual.control.gains.provider import GainProvider
 from pinodual.control.tasks.targets import TargetLike, Trajectory, as_trajectory
@@ -84,6 +85,9 @@ def _frame_name(arm: DualArm, frame: object, what: str) -> str:
 class FrameTask(Task):
     """Pose (or position, or orientation) of ``frame`` in ``reference``.
 
+    Every task constructor reads ``XTask(arm, <frame or joints>, target, gain, *,
+    <options>)``: the positional core, then keyword-only options.
+
     Args:
         arm: The dual-arm model.
         frame: Name of the moving frame f (or a paper frame number 1..4).
@@ -96,6 +100,9 @@ class FrameTask(Task):
         name: Name in results (default ``frame``, or ``frame@reference``).
         weight: Weight inside the task's priority level.
 
+    The options used to be positional too (``reference, mode, error, name,
+    weight``): such calls still bind as they did, with a DeprecationWarning.
+
     Raises:
         FrameNotFound: A frame is not in the model.
         ArgumentTypeError: A frame is neither a name nor a paper number.
@@ -103,13 +110,15 @@ class FrameTask(Task):
 
     """
 
+    @keyword_options("reference", "mode", "error", "name", "weight")
     def __init__(
         self,
         arm: DualArm,
-        frame: str,
+        frame: str | int,
         target: TargetLike,
         gain: GainProvider,
-        reference: str | None = None,
+        *,
+        reference: str | int | None = None,
         mode: Mode = "pose",
         error: ErrorType = "paper",
         name: str | None = None,

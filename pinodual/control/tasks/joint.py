@@ -8,11 +8,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual._deprecation import keyword_options
 from pinodual._validate import finite_array
 from pinodual.control._kernels import joint_terms
 from pinodual.control.gains.provider import GainProvider
 from pinodual.control.tasks.task import KernelTerms, Task, TaskTerms
-from pinodual.exceptions import DimensionError, ModelError
+from pinodual.exceptions import DimensionError, DimensionTypeError, ModelError
 from pinodual.kinematics.state import KinematicState
 
 if TYPE_CHECKING:
@@ -38,7 +39,7 @@ def _joint_indices(arm: DualArm, joints: Sequence[str | int] | None) -> list[int
                 raise DimensionError(f"joint index {j} is outside 0..{model.nv - 1}")
             out.append(int(j))
         else:
-            raise DimensionError(f"a joint is a name or an index, got {j!r}")
+            raise DimensionTypeError(f"a joint is a name or an index, got {j!r}")
     if not out:
         raise DimensionError("a joint task needs at least one joint")
     if len(set(out)) != len(out):
@@ -57,22 +58,28 @@ class JointTask(Task):
         joints: Joint names or velocity indices, in task-row order.
         target: Target angles, one per joint [rad].
         gain: Gain provider.
-        name: Name in results.
+        name: Name in results (default ``"joints"``).
         weight: Weight inside the task's priority level.
+
+    The options used to be positional too (``name, weight``): such calls still
+    bind as they did, with a DeprecationWarning.
 
     Raises:
         ModelError: A joint name is not in the model.
         DimensionError: Bad indices, repeated joints, or a target of the wrong
             length or not finite.
+        DimensionTypeError: A joint that is neither a name nor an index (an
+            ArgumentTypeError, still a DimensionError for one release).
 
     """
 
+    @keyword_options("name", "weight")
     def __init__(
         self, arm: DualArm, joints: Sequence[str | int], target: ArrayLike,
-        gain: GainProvider, name: str = "joints", weight: float = 1.0,
+        gain: GainProvider, *, name: str | None = None, weight: float = 1.0,
     ) -> None:
         idx = _joint_indices(arm, joints)
-        super().__init__(arm, name, len(idx), gain, (), weight)
+        super().__init__(arm, "joints" if name is None else name, len(idx), gain, (), weight)
         self.indices = np.array(idx, dtype=np.int64)
         self.indices.setflags(write=False)
         self._target = finite_array(target, "joint target", (len(idx),))
@@ -133,20 +140,29 @@ class PostureTask(JointTask):
 
     Args:
         arm: The dual-arm model.
-        q_ref: Reference configuration, shape (nq,) [rad], finite.
+        target: Reference configuration q_ref, shape (nq,) [rad], finite (the
+            keyword used to be ``q_ref=``, which still works with a DeprecationWarning).
         gain: Gain provider.
-        name: Name in results.
+        name: Name in results (default ``"posture"``).
         weight: Weight inside the task's priority level.
+
+    The options used to be positional too (``name, weight``): such calls still
+    bind as they did, with a DeprecationWarning.
+
+    Attributes:
+        q_ref: The reference configuration [rad] (read-only; the same array as ``target``).
 
     """
 
+    @keyword_options("name", "weight", renamed={"q_ref": "target"})
     def __init__(
-        self, arm: DualArm, q_ref: ArrayLike, gain: GainProvider, name: str = "posture",
+        self, arm: DualArm, target: ArrayLike, gain: GainProvider, *, name: str | None = None,
         weight: float = 1.0,
     ) -> None:
-        q = finite_array(q_ref, "q_ref", (arm.nq,))
+        q = finite_array(target, "q_ref", (arm.nq,))
         if arm.nq != arm.nv:
             raise ModelError("a posture task needs 1-DoF joints (nq = nv)")
-        super().__init__(arm, range(arm.nv), q, gain, name=name, weight=weight)
+        super().__init__(arm, range(arm.nv), q, gain, name="posture" if name is None else name,
+                         weight=weight)
         self.q_ref = self.target
         self.q_ref.setflags(write=False)

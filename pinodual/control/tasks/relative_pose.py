@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from pinodual._deprecation import keyword_options
 from pinodual.control.gains.provider import GainProvider
 from pinodual.control.tasks.frame import ErrorType, FrameTask
 from pinodual.control.tasks.targets import TargetLike
@@ -28,14 +29,18 @@ class RelativePoseTask(FrameTask):
         target: T*_23, a ``pin.SE3`` (constant) or a trajectory, in frame {2}.
         gain: Gain provider (:class:`~pinodual.FixedGain`, :class:`~pinodual.NIPID` ...).
         mode: ``"pose"`` (6 rows), ``"position"`` (3) or ``"orientation"`` (3).
-        name: Name in results.
         error: ``"paper"`` (eq. 10) or ``"log"`` (see :class:`FrameTask`).
+        name: Name in results (default ``"R"``).
         weight: Weight inside the task's priority level.
+
+    The options used to be positional too, in the order ``mode, name, error,
+    weight``: such calls still bind as they did, with a DeprecationWarning.
     """
 
+    @keyword_options("mode", "name", "error", "weight")
     def __init__(
-        self, arm: DualArm, target: TargetLike, gain: GainProvider, mode: Mode = "pose",
-        name: str = "R", error: ErrorType = "paper", weight: float = 1.0,
+        self, arm: DualArm, target: TargetLike, gain: GainProvider, *, mode: Mode = "pose",
+        error: ErrorType = "paper", name: str | None = None, weight: float = 1.0,
     ) -> None:
         super().__init__(arm, arm.frames[3], target, gain, reference=arm.frames[2], mode=mode,
-                         error=error, name=name, weight=weight)
+                         error=error, name="R" if name is None else name, weight=weight)
