@@ -34,6 +34,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from pinodual._deprecation import deprecated, keyword_options
 from pinodual._validate import finite_float, integer, shown
 from pinodual.control.constraints.constraint import (
     Constraint,
@@ -107,7 +108,8 @@ class ArmDistance(Constraint):
         arm: The robot.
         min_distance: d_s [m], >= 0.
         influence_distance: d_i [m], > d_s: pairs closer than this get a row.
-        gain: xi [m/s], > 0: the approach speed allowed at d = d_i.
+        rate: xi [m/s], > 0: the approach speed allowed at d = d_i (the keyword
+            used to be ``gain=``, which still works with a DeprecationWarning).
         pairs: Pairs of geometry object names (arm A's, arm B's), a list or tuple
             of distinct pairs of exactly two names each; default every A object
             against every B object.
@@ -115,17 +117,21 @@ class ArmDistance(Constraint):
             :func:`collision_model`.
         name: Name in the stack.
 
+    The options are keyword-only; the former positional calls (``min_distance,
+    influence_distance, gain, pairs, geometry, name``) still bind as they did,
+    with a DeprecationWarning.
+
     Attributes:
         geometry: The Pinocchio geometry model (a copy, with exactly :attr:`pairs`).
         pairs: The (A object, B object) names of the collision pairs.
         min_distance, influence_distance: d_s and d_i [m].
-        gain: xi [m/s].
+        rate: xi [m/s] (``gain`` is its deprecated name).
 
     Raises:
         ArgumentTypeError: ``arm`` is not a :class:`DualArm`, ``geometry`` not a
             ``pinocchio.GeometryModel``, ``pairs`` not a list or tuple (a ``set``
             is refused: its order is not fixed), or a pair not two names (str).
-        OptionError: Bad distances or gain, an unknown object name, a pair not
+        OptionError: Bad distances or rate, an unknown object name, a pair not
             of one A and one B object, a pair given twice, or no pair at all.
         ModelError: The geometry cannot be built, or ``geometry`` is of another
             model (an object on a joint the model does not have).
@@ -134,8 +140,10 @@ class ArmDistance(Constraint):
 
     unit = "m"
 
-    def __init__(self, arm: DualArm, min_distance: float = 0.05,
-                 influence_distance: float = 0.2, gain: float = 0.5,
+    @keyword_options("min_distance", "influence_distance", "gain", "pairs", "geometry", "name",
+                     renamed={"gain": "rate"})
+    def __init__(self, arm: DualArm, *, min_distance: float = 0.05,
+                 influence_distance: float = 0.2, rate: float = 0.5,
                  pairs: Sequence[tuple[str, str]] | None = None,
                  geometry: pin.GeometryModel | None = None,
                  name: str = "arm-distance") -> None:
@@ -144,7 +152,7 @@ class ArmDistance(Constraint):
         self.min_distance = finite_float(min_distance, "min_distance", lo=0.0, unit="m")
         self.influence_distance = finite_float(influence_distance, "influence_distance",
                                                lo=self.min_distance, lo_open=True, unit="m")
-        self.gain = finite_float(gain, "gain", lo=0.0, lo_open=True, unit="m/s")
+        self.rate = finite_float(rate, "rate", lo=0.0, lo_open=True, unit="m/s")
         model = arm.model
         if geometry is not None and not isinstance(geometry, pin.GeometryModel):
             raise ArgumentTypeError(f"geometry must be a pinocchio.GeometryModel or None, "
@@ -222,6 +230,12 @@ class ArmDistance(Constraint):
         self._joints = [(int(geom.geometryObjects[geom.getGeometryId(a)].parentJoint),
                          int(geom.geometryObjects[geom.getGeometryId(b)].parentJoint))
                         for a, b in chosen]
+
+    @property
+    def gain(self) -> float:
+        """Deprecated name of :attr:`rate`."""
+        deprecated("ArmDistance.gain is deprecated; use ArmDistance.rate")
+        return self.rate
 
     def distances(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Distance of every pair at q [m] (negative: penetration depth), shape (npairs,)."""
@@ -310,7 +324,7 @@ class ArmDistance(Constraint):
         d, _, _, rows = self.witnesses(q, self.candidates(q))
         near = d < self.influence_distance
         ds, di = self.min_distance, self.influence_distance
-        lower = -self.gain * (d[near] - ds) / (di - ds)
+        lower = -self.rate * (d[near] - ds) / (di - ds)
         return ConstraintRows(rows[near], lower, np.full(int(near.sum()), np.inf))
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:

@@ -1,7 +1,7 @@
 """Joint position limits as a discrete-time velocity damper on qdot.
 
 For joint j with range [lower_j, upper_j] [rad] (or [m]), margin s_j [rad] and
-gain g in (0, 1], at configuration q and step dt [s]::
+rate g in (0, 1] (``rate``), at configuration q and step dt [s]::
 
     min(0, g (lower_j + s_j - q_j) / dt) <= qdot_j <= max(0, g (upper_j - s_j - q_j) / dt)
 
@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from pinodual._deprecation import deprecated, keyword_options
 from pinodual._validate import finite_float
 from pinodual.control.constraints.constraint import (
     Constraint,
@@ -81,29 +82,35 @@ class JointPositionLimits(Constraint):
         arm: The robot (its model's ``lowerPositionLimit``/``upperPositionLimit``).
         margin: Distance kept from each bound [rad], in [0, 0.5]; per joint at most
             a tenth of the joint's range. Default 0.05.
-        gain: Fraction of the distance to the margin band one step may cover, in (0, 1].
+        rate: Fraction of the distance to the margin band one step may cover, in
+            (0, 1] (the keyword used to be ``gain=``, which still works with a
+            DeprecationWarning).
         name: Name in the stack.
+
+    The options are keyword-only; the former positional calls (``margin, gain,
+    name``) still bind as they did, with a DeprecationWarning.
 
     Attributes:
         lower, upper: The model's position limits, shape (nq,) [rad].
         margin_value: The margin asked for [rad].
         margins: Per joint with a finite range, the margin used [rad].
-        gain: The damper gain.
+        rate: The damper's rate (``gain`` is its deprecated name).
 
     Raises:
         ArgumentTypeError: ``arm`` is not a :class:`DualArm`.
-        OptionError: A bad margin or gain.
+        OptionError: A bad margin or rate.
 
     """
 
     unit = "rad"
 
-    def __init__(self, arm: DualArm, margin: float = 0.05, gain: float = 0.5,
+    @keyword_options("margin", "gain", "name", renamed={"gain": "rate"})
+    def __init__(self, arm: DualArm, *, margin: float = 0.05, rate: float = 0.5,
                  name: str = "joint-position") -> None:
         self.arm = require_arm(arm)
         self.name = str(name)
         self.margin_value = finite_float(margin, "margin", lo=0.0, hi=0.5, unit="rad")
-        self.gain = finite_float(gain, "gain", lo=0.0, lo_open=True, hi=1.0)
+        self.rate = finite_float(rate, "rate", lo=0.0, lo_open=True, hi=1.0)
         model = arm.model
         self.lower = np.array(model.lowerPositionLimit, dtype=float)
         self.upper = np.array(model.upperPositionLimit, dtype=float)
@@ -115,11 +122,17 @@ class JointPositionLimits(Constraint):
         self._A = np.eye(nv)[self._idx]
         self._A.setflags(write=False)
 
+    @property
+    def gain(self) -> float:
+        """Deprecated name of :attr:`rate`."""
+        deprecated("JointPositionLimits.gain is deprecated; use JointPositionLimits.rate")
+        return self.rate
+
     def rows(self, state: KinematicState, dt: float) -> ConstraintRows:
         """Box rows on the joints with a finite range at ``state.q``."""
         check_step(self, state, dt)
         lo, hi = _damper_bounds(state.q, self._idx, self.lower, self.upper, self.margins,
-                                self.gain / dt)
+                                self.rate / dt)
         return ConstraintRows(self._A, lo, hi)
 
     def joint_bounds(self, state: KinematicState, dt: float
@@ -127,7 +140,7 @@ class JointPositionLimits(Constraint):
         """:meth:`rows` as per-joint bounds [rad/s] (``-inf``/``inf`` without a finite range)."""
         check_step(self, state, dt)
         return _damper_joint_bounds(state.q, self._idx, self.lower, self.upper, self.margins,
-                                    self.gain / dt, self._A.shape[1])
+                                    self.rate / dt, self._A.shape[1])
 
     def margin(self, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> float:
         """Smallest distance of a joint to its position bound [rad] (< 0: outside its range)."""
