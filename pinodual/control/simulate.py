@@ -6,25 +6,34 @@ is evaluated at ``q_k``; the sample records ``t_k``, ``q_k``, the commanded
 by ``pin.integrate(model, q_k, qdot_k dt)``. So there are N + 1 samples, from
 t = 0 to t = duration, and the last one holds the final state.
 
-Joint limits (see docs/reliability.md): with ``velocity_limits=True`` a qdot
-that exceeds the model's velocity limits is scaled down as a whole (its
-direction, hence the task priorities, is kept); with
-``position_limits="clamp"`` the integrated q is clamped into the model's
-position range. Each sample records whether a limit was active.
+``simulate(stack, ...)`` runs the stack's own arm (``stack.arm``);
+``simulate(arm, stack, ...)``, the former call, still works with a
+DeprecationWarning.
 
-A stack with constraints (``TaskStack(..., constraints=[JointPositionLimits(arm),
-JointVelocityLimits(arm)])``) keeps the limits inside its hierarchy: the clamp
-and the scaling then never act (``position_limited`` and ``velocity_scaled``
-stay False) and may be switched off (``position_limits="none"``); the old
-scale-and-clamp of an unconstrained stack stays available for comparison.
-Every sample records the margins to the model's limits
+Joint limits (see docs/reliability.md): the stack keeps the joint speeds
+(``JointVelocityLimits`` among its constraints: as rows, by scaling its levels,
+or by scaling the whole qdot down with ``method="scale-all"``, which keeps its
+direction, hence the task priorities); with ``position_limits="clamp"`` the
+integrated q is clamped into the model's position range. Each sample records
+whether the clamp acted (``position_limited``) and whether qdot was scaled as a
+whole (``velocity_scaled``). ``velocity_limits=True``, the former way to scale
+qdot to the model's limits, still works with a DeprecationWarning.
+
+A stack with the limits as constraints (``TaskStack(...,
+constraints=[JointPositionLimits(arm), JointVelocityLimits(arm)])``) keeps them
+inside its hierarchy: the clamp then never acts and may be switched off
+(``position_limits="none"``); the scale-and-clamp of the paper
+(``JointVelocityLimits(arm, method="scale-all")`` and the clamp) stays available
+for comparison. Every sample records the margins to the model's limits
 (``position_margin``, ``velocity_margin``) and each constraint's own margin.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -33,10 +42,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from pinodual._validate import choice, finite_float
+from pinodual._deprecation import deprecated
+from pinodual._validate import choice, finite_float, require_type
 from pinodual.control.gains.provider import GainProvider
 from pinodual.control.stack import TaskStack
-from pinodual.exceptions import GainError, ModelError, OptionError
+from pinodual.exceptions import ArgumentTypeError, GainError, ModelError, OptionError
 from pinodual.io import atomic_write_bytes, atomic_write_text
 from pinodual.models.dual_arm import DualArm
 
@@ -65,7 +75,8 @@ class Result:
             ``log_state()`` after each step, name -> array (N+1, ...) (NI-PID:
             ``"weights"``, shape (N+1, dim, 3)); empty for stateless providers.
         position_limited: Per sample, whether the position clamp acted, shape (N+1,).
-        velocity_scaled: Per sample, whether qdot was scaled to the velocity limits.
+        velocity_scaled: Per sample, whether qdot was scaled to the velocity limits as a
+            whole (``JointVelocityLimits(method="scale-all")``).
         dt: Step [s].
         diverged: True if the run stopped early on a non-finite velocity.
         diverged_at: Time [s] of the first step whose velocity was not finite, or None.
@@ -197,34 +208,83 @@ def _log(gain: GainProvider, arrays: dict[str, NDArray[np.float64]], k: int) -> 
                             f"expected {arrays[key].shape[1:]}, got {np.shape(value)}") from None
 
 
+_FORMER = ("arm", "stack", "q0", "duration", "dt", "position_limits", "velocity_limits",
+           "progress", "reset")
+"""The parameters of ``simulate`` before it took the arm from the stack, in their order."""
+
+
+def _former_calls(func: Callable[..., Result]) -> Callable[..., Result]:
+    """Keep ``simulate(arm, stack, ...)`` and ``velocity_limits=`` working, with a warning."""
+    shown = inspect.signature(func)
+    public = shown.replace(parameters=[p for p in shown.parameters.values()
+                                       if not p.name.startswith("_")])
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Result:
+        if (args and isinstance(args[0], DualArm)) or "arm" in kwargs:
+            if len(args) > len(_FORMER):
+                raise ArgumentTypeError(f"simulate() takes at most {len(_FORMER)} positional "
+                                        f"arguments ({len(args)} given)")
+            for name in _FORMER[:len(args)]:
+                if name in kwargs:
+                    raise ArgumentTypeError(f"simulate() got two values for '{name}'")
+            bound = {**dict(zip(_FORMER, args, strict=False)), **kwargs}
+            unknown = sorted(set(bound) - set(_FORMER))
+            if unknown:
+                raise ArgumentTypeError(f"simulate() got an unexpected keyword argument "
+                                        f"'{unknown[0]}'")
+            if "stack" not in bound:
+                raise ArgumentTypeError("simulate() needs the stack")
+            deprecated("simulate(arm, stack, ...) is deprecated; call simulate(stack, ...): "
+                       "it runs the stack's own arm")
+            args, kwargs = (bound.pop("stack"),), bound
+            kwargs["_arm"] = kwargs.pop("arm")
+        elif len(args) > 2:
+            raise ArgumentTypeError(f"simulate() takes the stack and q0 by position, the other "
+                                    f"options by keyword ({len(args)} positional given)")
+        if "velocity_limits" in kwargs:
+            deprecated("simulate(velocity_limits=...) is deprecated; give the stack "
+                       "JointVelocityLimits(arm, method='scale-all') among its constraints")
+            kwargs["_velocity_limits"] = kwargs.pop("velocity_limits")
+        return func(*args, **kwargs)
+
+    wrapper.__signature__ = public  # type: ignore[attr-defined]
+    return wrapper
+
+
+@_former_calls
 def simulate(
-    arm: DualArm,
     stack: TaskStack,
     q0: Sequence[float] | NDArray[np.float64] | None = None,
+    *,
     duration: float = 10.0,
     dt: float = 0.01,
     position_limits: Literal["clamp", "none"] = "clamp",
-    velocity_limits: bool = False,
     progress: bool | None = None,
     reset: bool = True,
+    _arm: DualArm | None = None,
+    _velocity_limits: object = False,
 ) -> Result:
     """Integrate the stack's joint velocity from ``q0`` for ``duration`` [s] at step ``dt`` [s].
 
     At every sample the stack computes one kinematic state at q and hands it to
-    its tasks (:meth:`TaskStack.velocity`).
+    its tasks (:meth:`TaskStack.velocity`). The model is the stack's arm,
+    ``stack.arm``.
 
     Args:
-        arm: The model (the one the stack's tasks act on).
         stack: The task stack.
-        q0: Start configuration [rad]; ``arm.q0`` when ``None``.
+        q0: Start configuration [rad]; ``stack.arm.q0`` when ``None``.
         duration: Simulated time [s], > 0.
         dt: Integration step [s], > 0 and <= duration.
         position_limits: ``"clamp"`` to keep q inside the model's limits, ``"none"``
             (a stack with position constraints needs no clamp).
-        velocity_limits: Scale qdot down to the model's velocity limits (a stack
-            with velocity constraints needs no scaling).
         progress: Show a progress bar; ``None`` shows one for long runs on a terminal.
         reset: Reset the stack's gain providers first.
+
+    Former calls, deprecated (DeprecationWarning): ``simulate(arm, stack, q0,
+    duration, dt, position_limits, velocity_limits, progress, reset)``, and
+    ``velocity_limits=True`` (qdot scaled down to the model's velocity limits
+    as a whole, as ``JointVelocityLimits(arm, method="scale-all")`` in the stack does).
 
     Returns:
         The :class:`Result`. A non-finite velocity ends the run early with
@@ -240,7 +300,9 @@ def simulate(
             divergence, reported in the result.
         GainError: A provider's ``log_state()`` changes its keys or shapes
             (they are fixed by what it reports after ``reset()``).
-        ModelError: The stack's tasks act on another arm.
+        ArgumentTypeError: ``stack`` is not a :class:`TaskStack`, or a former
+            call that does not fit the former signature.
+        ModelError: (former call) The stack's tasks act on another arm.
 
     """
     duration = finite_float(duration, "duration", lo=0.0, lo_open=True, unit="s")
@@ -248,9 +310,12 @@ def simulate(
     if dt > duration:
         raise OptionError(f"dt must be <= duration ({duration:g} s), got {dt!r}")
     choice(position_limits, "position_limits", ("clamp", "none"))
+    velocity_limits = _velocity_limits
     if not isinstance(velocity_limits, (bool, np.bool_)):
         raise OptionError(f"velocity_limits must be True or False, got {velocity_limits!r}")
-    if stack.arm is not arm:
+    require_type(stack, "stack", TaskStack, "a TaskStack")
+    arm = stack.arm
+    if _arm is not None and _arm is not arm:
         raise ModelError("the stack's tasks act on another DualArm than the one simulated")
     model = arm.model
     q = arm.check_q(np.asarray(arm.q0 if q0 is None else q0, dtype=float)).copy()
@@ -291,12 +356,15 @@ def simulate(
     try:
         for k in range(n):
             tk = float(t_arr[k])
+            scaled = stack.scaled_steps
             qdot = stack.velocity(q, tk, dt)
             if not np.all(np.isfinite(qdot)):
                 stack.check_terms_finite(tk)  # a task term, not the gains, is at fault
                 diverged_at = tk
                 last = k
                 break
+            if stack.scaled_steps != scaled:  # JointVelocityLimits(method="scale-all")
+                vel_lim[k] = True
             if velocity_limits:
                 ratio = float(np.max(np.abs(qdot) / vmax))
                 if ratio > 1.0:

@@ -18,12 +18,15 @@ Both keep strict priority: with damping 0, a lower level never changes
 higher levels already do to task k, so a lower task compatible with the
 higher ones is achieved exactly; the paper's form does not.
 
-Joint speed limits: when a task's gain provider sets
-:attr:`~pinodual.GainProvider.limits_joint_speed`, the stack keeps every joint
-speed within the model's velocity limits by scaling each level's feed-forward
-and commands, highest priority first, and tells the providers through
-:meth:`~pinodual.GainProvider.command_scaled` (see ``TaskStack._limit_speed``
-and docs/adaptive.md); the priorities still hold.
+Joint speed limits: a :class:`~pinodual.JointVelocityLimits` among the
+constraints is held as rows (``method="constraint"``), or kept by scaling:
+``method="scale-levels"`` scales each level's feed-forward and commands, highest
+priority first, and tells the providers through
+:meth:`~pinodual.GainProvider.command_scaled` (see ``TaskStack._limit_speed`` and
+docs/adaptive.md; the priorities still hold); ``method="scale-all"`` divides the
+whole qdot by its largest ratio to the limits. A gain provider that sets the
+deprecated :attr:`~pinodual.GainProvider.limits_joint_speed` still gets the
+level scaling at the model's limits, with a DeprecationWarning.
 
 Constraints (``constraints=[...]``) hold above every level: when the solution
 above meets every constraint row it is returned unchanged, otherwise the
@@ -55,6 +58,7 @@ sum to zero) names the error the stack raises, through
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable, Sequence
 from typing import Any, Literal
 
@@ -75,6 +79,7 @@ from pinodual.control._kernels import (
     stack_step,
 )
 from pinodual.control.constraints.constraint import Constraint, merged_joint_bounds
+from pinodual.control.constraints.velocity import split_speed_limits
 from pinodual.control.hierarchy import (
     HIERARCHY_METHODS,
     HierarchyMethod,
@@ -160,7 +165,9 @@ class TaskStack:
             otherwise qdot is the lexicographic optimum of the levels under the
             constraints (:mod:`pinodual.control.hierarchy`; with either
             projection this is the constrained Siciliano-Slotine solution,
-            undamped).
+            undamped). A :class:`~pinodual.JointVelocityLimits` with
+            ``method="scale-levels"`` or ``"scale-all"`` (at most one of each) is
+            kept by scaling instead (see the module docstring).
         constrained_solver: ``"daqp-hierarchical"`` (default) or ``"cascade"``
             (see :mod:`pinodual.control.hierarchy`; both exact to rounding).
 
@@ -173,7 +180,10 @@ class TaskStack:
         errors: Per task, the error of the last step (buffers reused by the next step).
         commands: Per task, the command u of the last step.
         fallbacks: How many steps the fast solver handed to the SVD.
-        constraints: The constraints, as a tuple.
+        constraints: The constraints held as rows, as a tuple.
+        speed_limits: The :class:`~pinodual.JointVelocityLimits` kept by scaling
+            (at most one per method), as a tuple.
+        scaled_steps: How many steps ``method="scale-all"`` scaled qdot down.
         constrained_steps: How many steps needed the constrained solver.
         relaxed_steps: How many of those had to relax infeasible rows to contain 0.
 
@@ -182,7 +192,8 @@ class TaskStack:
         DimensionError: No tasks, an empty level or repeated names (of tasks or
             of constraints).
         ModelError: Tasks or constraints built on different arms.
-        OptionError: Unknown projection or solver, bad damping or rcond.
+        OptionError: Unknown projection or solver, bad damping or rcond, or more
+            JointVelocityLimits with the same scaling method.
 
     """
 
@@ -216,7 +227,24 @@ class TaskStack:
         # cond_inf <= limit; cond_2 <= m cond_inf for m rows, so with limit <= 1 / (m rcond)
         # no singular value it keeps lies below rcond * s_max (what the SVD path drops).
         self.arm = arm
-        self.constraints = _constraints(constraints, arm)
+        split = split_speed_limits(_constraints(constraints, arm))
+        self.constraints = split.rows
+        self.speed_limits = tuple(c for c in (split.levels, split.whole) if c is not None)
+        # per-level scaling: asked by a speed limit or (deprecated) by a gain provider
+        self._speed_levels = split.levels is not None
+        self._scale_all = split.whole
+        vmax = np.asarray(arm.model.velocityLimit, dtype=float)
+        self._speed_vmax = split.levels.speed_limits if split.levels is not None \
+            else np.where(np.isfinite(vmax) & (vmax > 0.0), vmax, np.inf)
+        self.scaled_steps = 0
+        asking = [t.name for t in self.tasks if t.gain.limits_joint_speed]
+        if asking and not self._speed_levels:
+            warnings.warn(
+                f"the gain providers of tasks {asking} ask the stack to limit the joint speeds "
+                "(GainProvider.limits_joint_speed, AdaptiveGain's default), which is "
+                "deprecated: give the stack JointVelocityLimits(arm, method='scale-levels') "
+                "among its constraints; the next release removes it", DeprecationWarning,
+                stacklevel=2)
         choice(constrained_solver, "constrained_solver", HIERARCHY_METHODS)
         self.constrained_solver: HierarchyMethod = constrained_solver
         self.constrained_steps = 0
@@ -389,8 +417,9 @@ class TaskStack:
         self._plan_frames = state.frames
         self._planned_changes = self._changes.value
         # after the solution: the speed limits some providers ask for, then the constraints
-        self._limits_speed = any(task.gain.limits_joint_speed for task in self.tasks)
-        self._post = self._limits_speed or bool(self.constraints)
+        self._limits_speed = self._speed_levels or any(task.gain.limits_joint_speed
+                                                       for task in self.tasks)
+        self._post = self._limits_speed or bool(self.constraints) or self._scale_all is not None
         # the state velocity(q) steps in one call (None: none), and whether its qdot is
         # returned as computed (fast solver, nothing applied after it)
         self._fused_state = own if fused else None
@@ -531,11 +560,14 @@ class TaskStack:
 
     def _after(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                ) -> NDArray[np.float64]:
-        """The speed limits some providers ask for, then the constraints."""
+        """The level speed scaling, then the constraints, then the scaling of qdot."""
         if self._limits_speed:
             qdot = self._limit_speed(qdot)
         if self.constraints:
             qdot = self._constrain(state, qdot, dt)
+        if self._scale_all is not None:
+            qdot, scaled = self._scale_all.scaled(qdot)
+            self.scaled_steps += scaled
         return qdot
 
     def _sample_targets(self, t: float) -> None:
@@ -594,8 +626,7 @@ class TaskStack:
         level's command factor and their providers told through
         ``command_scaled``.
         """
-        vmax = self.arm.model.velocityLimit
-        lim = np.where(np.isfinite(vmax) & (vmax > 0.0), vmax, np.inf) * (1.0 - 1e-9)
+        lim = self._speed_vmax * (1.0 - 1e-9)
         if np.all(np.abs(qdot) <= lim):
             return qdot
         r_ff = np.empty_like(self._r)
@@ -748,9 +779,11 @@ class TaskStack:
         last active set. The copy's next ``velocity(q, t, dt)`` equals the
         original's to the last bit.
         """
-        counters = (self.fallbacks, self.constrained_steps, self.relaxed_steps, self._guess)
+        counters = (self.fallbacks, self.constrained_steps, self.relaxed_steps, self._guess,
+                    self.scaled_steps)
+        constraints = [*self.constraints, *self.speed_limits]
         return (_rebuilt_stack, ([list(level) for level in self.levels], self.projection,
-                                 self.damping, self.rcond, self.solver, list(self.constraints),
+                                 self.damping, self.rcond, self.solver, constraints,
                                  self.constrained_solver, counters))
 
     def __repr__(self) -> str:
@@ -764,10 +797,13 @@ class TaskStack:
 def _rebuilt_stack(levels: list[list[Task]], projection: Projection, damping: float,
                    rcond: float, solver: Solver, constraints: list[Constraint],
                    constrained_solver: HierarchyMethod,
-                   counters: tuple[int, int, int, NDArray[np.int8] | None]) -> TaskStack:
+                   counters: tuple[int, int, int, NDArray[np.int8] | None, int]) -> TaskStack:
     """A :class:`TaskStack` rebuilt from its parts (:meth:`TaskStack.__reduce__`)."""
-    stack = TaskStack(levels, projection=projection, damping=damping, rcond=rcond,
-                      solver=solver, constraints=constraints,
-                      constrained_solver=constrained_solver)
-    stack.fallbacks, stack.constrained_steps, stack.relaxed_steps, stack._guess = counters
+    with warnings.catch_warnings():  # the original warned about its providers already
+        warnings.simplefilter("ignore", DeprecationWarning)
+        stack = TaskStack(levels, projection=projection, damping=damping, rcond=rcond,
+                          solver=solver, constraints=constraints,
+                          constrained_solver=constrained_solver)
+    (stack.fallbacks, stack.constrained_steps, stack.relaxed_steps, stack._guess,
+     stack.scaled_steps) = counters
     return stack

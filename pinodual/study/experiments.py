@@ -68,7 +68,7 @@ from pinodual.control.tasks.targets import TargetLike
 from pinodual.exceptions import ConfigError, PinodualError
 from pinodual.io import parse_toml, read_input_file
 from pinodual.models.dual_arm import DualArm
-from pinodual.models.urdf import rpy_matrix
+from pinodual.models.urdf import PAPER_B_OFFSET, rpy_matrix
 from pinodual.study.csv_target import CsvPose, read_pose_csv
 
 __all__ = [
@@ -864,7 +864,10 @@ def _robot_arm(robot: Mapping[str, Any]) -> DualArm:
             b_base=robot.get("b_base"), locked=robot.get("locked"),
             package_dirs=robot.get("package_dirs"))
     table = None if robot["dh"] == "baxter" else DHTable.from_toml(robot["dh"])
-    return DualArm.baxter(offset=robot.get("offset"), rpy=robot.get("rpy", (0.0, 0.0, 0.0)),
+    # the file format's default for arm B's base is (0, 0.5, 0) m (docs/experiments.md),
+    # not DualArm.baxter()'s (the paper's set-up, (0, -0.5, 0) m)
+    offset = robot.get("offset", PAPER_B_OFFSET)
+    return DualArm.baxter(offset=offset, rpy=robot.get("rpy", (0.0, 0.0, 0.0)),
                           a_offset=robot.get("a_offset", (0.0, 0.0, 0.0)),
                           a_rpy=robot.get("a_rpy", (0.0, 0.0, 0.0)), table=table)
 
@@ -1062,10 +1065,13 @@ def _adaptive_gains(arm: DualArm, p: Mapping[str, Any], tasks: list[dict[str, An
         dim = _dim(arm, t)
         blocks = (3, 3) if dim == 6 and t["type"] == "frame" else (dim,)
         k0 = rng.uniform(0.0, p["gain_max"], size=len(blocks))
-        out.append(AdaptiveGain(dim, blocks, gain_max=p["gain_max"], rate=p["rate"],
-                                tolerance=p["tolerance"], integral_time=p["integral_time"],
-                                integral_max=p["integral_max"], gains=k0,
-                                limits_joint_speed=p["limit_joint_speed"]))
+        gain = AdaptiveGain(dim, blocks, gain_max=p["gain_max"], rate=p["rate"],
+                            tolerance=p["tolerance"], integral_time=p["integral_time"],
+                            integral_max=p["integral_max"], gains=k0)
+        # the speed limits are the stack's (build_stack: limit_joint_speed), not the
+        # provider's own request (AdaptiveGain's deprecated default)
+        gain.limits_joint_speed = False
+        out.append(gain)
     return out
 
 
@@ -1113,8 +1119,13 @@ def build_stack(arm: DualArm, cfg: Mapping[str, Any], gains: str) -> TaskStack:
                                   f"levels[{i}].tasks[{j}]") from None
         levels.append(tasks)
     sim = cfg["simulation"]
+    constraints = build_constraints(arm, cfg)
+    if gains == "adaptive" and cfg["adaptive"]["limit_joint_speed"]:
+        constraints.append(JointVelocityLimits(arm, method="scale-levels"))
+    if sim["velocity_limits"]:
+        constraints.append(JointVelocityLimits(arm, method="scale-all"))
     return TaskStack(levels, projection=sim["projection"], damping=sim["damping"],
-                     constraints=build_constraints(arm, cfg))
+                     constraints=constraints)
 
 
 def build_constraints(arm: DualArm, cfg: Mapping[str, Any]) -> list[Constraint]:
@@ -1129,7 +1140,7 @@ def build_constraints(arm: DualArm, cfg: Mapping[str, Any]) -> list[Constraint]:
     for i, c in enumerate(cfg.get("constraints", [])):
         try:
             if c["type"] == "joint-position":
-                out.append(JointPositionLimits(arm, margin=c["margin"], gain=c["gain"],
+                out.append(JointPositionLimits(arm, margin=c["margin"], rate=c["gain"],
                                                name=c["name"]))
             elif c["type"] == "joint-velocity":
                 out.append(JointVelocityLimits(arm, scale=c["scale"], name=c["name"]))
@@ -1137,7 +1148,7 @@ def build_constraints(arm: DualArm, cfg: Mapping[str, Any]) -> list[Constraint]:
                 pairs = [(str(a), str(b)) for a, b in c["pairs"]] if "pairs" in c else None
                 out.append(ArmDistance(arm, min_distance=c["min_distance"],
                                        influence_distance=c["influence_distance"],
-                                       gain=c["gain"], pairs=pairs, name=c["name"]))
+                                       rate=c["gain"], pairs=pairs, name=c["name"]))
         except PinodualError as exc:
             raise ConfigError(" ".join(str(exc).split())[:300], cfg.get("source"),
                               f"constraints[{i}]") from None
@@ -1180,7 +1191,6 @@ def run_experiment(
         raise ConfigError(exc.problem, experiment.source, exc.key) from None
     stack = build_stack(arm, cfg, gains)
     sim = cfg["simulation"]
-    result = simulate(arm, stack, duration=cfg["duration"], dt=cfg["dt"],
-                      position_limits=sim["position_limits"],
-                      velocity_limits=sim["velocity_limits"], progress=progress)
+    result = simulate(stack, duration=cfg["duration"], dt=cfg["dt"],
+                      position_limits=sim["position_limits"], progress=progress)
     return result, cfg

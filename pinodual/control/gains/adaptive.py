@@ -24,13 +24,15 @@ stack gives (de/dt = xdot_d - J qdot = -M u with M positive semi-definite, see
 docs/adaptive.md), the gain grows while the error is outside the tolerance
 band and stops growing inside it, so no value has to be tuned to the plant.
 
-Joint speed limits: the provider declares :attr:`limits_joint_speed`; a
-:class:`~pinodual.TaskStack` holding it then scales the feedback commands of
-each level down (highest priority first) until every joint speed is within the
-model's velocity limits, and reports the factor through
-:meth:`command_scaled`. In a step whose command was scaled, the provider
-takes back that step's adaptation and integration (conditional
-integration): neither the gains nor the integral wind up against the limit.
+Joint speed limits: a :class:`~pinodual.TaskStack` with
+``JointVelocityLimits(arm, method="scale-levels")`` among its constraints scales
+the feedback commands of each level down (highest priority first) until every
+joint speed is within the limits, and reports the factor through
+:meth:`command_scaled`. (Until the next release the provider also asks for this
+itself by default, through the deprecated :attr:`limits_joint_speed`.) In a step
+whose command was scaled, the provider takes back that step's adaptation and
+integration (conditional integration): neither the gains nor the integral wind
+up against the limit.
 
 The initial gains are drawn uniformly in ``[0, gain_max)`` from
 ``numpy.random.default_rng(seed)`` (the random initialisation of the seed study)
@@ -45,6 +47,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual._deprecation import deprecated
 from pinodual._validate import finite_array, finite_float, integer, shown
 from pinodual.control.gains.provider import GainProvider
 from pinodual.exceptions import GainError
@@ -76,12 +79,16 @@ class AdaptiveGain(GainProvider):
         gains: Initial gains, one per block [1/s], in [0, gain_max]; ``None``
             draws them (see ``seed``).
         seed: Seed of the initial gains when ``gains`` is ``None``.
-        limits_joint_speed: Ask the task stack to keep the joint speeds within the
-            model's velocity limits (see :class:`~pinodual.TaskStack`).
+        limits_joint_speed: Deprecated (giving it raises a DeprecationWarning):
+            whether the provider asks the task stack to keep the joint speeds
+            within the model's velocity limits. Give the stack
+            ``JointVelocityLimits(arm, method="scale-levels")`` instead. Default
+            (``None``): it asks, until the next release, which drops the argument
+            and the asking.
 
     Attributes:
         dim: The error dimension.
-        limits_joint_speed: See the argument.
+        limits_joint_speed: Whether it asks (see the argument; deprecated).
 
     Raises:
         GainError: A parameter is not finite or out of range (``dim`` above
@@ -101,7 +108,7 @@ class AdaptiveGain(GainProvider):
         integral_max: float = 0.2,
         gains: ArrayLike | None = None,
         seed: int | None = None,
-        limits_joint_speed: bool = True,
+        limits_joint_speed: bool | None = None,
     ) -> None:
         self.dim = integer(dim, "dim", lo=1, exc=GainError)
         if self.dim > MAX_DIM:
@@ -121,9 +128,15 @@ class AdaptiveGain(GainProvider):
         self.tolerance = finite_float(tolerance, "tolerance", lo=0.0, exc=GainError)
         self.integral_time = finite_float(integral_time, "integral_time", lo=0.0, exc=GainError)
         self.integral_max = finite_float(integral_max, "integral_max", lo=0.0, exc=GainError)
-        if not isinstance(limits_joint_speed, (bool, np.bool_)):
+        if limits_joint_speed is None:
+            limits_joint_speed = True
+        elif not isinstance(limits_joint_speed, (bool, np.bool_)):
             raise GainError(f"limits_joint_speed must be True or False, got "
                             f"{limits_joint_speed!r}")
+        else:
+            deprecated("AdaptiveGain(limits_joint_speed=...) is deprecated; keep the joint "
+                       "speeds with TaskStack(..., constraints=[JointVelocityLimits(arm, "
+                       "method='scale-levels')])")
         self.limits_joint_speed = bool(limits_joint_speed)
         self.seed = None if seed is None else integer(seed, "seed", lo=0, exc=GainError)
         nb = len(self.blocks)

@@ -49,12 +49,15 @@ class GainProvider(ABC):
       ``feedforward + u`` into the stack's buffers;
     - :meth:`log_state`: internal state to record at every step
       (:func:`pinodual.simulate` stores it in ``Result.gain_state``);
-    - :attr:`limits_joint_speed` and :meth:`command_scaled`: a provider that
-      sets the flag asks the :class:`~pinodual.TaskStack` holding it to keep
-      the joint speeds within the model's velocity limits by scaling the
-      feedback commands, and is told the factor of each step that was scaled
-      (the stack reads the flag when it builds its step: at construction and
-      after a task's gain or target is replaced);
+    - :meth:`command_scaled`: told the factor of each step in which a
+      :class:`~pinodual.TaskStack` with ``JointVelocityLimits(arm,
+      method="scale-levels")`` scaled the provider's command to keep the joint
+      speeds within the limits;
+    - :attr:`limits_joint_speed` (deprecated; the stack warns when a provider
+      sets it): a provider that sets the flag asks the stack holding it for
+      that scaling at the model's velocity limits (the stack reads the flag when
+      it builds its step: at construction and after a task's gain or target is
+      replaced); the next release removes it;
     - :meth:`kernel_gain`: the description the stack's compiled step uses for
       built-in providers; ``None`` (the default) keeps :meth:`command_into`;
     - :meth:`kernel_error`: the error the stack raises when the compiled step
