@@ -11,7 +11,8 @@ run, and that block is the standard way to name a type without importing its mod
 
 The layers, bottom first (STYLE.md, "layers that only look down"):
 
-- bottom helpers: :mod:`pinodual.exceptions`, :mod:`pinodual._validate`;
+- bottom helpers: :mod:`pinodual.errors` (and its former name :mod:`pinodual.exceptions`),
+  :mod:`pinodual._validate`, :mod:`pinodual._deprecation`;
 - :mod:`pinodual.kinematics`: the per-step state, frame poses and Jacobians, spatial
   helpers and their compiled kernels (Pinocchio, numpy and numba only);
 - :mod:`pinodual.models` on it, :mod:`pinodual.control` on both;
@@ -35,7 +36,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent / "pinodual"
 
-BOTTOM = ("pinodual.exceptions", "pinodual._validate")
+BOTTOM = ("pinodual.errors", "pinodual.exceptions", "pinodual._validate", "pinodual._deprecation")
 """Helpers below every layer: any layer may import them."""
 
 FORBIDDEN: dict[str, tuple[str, ...]] = {
@@ -64,13 +65,7 @@ An entry that no longer occurs fails :func:`test_known_exceptions_still_exist`, 
 list only shrinks.
 """
 
-KNOWN_CYCLES: dict[tuple[str, ...], str] = {
-    # DualArm.preset(name) imports the catalogue, which builds DualArm objects. Breaking
-    # it changes the body of DualArm.preset (the catalogue cannot build a DualArm without
-    # the class, nor the class find the catalogue without importing it), and
-    # models/dual_arm.py is being edited on other branches: its import lines only here.
-    ("pinodual.models.dual_arm", "pinodual.models.presets"): "DualArm.preset reaches up",
-}
+KNOWN_CYCLES: dict[tuple[str, ...], str] = {}
 """Import cycles that remain, each with its reason (checked like the crossings)."""
 
 KNOWN_PRIVATE_READS: dict[str, str] = {

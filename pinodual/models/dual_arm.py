@@ -41,10 +41,18 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from pinodual._deprecation import deprecated
 from pinodual._validate import check_rotation, file_path, folders, ordered_names, shown
-from pinodual.exceptions import ArgumentTypeError, DimensionError, FrameNotFound, ModelError
+from pinodual.exceptions import (
+    ArgumentTypeError,
+    DimensionError,
+    DimensionTypeError,
+    FrameNotFound,
+    ModelError,
+)
 from pinodual.kinematics.frames import frame_pose, frame_relative_jacobian
 from pinodual.kinematics.state import KinematicState
+from pinodual.models.catalogue import lookup
 from pinodual.models.dh import DHTable
 from pinodual.models.loading import (
     MimicJoint,
@@ -55,7 +63,7 @@ from pinodual.models.loading import (
     parse_urdf,
 )
 
-__all__ = ["BAXTER_Q0_ARM", "FRAMES", "ArmPart", "DualArm", "JointSpec"]
+__all__ = ["BAXTER_B_OFFSET", "BAXTER_Q0_ARM", "FRAMES", "ArmPart", "DualArm", "JointSpec"]
 
 FRAMES = {1: "a_base", 2: "a_ee", 3: "b_ee", 4: "b_base"}
 """The paper's frame numbers and the default model frame names they map to."""
@@ -66,6 +74,14 @@ BAXTER_Q0_ARM = (0.0, 0.6, 0.0, 1.2, 0.0, 0.9, 0.0)
 Elbow and wrist bent (theta_4 = 1.2 rad, theta_6 = 0.9 rad) so neither the
 stretched-elbow nor the aligned-wrist singularity is near, inside the real
 arm's limits; see docs/reproduction.md for how it was chosen.
+"""
+
+BAXTER_B_OFFSET = (0.0, -0.5, 0.0)
+"""Arm B's base in the world for :meth:`DualArm.baxter` [m]: the paper's set-up.
+
+Arm A's base at the origin, arm B's 0.5 m along -y, bases parallel: the
+``baxter-dh`` preset and the shipped experiments (docs/reproduction.md explains
+the sign). Before this release ``DualArm.baxter()`` put it at (0, +0.5, 0) m.
 """
 
 JointSpec = str | Sequence[str]
@@ -475,11 +491,13 @@ class DualArm:
         a_rpy: Sequence[float] = (0.0, 0.0, 0.0),
         table: DHTable | None = None,
     ) -> DualArm:
-        """The paper's dual Baxter, built by the generator (same placements as the CLI).
+        """The paper's dual Baxter, built by the generator: the ``baxter-dh`` preset.
 
         Args:
-            offset: Arm B's base position in the world [m] (default: 0.5 m along y,
-                the CLI's default).
+            offset: Arm B's base position in the world [m] (default
+                :data:`BAXTER_B_OFFSET`, (0, -0.5, 0): the paper's set-up, as the
+                ``baxter-dh`` preset and the experiments; before this release the
+                default was (0, +0.5, 0), which ``pinodual urdf`` still uses).
             rpy: Arm B's base roll-pitch-yaw in the world [rad].
             a_offset: Arm A's base position in the world [m].
             a_rpy: Arm A's base roll-pitch-yaw in the world [rad].
@@ -487,12 +505,12 @@ class DualArm:
 
         """
         from pinodual.models.dh import baxter_table
-        from pinodual.models.urdf import PAPER_B_OFFSET, dual_arm_urdf
+        from pinodual.models.urdf import dual_arm_urdf
 
         if table is not None and not isinstance(table, DHTable):
             raise ArgumentTypeError(f"table must be a DHTable or None, got {type(table).__name__}")
         t = table if table is not None else baxter_table()
-        text = dual_arm_urdf(t, offset=PAPER_B_OFFSET if offset is None else offset, rpy=rpy,
+        text = dual_arm_urdf(t, offset=BAXTER_B_OFFSET if offset is None else offset, rpy=rpy,
                              a_offset=a_offset, a_rpy=a_rpy)
         model = load_model_from_string(text, source="<generated dual_baxter>")
         q0 = None
@@ -663,13 +681,14 @@ class DualArm:
     def preset(cls, name: str) -> DualArm:
         """A robot of :mod:`pinodual.models.presets` by name (``"baxter"``, ``"panda-pair"`` ...).
 
+        Built by the recipe of :mod:`pinodual.models.catalogue`, from this class.
+
         Raises:
             OptionError: Unknown name (the message lists the presets).
+            ModelError: The robot's URDF is not installed.
 
         """
-        from pinodual.models.presets import preset
-
-        return preset(name)
+        return lookup(name).build(cls)
 
     def __repr__(self) -> str:
         frames = ", ".join(f"{k}: {v!r}" for k, v in self.frames.items())
@@ -690,6 +709,9 @@ class DualArm:
     def check_q(self, q: ArrayLike, name: str = "q") -> NDArray[np.float64]:
         """Return ``q`` as a float array of shape (nq,), or raise DimensionError.
 
+        (:class:`~pinodual.errors.DimensionTypeError`, an ArgumentTypeError, when
+        ``q`` is not numbers.)
+
         ``name`` is the argument's name in the message.
         """
         try:
@@ -698,8 +720,8 @@ class DualArm:
             raise DimensionError(f"{name} must be finite (an integer is too large for a float)"
                                  ) from None
         except (TypeError, ValueError):
-            raise DimensionError(f"{name} must be {self.model.nq} numbers, got {shown(q)}"
-                                 ) from None
+            raise DimensionTypeError(f"{name} must be {self.model.nq} numbers, got {shown(q)}"
+                                     ) from None
         if qa.shape != (self.model.nq,):
             raise DimensionError(f"{name} must have shape ({self.model.nq},), got {qa.shape}")
         if not np.all(np.isfinite(qa)):
@@ -747,9 +769,19 @@ class DualArm:
         """T_23: frame {3} (default ``b_ee``) in frame {2} (default ``a_ee``)."""
         return frame_pose(self.state(q), self.frames[3], self.frames[2])
 
-    def absolute_placement(self, q: NDArray[np.float64]) -> pin.SE3:
-        """T_12: frame {2} (default ``a_ee``) in frame {1} (default ``a_base``)."""
+    def hand_a_placement(self, q: NDArray[np.float64]) -> pin.SE3:
+        """T_12: arm A's hand {2} (default ``a_ee``) in arm A's base {1} (default ``a_base``).
+
+        (Not the cooperative "absolute" frame of the dual-arm literature, the
+        mid-frame of the two hands.)
+        """
         return frame_pose(self.state(q), self.frames[2], self.frames[1])
+
+    def absolute_placement(self, q: NDArray[np.float64]) -> pin.SE3:
+        """Deprecated name of :meth:`hand_a_placement` (T_12, arm A's hand in its base)."""
+        deprecated("DualArm.absolute_placement is deprecated; use DualArm.hand_a_placement "
+                   "(T_12, arm A's hand in its base)")
+        return self.hand_a_placement(q)
 
     # -- Jacobians ----------------------------------------------------------
     def jacobian_a(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -758,7 +790,7 @@ class DualArm:
         ``v = d/dt t_12`` and ``w`` is the angular velocity of {2}, both
         expressed in frame {1}.
         """
-        return self.absolute_jacobian(q)[:, self.a_idx]
+        return self.hand_a_jacobian(q)[:, self.a_idx]
 
     def jacobian_b(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """J_B: 6 x nB Jacobian of arm B, twist [v; w] of {3}'s origin in {4} axes."""
@@ -778,6 +810,16 @@ class DualArm:
         """
         return frame_relative_jacobian(self.state(q), self.frames[3], self.frames[2])
 
-    def absolute_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """J_k = [J_A, 0]: 6 x nv, twist of {2} in {1} axes (the secondary task's Jacobian)."""
+    def hand_a_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """J_k = [J_A, 0]: 6 x nv, twist of {2} in {1} axes (the secondary task's Jacobian).
+
+        ``J_k @ qdot`` is ``[d/dt t_12; w_2]``: the rate of arm A's hand origin and
+        its angular velocity, both in {1} axes [m/s, rad/s].
+        """
         return frame_relative_jacobian(self.state(q), self.frames[2], self.frames[1])
+
+    def absolute_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Deprecated name of :meth:`hand_a_jacobian` (J_k = [J_A, 0])."""
+        deprecated("DualArm.absolute_jacobian is deprecated; use DualArm.hand_a_jacobian "
+                   "(J_k = [J_A, 0], arm A's hand in its base)")
+        return self.hand_a_jacobian(q)
