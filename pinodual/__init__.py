@@ -1,9 +1,25 @@
 """pinodual: dual-arm kinematics and task-priority control on Pinocchio.
 
-The public names below are loaded on first use, so ``import pinodual`` costs
-little more than ``import pinocchio``: the compiled kernels (numba), the URDF
-generator (yourdfpy, trimesh) and the figures (matplotlib) load only when a
-name that needs them is used.
+The root holds what a user types in the first hour: the robot, the tasks, the
+gains, the stack and its joint limits, the simulator and the base error. The
+rest lives in documented sub-packages (docs/api.md):
+
+- :mod:`pinodual.errors`: every exception (``pinodual.exceptions``, its former name);
+- :mod:`pinodual.models`: DH tables, URDF generation, presets, :class:`DualArm`;
+- :mod:`pinodual.kinematics`: :class:`~pinodual.kinematics.KinematicState`, frame poses
+  and Jacobians;
+- :mod:`pinodual.control`: :mod:`~pinodual.control.tasks` (the ``Task`` base, targets),
+  :mod:`~pinodual.control.gains` (the ``GainProvider`` base),
+  :mod:`~pinodual.control.constraints` (``ArmDistance``, the ``Constraint`` base),
+  the priority solvers, the pseudo-inverse;
+- :mod:`pinodual.testing` (checks for your own tasks), :mod:`pinodual.study`
+  (experiments), :mod:`pinodual.viz` (meshcat).
+
+Names are loaded on first use, so ``import pinodual`` costs little more than
+``import pinocchio``: the compiled kernels (numba), the URDF generator
+(yourdfpy, trimesh) and the figures (matplotlib) load only when a name that
+needs them is used. The names that used to be at the root and moved still work
+there, with a DeprecationWarning naming their new home (CHANGELOG.md).
 """
 
 from __future__ import annotations
@@ -14,132 +30,107 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 _EXPORTS: dict[str, str] = {
-    # models
-    "DHJoint": "pinodual.models.dh",
-    "DHTable": "pinodual.models.dh",
-    "Flange": "pinodual.models.dh",
-    "ModifiedDHJoint": "pinodual.models.dh",
-    "panda_table": "pinodual.models.dh",
-    "baxter_table": "pinodual.models.dh",
-    "dual_arm_urdf": "pinodual.models.urdf",
-    "multi_arm_urdf": "pinodual.models.urdf",
-    "single_arm_urdf": "pinodual.models.urdf",
-    "FRAMES": "pinodual.models.dual_arm",
     "DualArm": "pinodual.models.dual_arm",
-    "presets": "pinodual.models.presets",
-    # kinematics
-    "KinematicState": "pinodual.kinematics.state",
-    # control
-    "orientation_error": "pinodual.control.pose_error",
-    "PseudoInverse": "pinodual.control.linalg",
-    "pseudo_inverse": "pinodual.control.linalg",
+    "FrameTask": "pinodual.control.tasks",
+    "RelativePoseTask": "pinodual.control.tasks",
+    "FramePoseTask": "pinodual.control.tasks",
+    "JointTask": "pinodual.control.tasks",
+    "PostureTask": "pinodual.control.tasks",
+    "SinusoidalPose": "pinodual.control.tasks",
+    "FixedGain": "pinodual.control.gains",
     "NIPID": "pinodual.control.gains",
     "AdaptiveGain": "pinodual.control.gains",
-    "FixedGain": "pinodual.control.gains",
+    "TaskStack": "pinodual.control.stack",
+    "JointPositionLimits": "pinodual.control.constraints",
+    "JointVelocityLimits": "pinodual.control.constraints",
+    "simulate": "pinodual.control.simulate",
+    "Result": "pinodual.control.simulate",
+    "PinodualError": "pinodual.errors",
+}
+"""The curated root names and the modules that define them."""
+
+_MOVED: dict[str, str] = {
+    # models
+    "DHJoint": "pinodual.models",
+    "DHTable": "pinodual.models",
+    "Flange": "pinodual.models",
+    "ModifiedDHJoint": "pinodual.models",
+    "panda_table": "pinodual.models",
+    "baxter_table": "pinodual.models",
+    "dual_arm_urdf": "pinodual.models",
+    "multi_arm_urdf": "pinodual.models",
+    "single_arm_urdf": "pinodual.models",
+    "FRAMES": "pinodual.models",
+    "presets": "pinodual.models.presets",
+    # kinematics
+    "KinematicState": "pinodual.kinematics",
+    # control
+    "orientation_error": "pinodual.control",
+    "PseudoInverse": "pinodual.control",
+    "pseudo_inverse": "pinodual.control",
+    "HierarchyResult": "pinodual.control",
+    "solve_box_hierarchy": "pinodual.control",
+    "solve_hierarchy": "pinodual.control",
     "GainProvider": "pinodual.control.gains",
     "ConstantPose": "pinodual.control.tasks",
-    "FramePoseTask": "pinodual.control.tasks",
-    "FrameTask": "pinodual.control.tasks",
-    "JointTask": "pinodual.control.tasks",
-    "TaskTerms": "pinodual.control.tasks",
-    "PostureTask": "pinodual.control.tasks",
-    "RelativePoseTask": "pinodual.control.tasks",
-    "SinusoidalPose": "pinodual.control.tasks",
     "TargetSample": "pinodual.control.tasks",
     "Task": "pinodual.control.tasks",
+    "TaskTerms": "pinodual.control.tasks",
     "Trajectory": "pinodual.control.tasks",
-    "TaskStack": "pinodual.control.stack",
     "ArmDistance": "pinodual.control.constraints",
     "Constraint": "pinodual.control.constraints",
     "ConstraintRows": "pinodual.control.constraints",
-    "JointPositionLimits": "pinodual.control.constraints",
-    "JointVelocityLimits": "pinodual.control.constraints",
-    "HierarchyResult": "pinodual.control.hierarchy",
-    "solve_box_hierarchy": "pinodual.control.hierarchy",
-    "solve_hierarchy": "pinodual.control.hierarchy",
-    "Result": "pinodual.control.simulate",
-    "simulate": "pinodual.control.simulate",
     # errors
-    "ArgumentTypeError": "pinodual.exceptions",
-    "ConfigError": "pinodual.exceptions",
-    "OptionError": "pinodual.exceptions",
-    "DHTableError": "pinodual.exceptions",
-    "DimensionError": "pinodual.exceptions",
-    "FrameNotFound": "pinodual.exceptions",
-    "GainError": "pinodual.exceptions",
-    "ModelError": "pinodual.exceptions",
-    "PinodualError": "pinodual.exceptions",
-    "ResultsError": "pinodual.exceptions",
-    "VisualizationError": "pinodual.exceptions",
+    "ArgumentTypeError": "pinodual.errors",
+    "ConfigError": "pinodual.errors",
+    "DHTableError": "pinodual.errors",
+    "DimensionError": "pinodual.errors",
+    "FrameNotFound": "pinodual.errors",
+    "GainError": "pinodual.errors",
+    "ModelError": "pinodual.errors",
+    "OptionError": "pinodual.errors",
+    "ResultsError": "pinodual.errors",
+    "VisualizationError": "pinodual.errors",
 }
-_SUBMODULES = ("viz", "kinematics", "models", "control", "study", "testing")
+"""Former root names -> their documented home; they still work at the root, with a
+DeprecationWarning, for one release."""
+
+_SUBMODULES = ("control", "errors", "exceptions", "kinematics", "models", "study", "testing",
+               "viz")
 
 __all__ = [
-    "FRAMES",
     "NIPID",
     "AdaptiveGain",
-    "ArgumentTypeError",
-    "ArmDistance",
-    "ConfigError",
-    "ConstantPose",
-    "Constraint",
-    "ConstraintRows",
-    "DHJoint",
-    "DHTable",
-    "DHTableError",
-    "DimensionError",
     "DualArm",
     "FixedGain",
-    "Flange",
-    "FrameNotFound",
     "FramePoseTask",
     "FrameTask",
-    "GainError",
-    "GainProvider",
-    "HierarchyResult",
     "JointPositionLimits",
     "JointTask",
     "JointVelocityLimits",
-    "KinematicState",
-    "ModelError",
-    "ModifiedDHJoint",
-    "OptionError",
     "PinodualError",
     "PostureTask",
-    "PseudoInverse",
     "RelativePoseTask",
     "Result",
-    "ResultsError",
     "SinusoidalPose",
-    "TargetSample",
-    "Task",
     "TaskStack",
-    "TaskTerms",
-    "Trajectory",
-    "VisualizationError",
     "__version__",
-    "baxter_table",
-    "dual_arm_urdf",
-    "multi_arm_urdf",
-    "orientation_error",
-    "panda_table",
-    "presets",
-    "pseudo_inverse",
     "simulate",
-    "single_arm_urdf",
-    "solve_box_hierarchy",
-    "solve_hierarchy",
-    "testing",
-    "viz",
 ]
 
 
 def __getattr__(name: str) -> Any:
-    """Load a public name (or the ``viz`` module) on first use."""
+    """Load a public name or a sub-package on first use; a moved name with a warning."""
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
         globals()[name] = value
         return value
+    if name in _MOVED:
+        from pinodual._deprecation import deprecated
+
+        home = _MOVED[name]
+        deprecated(f"pinodual.{name} is deprecated at the root; use {home}.{name}")
+        return getattr(importlib.import_module(home), name)
     if name in _SUBMODULES:
         return importlib.import_module(f"pinodual.{name}")
     raise AttributeError(f"module 'pinodual' has no attribute {name!r}")
@@ -150,55 +141,24 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from pinodual import testing, viz
-    from pinodual.control.constraints import (
-        ArmDistance,
-        Constraint,
-        ConstraintRows,
-        JointPositionLimits,
-        JointVelocityLimits,
-    )
-    from pinodual.control.gains import NIPID, AdaptiveGain, FixedGain, GainProvider
-    from pinodual.control.hierarchy import HierarchyResult, solve_box_hierarchy, solve_hierarchy
-    from pinodual.control.linalg import PseudoInverse, pseudo_inverse
-    from pinodual.control.pose_error import orientation_error
+    from pinodual import control as control
+    from pinodual import errors as errors
+    from pinodual import kinematics as kinematics
+    from pinodual import models as models
+    from pinodual import study as study
+    from pinodual import testing as testing
+    from pinodual import viz as viz
+    from pinodual.control.constraints import JointPositionLimits, JointVelocityLimits
+    from pinodual.control.gains import NIPID, AdaptiveGain, FixedGain
     from pinodual.control.simulate import Result, simulate
     from pinodual.control.stack import TaskStack
     from pinodual.control.tasks import (
-        ConstantPose,
         FramePoseTask,
         FrameTask,
         JointTask,
         PostureTask,
         RelativePoseTask,
         SinusoidalPose,
-        TargetSample,
-        Task,
-        TaskTerms,
-        Trajectory,
     )
-    from pinodual.exceptions import (
-        ArgumentTypeError,
-        ConfigError,
-        DHTableError,
-        DimensionError,
-        FrameNotFound,
-        GainError,
-        ModelError,
-        OptionError,
-        PinodualError,
-        ResultsError,
-        VisualizationError,
-    )
-    from pinodual.kinematics.state import KinematicState
-    from pinodual.models.dh import (
-        DHJoint,
-        DHTable,
-        Flange,
-        ModifiedDHJoint,
-        baxter_table,
-        panda_table,
-    )
-    from pinodual.models.dual_arm import FRAMES, DualArm
-    from pinodual.models.presets import presets
-    from pinodual.models.urdf import dual_arm_urdf, multi_arm_urdf, single_arm_urdf
+    from pinodual.errors import PinodualError
+    from pinodual.models.dual_arm import DualArm

@@ -1,1 +1,70 @@
-"""Control: kinematic state, tasks, gain providers, the priority stack and the integrator."""
+"""Control: tasks, gain providers, constraints, the priority stack and the integrator.
+
+Sub-packages, one file per kind: :mod:`pinodual.control.tasks` (the :class:`Task`
+base, frame, joint and posture tasks, targets), :mod:`pinodual.control.gains`
+(the :class:`GainProvider` base, fixed, NI-PID and adaptive gains),
+:mod:`pinodual.control.constraints` (the :class:`Constraint` base, joint limits,
+the arm distance). Loaded on first use from here (nothing is imported with the
+package):
+
+- :class:`TaskStack` (also at the root; :mod:`pinodual.control.stack`) and
+  :class:`Result` (:mod:`pinodual.control.simulate`, whose :func:`simulate` is at
+  the root);
+- :func:`solve_hierarchy`, :func:`solve_box_hierarchy`, :class:`HierarchyResult`
+  (:mod:`pinodual.control.hierarchy`: the constrained priority solves);
+- :func:`pseudo_inverse`, :class:`PseudoInverse` (:mod:`pinodual.control.linalg`);
+- :func:`orientation_error` (:mod:`pinodual.control.pose_error`: eq. 10).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+_EXPORTS = {
+    "TaskStack": "pinodual.control.stack",
+    "Result": "pinodual.control.simulate",
+    "HierarchyResult": "pinodual.control.hierarchy",
+    "solve_box_hierarchy": "pinodual.control.hierarchy",
+    "solve_hierarchy": "pinodual.control.hierarchy",
+    "PseudoInverse": "pinodual.control.linalg",
+    "pseudo_inverse": "pinodual.control.linalg",
+    "orientation_error": "pinodual.control.pose_error",
+}
+
+__all__ = [
+    "HierarchyResult",
+    "PseudoInverse",
+    "Result",
+    "TaskStack",
+    "orientation_error",
+    "pseudo_inverse",
+    "solve_box_hierarchy",
+    "solve_hierarchy",
+]
+
+
+def __getattr__(name: str) -> Any:
+    """Load an exported name on first use (its module then stays imported)."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    try:  # a submodule not imported yet
+        return importlib.import_module(f"{__name__}.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":
+            raise
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from pinodual.control.hierarchy import HierarchyResult, solve_box_hierarchy, solve_hierarchy
+    from pinodual.control.linalg import PseudoInverse, pseudo_inverse
+    from pinodual.control.pose_error import orientation_error
+    from pinodual.control.simulate import Result
+    from pinodual.control.stack import TaskStack

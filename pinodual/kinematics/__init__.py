@@ -10,5 +10,49 @@
 It depends on Pinocchio, numpy and numba, and of pinodual only on
 :mod:`pinodual.exceptions` and :mod:`pinodual._validate`: :mod:`pinodual.models`
 and :mod:`pinodual.control` build on it (``tests/test_architecture.py`` checks that).
-Nothing is imported here, so importing one module does not load the others.
+Nothing is imported with the package, so importing one module does not load the
+others; :class:`KinematicState`, :class:`StateBuffers`, :func:`frame_pose` and
+:func:`frame_relative_jacobian` are loaded from here on first use.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+_EXPORTS = {
+    "KinematicState": "pinodual.kinematics.state",
+    "StateBuffers": "pinodual.kinematics.state",
+    "frame_pose": "pinodual.kinematics.frames",
+    "frame_relative_jacobian": "pinodual.kinematics.frames",
+}
+
+__all__ = [
+    "KinematicState",
+    "StateBuffers",
+    "frame_pose",
+    "frame_relative_jacobian",
+]
+
+
+def __getattr__(name: str) -> Any:
+    """Load an exported name on first use (its module then stays imported)."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    try:  # a submodule not imported yet
+        return importlib.import_module(f"{__name__}.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":
+            raise
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from pinodual.kinematics.frames import frame_pose, frame_relative_jacobian
+    from pinodual.kinematics.state import KinematicState, StateBuffers
