@@ -73,18 +73,18 @@ class Case:
         return out
 
     def stack(self, constrained: bool) -> pd.TaskStack:
-        """The two-level stack, with or without :meth:`constraints`."""
+        """The two-level stack, with :meth:`constraints` or qdot scaled to the speed limits."""
+        scaled = [JointVelocityLimits(self.arm, method="scale-all")]
         return pd.TaskStack(
             [pd.RelativePoseTask(self.arm, self.T23, pd.FixedGain(self.gain)),
              pd.FramePoseTask(self.arm, self.T12, pd.FixedGain(self.gain))],
             projection="siciliano",
-            constraints=self.constraints() if constrained else ())
+            constraints=self.constraints() if constrained else scaled)
 
     def run(self, constrained: bool, duration: float | None = None) -> pd.Result:
-        """Constrained: no clamp or scaling; else the integrator's scale-and-clamp."""
-        return pd.simulate(self.arm, self.stack(constrained), duration=duration or self.duration,
-                           dt=DT, position_limits="none" if constrained else "clamp",
-                           velocity_limits=not constrained)
+        """Constrained: no clamp or scaling; else scale-and-clamp."""
+        return pd.simulate(self.stack(constrained), duration=duration or self.duration,
+                           dt=DT, position_limits="none" if constrained else "clamp")
 
 
 _FOREARMS = ("link5", "link6", "link7", "ee")
@@ -96,7 +96,7 @@ def distance_constraint(arm: pd.DualArm) -> ArmDistance:
     names = [o.name for o in geom.geometryObjects]
     a = [n for n in names if n.startswith("a_") and any(f"_{p}_" in n for p in _FOREARMS)]
     b = [n for n in names if n.startswith("b_") and any(f"_{p}_" in n for p in _FOREARMS)]
-    return ArmDistance(arm, min_distance=0.05, influence_distance=0.2, gain=0.5,
+    return ArmDistance(arm, min_distance=0.05, influence_distance=0.2, rate=0.5,
                        pairs=[(x, y) for x in a for y in b], geometry=geom)
 
 
@@ -124,15 +124,15 @@ def case(name: str) -> Case:
         qa = [-0.776, 0.282, -0.5, 2.117, -0.548, 0.748, -0.682]
         q = np.array([*qa, *arm.q0[7:]])
         T23 = pin.SE3(_FACING @ pin.utils.rotate("z", math.pi / 2), np.array([0.0, 0.0, 0.18]))
-        return Case(name, arm, arm.absolute_placement(q), T23, 6.0)
+        return Case(name, arm, arm.hand_a_placement(q), T23, 6.0)
     if name == "baxter-dh":
         arm = pd.DualArm.preset("baxter-dh")
         q = np.array([1.171, -0.011, 0.237, 1.046, -0.645, -0.143, -0.795,
                       -0.34, -0.389, -0.838, 0.107, 0.295, 0.883, -0.615])
-        return Case(name, arm, arm.absolute_placement(q), arm.relative_placement(q), 6.0)
+        return Case(name, arm, arm.hand_a_placement(q), arm.relative_placement(q), 6.0)
     if name == "through":
         arm = pd.DualArm.preset("baxter-dh")
-        start = arm.absolute_placement(arm.q0)  # A's hand 0.2 m towards B's
+        start = arm.hand_a_placement(arm.q0)  # A's hand 0.2 m towards B's
         T12 = pin.SE3(start.rotation, start.translation + np.array([0.0, -0.2, 0.0]))
         return Case(name, arm, T12, _through_target(arm), 6.0,
                     gain=1.0, distance=True)

@@ -7,7 +7,8 @@ import pinocchio as pin
 import pytest
 
 import pinodual as pd
-from pinodual import DualArm, FrameNotFound, ModelError, OptionError
+from pinodual import DualArm
+from pinodual.errors import FrameNotFound, ModelError, OptionError
 from pinodual.models.dual_arm import FRAMES
 from pinodual.models.loading import package_dirs
 from pinodual.models.presets import PRESETS, presets, robot_file
@@ -96,12 +97,12 @@ def test_preset_relative_jacobian_matches_finite_differences(built, name, rng):
 @pytest.mark.parametrize("name", sorted(PRESETS))
 def test_short_simulation_on_every_preset_is_finite(built, name):
     arm = built[name]
-    T23, T12 = arm.relative_placement(arm.q0), arm.absolute_placement(arm.q0)
+    T23, T12 = arm.relative_placement(arm.q0), arm.hand_a_placement(arm.q0)
     rel = pd.RelativePoseTask(arm, pin.SE3(T23.rotation, T23.translation + np.array([0.02, 0, 0])),
                               pd.FixedGain(1.0))
     hand = pd.FramePoseTask(arm, pin.SE3(T12.rotation, T12.translation + np.array([0, 0, 0.02])),
                             pd.FixedGain(1.0))
-    result = pd.simulate(arm, pd.TaskStack([rel, hand]), duration=1.0, dt=0.01)
+    result = pd.simulate(pd.TaskStack([rel, hand]), duration=1.0, dt=0.01)
     assert not result.diverged
     assert np.all(np.isfinite(result.q)) and np.all(np.isfinite(result.errors["R"]))
     assert np.linalg.norm(result.errors["R"][-1]) < np.linalg.norm(result.errors["R"][0])
@@ -167,7 +168,7 @@ def test_from_urdf_joint_list_sets_the_order_of_the_arm_columns(baxter_urdf, rng
 def test_default_from_urdf_on_dual_baxter_is_unchanged(root, rng):
     path = root / "urdf" / "dual_baxter.urdf"
     arm = DualArm.from_urdf(path)
-    ref = DualArm.baxter()
+    ref = DualArm.baxter(offset=(0, 0.5, 0))  # urdf/dual_baxter.urdf's placement
     assert arm.nq == 14 and arm.frames == FRAMES and arm.locked == {}
     assert list(arm.a_idx) == list(range(7)) and list(arm.b_idx) == list(range(7, 14))
     assert arm.urdf == path.read_bytes()
@@ -346,7 +347,7 @@ def test_prismatic_arm_joints_are_accepted(tmp_path):
 
 
 def test_bad_q0_is_refused(baxter_urdf):
-    with pytest.raises(pd.DimensionError, match=r"shape \(14,\)"):
+    with pytest.raises(pd.errors.DimensionError, match=r"shape \(14,\)"):
         DualArm.from_urdf(baxter_urdf, **BAXTER_KW, q0=[0.0] * 19)
 
 

@@ -7,16 +7,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pinodual import (
-    ArmDistance,
-    DualArm,
-    JointPositionLimits,
-    JointVelocityLimits,
-    KinematicState,
-    ModelError,
-    OptionError,
-)
-from pinodual.control.constraints import collision_model
+from pinodual import DualArm, JointPositionLimits, JointVelocityLimits
+from pinodual.control.constraints import ArmDistance, collision_model
+from pinodual.errors import ModelError, OptionError
+from pinodual.kinematics import KinematicState
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +29,7 @@ def cases(root):
 
 
 def test_position_rows_are_the_discrete_damper(arm, rng):
-    lim = JointPositionLimits(arm, margin=0.05, gain=0.5)
+    lim = JointPositionLimits(arm, margin=0.05, rate=0.5)
     lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
     dt = 0.01
     for _ in range(50):
@@ -68,8 +62,8 @@ def test_velocity_rows_and_margin(arm):
 def test_constraint_option_errors(arm):
     with pytest.raises(OptionError, match="margin"):
         JointPositionLimits(arm, margin=-0.1)
-    with pytest.raises(OptionError, match="gain"):
-        JointPositionLimits(arm, gain=0.0)
+    with pytest.raises(OptionError, match="rate"):
+        JointPositionLimits(arm, rate=0.0)
     with pytest.raises(OptionError, match="scale"):
         JointVelocityLimits(arm, scale=1.5)
     with pytest.raises(OptionError, match="influence_distance"):
@@ -201,7 +195,7 @@ def _limits_file(root):
     ({"type": "arm-distance", "gain": "fast"}, "constraints[0].gain", "must be a number"),
 ])
 def test_bad_constraint_entries_name_their_key(root, entry, key, fragment):
-    from pinodual import ConfigError
+    from pinodual.errors import ConfigError
     from pinodual.study.experiments import experiment_from_dict
 
     data = _limits_file(root)
@@ -212,7 +206,7 @@ def test_bad_constraint_entries_name_their_key(root, entry, key, fragment):
 
 
 def test_constraints_that_do_not_fit_the_robot_name_their_entry(root):
-    from pinodual import ConfigError
+    from pinodual.errors import ConfigError
     from pinodual.study.experiments import build_stack, experiment_from_dict, make_arm
 
     data = _limits_file(root)

@@ -11,6 +11,8 @@ def _blocks(text):
     return re.findall(r"```python\n(.*?)```", text, flags=re.S)
 
 
+# a block that uses a deprecated name or call fails (pinodual's messages end with this)
+@pytest.mark.filterwarnings("error:.*the next release removes it:DeprecationWarning")
 @pytest.mark.parametrize("doc", DOCS_WITH_CODE)
 def test_python_blocks_run(root, doc, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # blocks may write files (README records run.html)

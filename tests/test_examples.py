@@ -7,6 +7,9 @@ import sys
 import numpy as np
 import pytest
 
+# an example that uses a deprecated name or call fails (the messages end with this)
+pytestmark = pytest.mark.filterwarnings("error:.*the next release removes it:DeprecationWarning")
+
 
 def test_custom_task_stack_runs(root):
     module = runpy.run_path(str(root / "examples" / "custom_task_stack.py"))
@@ -19,7 +22,8 @@ def test_custom_task_stack_runs(root):
 
 def test_custom_task_stack_script(root):
     proc = subprocess.run(
-        [sys.executable, str(root / "examples" / "custom_task_stack.py"), "--duration", "0.05"],
+        [sys.executable, "-W", "error::DeprecationWarning",
+         str(root / "examples" / "custom_task_stack.py"), "--duration", "0.05"],
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0, proc.stderr

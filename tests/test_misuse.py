@@ -19,6 +19,14 @@ from conftest import ROOT
 import pinodual as pd
 from pinodual.control.constraints import ArmDistance, JointPositionLimits, JointVelocityLimits
 from pinodual.control.gains.adaptive import MAX_DIM, AdaptiveGain
+from pinodual.errors import (
+    ArgumentTypeError,
+    ConfigError,
+    DimensionError,
+    GainError,
+    ModelError,
+    OptionError,
+)
 from pinodual.models import loading
 from pinodual.models.dh import baxter_table
 from pinodual.models.dual_arm import DualArm
@@ -27,7 +35,7 @@ from pinodual.study.csv_target import MIN_CSV_STEP, CsvPose, read_pose_csv
 from pinodual.testing import MAX_DIRECTIONS, check_task_jacobian
 
 URDF = ROOT / "urdf" / "dual_baxter.urdf"
-ARM = DualArm.baxter()
+ARM = DualArm.baxter(offset=(0, 0.5, 0))
 GEOMETRY = ArmDistance(ARM).geometry
 ID = pin.SE3.Identity()
 NAN = float("nan")
@@ -39,7 +47,7 @@ def _posture():
     return pd.PostureTask(ARM, ARM.q0, pd.FixedGain(1.0))
 
 
-class _StringTask(pd.Task):
+class _StringTask(pd.control.tasks.Task):
     """A user task whose terms are strings."""
 
     def __init__(self, arm):
@@ -52,7 +60,7 @@ class _StringTask(pd.Task):
         return [["x"] * 14]
 
 
-class _ShortDisplacement(pd.Task):
+class _ShortDisplacement(pd.control.tasks.Task):
     """A user task whose displacement has one entry for a 3-row task (would broadcast)."""
 
     def __init__(self, arm):
@@ -84,212 +92,212 @@ def _csv_file(tmp_path, body):
 CASES = [
     # (id, call, exception, fragment naming the argument)
     # -- DualArm.from_urdf
-    ("from_urdf(None)", lambda: DualArm.from_urdf(None), pd.ArgumentTypeError,
+    ("from_urdf(None)", lambda: DualArm.from_urdf(None), ArgumentTypeError,
      "path must be a file path"),
-    ("from_urdf(5)", lambda: DualArm.from_urdf(5), pd.ArgumentTypeError, "path must be"),
-    ("from_urdf path with NUL", lambda: DualArm.from_urdf("a\x00b.urdf"), pd.ModelError,
+    ("from_urdf(5)", lambda: DualArm.from_urdf(5), ArgumentTypeError, "path must be"),
+    ("from_urdf path with NUL", lambda: DualArm.from_urdf("a\x00b.urdf"), ModelError,
      "path must not hold a NUL"),
     ("a_joints a set", lambda: DualArm.from_urdf(URDF, a_joints={"a_joint1", "a_joint2"}),
-     pd.ArgumentTypeError, "a_joints must be a list or tuple of joint names"),
+     ArgumentTypeError, "a_joints must be a list or tuple of joint names"),
     ("b_joints a frozenset", lambda: DualArm.from_urdf(URDF, b_joints=frozenset({"b_joint1"})),
-     pd.ArgumentTypeError, "b_joints must be a list or tuple"),
+     ArgumentTypeError, "b_joints must be a list or tuple"),
     ("a_joints dict keys", lambda: DualArm.from_urdf(URDF, a_joints={"a_joint1": 0}.keys()),
-     pd.ArgumentTypeError, "a_joints must be a list or tuple"),
-    ("a_joints 5", lambda: DualArm.from_urdf(URDF, a_joints=5), pd.ArgumentTypeError,
+     ArgumentTypeError, "a_joints must be a list or tuple"),
+    ("a_joints 5", lambda: DualArm.from_urdf(URDF, a_joints=5), ArgumentTypeError,
      "a_joints must be a list or tuple of joint names, or a name prefix"),
-    ("a_joints bytes", lambda: DualArm.from_urdf(URDF, a_joints=b"a_"), pd.ArgumentTypeError,
+    ("a_joints bytes", lambda: DualArm.from_urdf(URDF, a_joints=b"a_"), ArgumentTypeError,
      "a_joints must be"),
     ("a_joints holding an int", lambda: DualArm.from_urdf(URDF, a_joints=["a_joint1", 2]),
-     pd.ArgumentTypeError, "a_joints[1] must be a str"),
-    ("integer frame name a_ee", lambda: DualArm.from_urdf(URDF, a_ee=5), pd.ArgumentTypeError,
+     ArgumentTypeError, "a_joints[1] must be a str"),
+    ("integer frame name a_ee", lambda: DualArm.from_urdf(URDF, a_ee=5), ArgumentTypeError,
      "a_ee must be a frame name (str)"),
     ("integer frame name b_base", lambda: DualArm.from_urdf(URDF, b_base=4),
-     pd.ArgumentTypeError, "b_base must be a frame name"),
+     ArgumentTypeError, "b_base must be a frame name"),
     ("package_dirs=[5]", lambda: DualArm.from_urdf(URDF, package_dirs=[5]),
-     pd.ArgumentTypeError, "package_dirs[0] must be a file path"),
+     ArgumentTypeError, "package_dirs[0] must be a file path"),
     ("package_dirs a set", lambda: DualArm.from_urdf(URDF, package_dirs={"/tmp"}),
-     pd.ArgumentTypeError, "package_dirs must be a folder or a list or tuple"),
-    ("locked not a mapping", lambda: DualArm.from_urdf(URDF, locked=5), pd.ArgumentTypeError,
+     ArgumentTypeError, "package_dirs must be a folder or a list or tuple"),
+    ("locked not a mapping", lambda: DualArm.from_urdf(URDF, locked=5), ArgumentTypeError,
      "locked must map joint names to values"),
     ("locked with an integer name", lambda: DualArm.from_urdf(
-        URDF, a_joints=["a_joint1"], locked={5: 0.1}), pd.ArgumentTypeError,
+        URDF, a_joints=["a_joint1"], locked={5: 0.1}), ArgumentTypeError,
      "locked: joint names must be str"),
     ("locked at a huge integer", lambda: DualArm.from_urdf(
         URDF, a_joints=["a_joint1"], b_joints=["b_joint1"], locked={"a_joint2": 10**400}),
-     pd.ModelError, "locked value of joint 'a_joint2' must be finite"),
+     ModelError, "locked value of joint 'a_joint2' must be finite"),
     ("q0 outside the limits", lambda: DualArm.from_urdf(URDF, q0=[0.0] * 2 + [4.0] + [0.0] * 11),
-     pd.ModelError, "q0: joint 'a_joint3' = 4 is outside its range [-3.05418, 3.05418]"),
-    ("q0 text", lambda: DualArm.from_urdf(URDF, q0="abc"), pd.DimensionError,
+     ModelError, "q0: joint 'a_joint3' = 4 is outside its range [-3.05418, 3.05418]"),
+    ("q0 text", lambda: DualArm.from_urdf(URDF, q0="abc"), DimensionError,
      "q0 must be 14 numbers"),
-    ("q0 huge integers", lambda: DualArm.from_urdf(URDF, q0=[10**400] * 14), pd.DimensionError,
+    ("q0 huge integers", lambda: DualArm.from_urdf(URDF, q0=[10**400] * 14), DimensionError,
      "q0 must be finite"),
-    ("q0 NaN", lambda: DualArm.from_urdf(URDF, q0=[NAN] * 14), pd.DimensionError,
+    ("q0 NaN", lambda: DualArm.from_urdf(URDF, q0=[NAN] * 14), DimensionError,
      "q0 must be finite"),
     # -- DualArm.from_arms
-    ("from_arms(None, ...)", lambda: _from_arms(None), pd.ArgumentTypeError,
+    ("from_arms(None, ...)", lambda: _from_arms(None), ArgumentTypeError,
      "urdf_a must be a file path"),
-    ("from_arms urdf_b 5", lambda: _from_arms(urdf_b=5), pd.ArgumentTypeError,
+    ("from_arms urdf_b 5", lambda: _from_arms(urdf_b=5), ArgumentTypeError,
      "urdf_b must be a file path"),
-    ("base 2 I", lambda: _from_arms(base_a=pin.SE3(2 * np.eye(3), np.zeros(3))), pd.ModelError,
+    ("base 2 I", lambda: _from_arms(base_a=pin.SE3(2 * np.eye(3), np.zeros(3))), ModelError,
      "base_a's rotation is not a rotation matrix"),
     ("base a reflection", lambda: _from_arms(base_b=pin.SE3(-np.eye(3), np.zeros(3))),
-     pd.ModelError, "base_b's rotation is not a rotation matrix"),
+     ModelError, "base_b's rotation is not a rotation matrix"),
     ("base a shear", lambda: _from_arms(base_a=pin.SE3(np.array(
-        [[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))), pd.ModelError,
+        [[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))), ModelError,
      "base_a's rotation"),
-    ("ee an int", lambda: _from_arms(ee=5), pd.ArgumentTypeError,
+    ("ee an int", lambda: _from_arms(ee=5), ArgumentTypeError,
      "ee must be a frame name or a pair of frame names"),
-    ("ee three names", lambda: _from_arms(ee=("a_ee", "a_ee", "b_ee")), pd.ArgumentTypeError,
+    ("ee three names", lambda: _from_arms(ee=("a_ee", "a_ee", "b_ee")), ArgumentTypeError,
      "ee must be a frame name or a pair"),
-    ("base one name in a tuple", lambda: _from_arms(base=("a_base",)), pd.ArgumentTypeError,
+    ("base one name in a tuple", lambda: _from_arms(base=("a_base",)), ArgumentTypeError,
      "base must be a frame name or a pair"),
     # -- DualArm itself
-    ("DualArm(None)", lambda: DualArm(None), pd.ArgumentTypeError,
+    ("DualArm(None)", lambda: DualArm(None), ArgumentTypeError,
      "model must be a pinocchio.Model"),
     ("DualArm frames with an int name", lambda: DualArm(
-        ARM.model, frames={1: 5, 2: "a_ee", 3: "b_ee", 4: "b_base"}), pd.ArgumentTypeError,
+        ARM.model, frames={1: 5, 2: "a_ee", 3: "b_ee", 4: "b_base"}), ArgumentTypeError,
      "frames[1] must be a frame name (str)"),
-    ("DualArm urdf 5", lambda: DualArm(ARM.model, urdf=5), pd.ArgumentTypeError,
+    ("DualArm urdf 5", lambda: DualArm(ARM.model, urdf=5), ArgumentTypeError,
      "urdf must be the URDF text"),
-    ("DualArm urdf_path 5", lambda: DualArm(ARM.model, urdf_path=5), pd.ArgumentTypeError,
+    ("DualArm urdf_path 5", lambda: DualArm(ARM.model, urdf_path=5), ArgumentTypeError,
      "urdf_path must be a file path"),
-    ("DualArm parts None", lambda: DualArm(ARM.model, parts=None), pd.ArgumentTypeError,
+    ("DualArm parts None", lambda: DualArm(ARM.model, parts=None), ArgumentTypeError,
      "parts must be a list or tuple of ArmPart"),
     ("DualArm q0 above a limit", lambda: DualArm(ARM.model, q0=[0.0] * 13 + [3.5]),
-     pd.ModelError, "q0: joint 'b_joint7' = 3.5 is outside its range"),
-    ("baxter table text", lambda: DualArm.baxter(table="x"), pd.ArgumentTypeError,
+     ModelError, "q0: joint 'b_joint7' = 3.5 is outside its range"),
+    ("baxter table text", lambda: DualArm.baxter(table="x"), ArgumentTypeError,
      "table must be a DHTable"),
-    ("baxter offset text", lambda: DualArm.baxter(offset="abc"), pd.DimensionError,
+    ("baxter offset text", lambda: DualArm.baxter(offset="abc"), DimensionError,
      "base offset needs 3 numbers, got 'abc'"),
-    ("baxter rpy None", lambda: DualArm.baxter(rpy=None), pd.DimensionError,
+    ("baxter rpy None", lambda: DualArm.baxter(rpy=None), DimensionError,
      "base rpy needs 3 numbers, got None"),
-    ("placement of frame None", lambda: ARM.placement(ARM.q0, None), pd.ArgumentTypeError,
+    ("placement of frame None", lambda: ARM.placement(ARM.q0, None), ArgumentTypeError,
      "frame must be a frame name or a paper frame number"),
-    ("check_q huge integers", lambda: ARM.check_q([10**400] * 14), pd.DimensionError,
+    ("check_q huge integers", lambda: ARM.check_q([10**400] * 14), DimensionError,
      "q must be finite"),
-    ("state of frames 5", lambda: ARM.state(ARM.q0, 5), pd.ArgumentTypeError,
+    ("state of frames 5", lambda: ARM.state(ARM.q0, 5), ArgumentTypeError,
      "frames must be a list of frame names"),
     # -- loading and URDF generation
-    ("load_urdf_file(None)", lambda: loading.load_urdf_file(None), pd.ArgumentTypeError,
+    ("load_urdf_file(None)", lambda: loading.load_urdf_file(None), ArgumentTypeError,
      "path must be a file path"),
-    ("decode_urdf(5)", lambda: loading.decode_urdf(5), pd.ArgumentTypeError,
+    ("decode_urdf(5)", lambda: loading.decode_urdf(5), ArgumentTypeError,
      "URDF text must be str or bytes"),
-    ("parse_urdf(None)", lambda: loading.parse_urdf(None), pd.ArgumentTypeError,
+    ("parse_urdf(None)", lambda: loading.parse_urdf(None), ArgumentTypeError,
      "URDF text must be str or bytes"),
-    ("frame_id integer name", lambda: loading.frame_id(ARM.model, 5), pd.ArgumentTypeError,
+    ("frame_id integer name", lambda: loading.frame_id(ARM.model, 5), ArgumentTypeError,
      "frame name must be a str"),
-    ("frame_id of no model", lambda: loading.frame_id(None, "a_ee"), pd.ArgumentTypeError,
+    ("frame_id of no model", lambda: loading.frame_id(None, "a_ee"), ArgumentTypeError,
      "model must be a pinocchio.Model"),
     ("extra_packages=[5]", lambda: loading.load_model_from_string(
-        URDF.read_bytes(), extra_packages=[5]), pd.ArgumentTypeError,
+        URDF.read_bytes(), extra_packages=[5]), ArgumentTypeError,
      "extra_packages[0] must be a file path"),
-    ("mimic_joints(None)", lambda: loading.mimic_joints(None), pd.ArgumentTypeError,
+    ("mimic_joints(None)", lambda: loading.mimic_joints(None), ArgumentTypeError,
      "root must be a parsed URDF element"),
     ("resolve_meshes(None)", lambda: loading.resolve_meshes(None, "x", None),
-     pd.ArgumentTypeError, "root must be a parsed URDF element"),
-    ("rpy_matrix text", lambda: rpy_matrix("a", 0.0, 0.0), pd.DimensionError,
+     ArgumentTypeError, "root must be a parsed URDF element"),
+    ("rpy_matrix text", lambda: rpy_matrix("a", 0.0, 0.0), DimensionError,
      "roll must be a number"),
-    ("rpy_matrix NaN", lambda: rpy_matrix(0.0, NAN, 0.0), pd.DimensionError,
+    ("rpy_matrix NaN", lambda: rpy_matrix(0.0, NAN, 0.0), DimensionError,
      "pitch must be a finite number"),
-    ("ArmPlacement table text", lambda: ArmPlacement("x", "a_"), pd.ArgumentTypeError,
+    ("ArmPlacement table text", lambda: ArmPlacement("x", "a_"), ArgumentTypeError,
      "table must be a DHTable"),
-    ("ArmPlacement prefix 5", lambda: ArmPlacement(baxter_table(), 5), pd.ArgumentTypeError,
+    ("ArmPlacement prefix 5", lambda: ArmPlacement(baxter_table(), 5), ArgumentTypeError,
      "prefix must be a str"),
     ("ArmPlacement colour 2", lambda: ArmPlacement(baxter_table(), "a_", colour=(2, 0, 0, 1)),
-     pd.DimensionError, "colour must be 4 values (RGBA) in [0, 1]"),
+     DimensionError, "colour must be 4 values (RGBA) in [0, 1]"),
     ("two arms with one prefix", lambda: multi_arm_urdf(
         [ArmPlacement(baxter_table(), "a_"), ArmPlacement(baxter_table(), "a_")]),
-     pd.DimensionError, "arms[1]: prefix 'a_' is already used by arms[0]"),
-    ("multi_arm_urdf(None)", lambda: multi_arm_urdf(None), pd.ArgumentTypeError,
+     DimensionError, "arms[1]: prefix 'a_' is already used by arms[0]"),
+    ("multi_arm_urdf(None)", lambda: multi_arm_urdf(None), ArgumentTypeError,
      "arms must be a list or tuple of ArmPlacement"),
     ("write_urdf of a str", lambda: write_urdf("<robot/>", "/nonexistent/x.urdf"),
-     pd.ArgumentTypeError, "text must be bytes"),
+     ArgumentTypeError, "text must be bytes"),
     # -- constraints
-    ("JointPositionLimits(None)", lambda: JointPositionLimits(None), pd.ArgumentTypeError,
+    ("JointPositionLimits(None)", lambda: JointPositionLimits(None), ArgumentTypeError,
      "arm must be a DualArm"),
-    ("JointVelocityLimits(None)", lambda: JointVelocityLimits(None), pd.ArgumentTypeError,
+    ("JointVelocityLimits(None)", lambda: JointVelocityLimits(None), ArgumentTypeError,
      "arm must be a DualArm"),
-    ("ArmDistance(None)", lambda: ArmDistance(None), pd.ArgumentTypeError,
+    ("ArmDistance(None)", lambda: ArmDistance(None), ArgumentTypeError,
      "arm must be a DualArm"),
     ("ArmDistance pair of three names", lambda: ArmDistance(
         ARM, pairs=[("a_link4_0", "b_link4_0", "b_link5_0")], geometry=GEOMETRY),
-     pd.ArgumentTypeError, "pairs[0] must be exactly two geometry object names"),
+     ArgumentTypeError, "pairs[0] must be exactly two geometry object names"),
     ("ArmDistance pair of one name", lambda: ArmDistance(
-        ARM, pairs=[("a_link4_0",)], geometry=GEOMETRY), pd.ArgumentTypeError,
+        ARM, pairs=[("a_link4_0",)], geometry=GEOMETRY), ArgumentTypeError,
      "pairs[0] must be exactly two"),
     ("ArmDistance pair as a string", lambda: ArmDistance(
-        ARM, pairs=["ab"], geometry=GEOMETRY), pd.ArgumentTypeError, "pairs[0] must be exactly"),
+        ARM, pairs=["ab"], geometry=GEOMETRY), ArgumentTypeError, "pairs[0] must be exactly"),
     ("ArmDistance pair of integers", lambda: ArmDistance(
-        ARM, pairs=[(1, 2)], geometry=GEOMETRY), pd.ArgumentTypeError, "pairs[0] must be"),
+        ARM, pairs=[(1, 2)], geometry=GEOMETRY), ArgumentTypeError, "pairs[0] must be"),
     ("ArmDistance pairs a set", lambda: ArmDistance(
-        ARM, pairs={("a_link4_0", "b_link4_0")}, geometry=GEOMETRY), pd.ArgumentTypeError,
+        ARM, pairs={("a_link4_0", "b_link4_0")}, geometry=GEOMETRY), ArgumentTypeError,
      "pairs must be a list or tuple"),
     ("ArmDistance pair given twice", lambda: ArmDistance(
-        ARM, pairs=[("a_link4_0", "b_link4_0")] * 2, geometry=GEOMETRY), pd.OptionError,
+        ARM, pairs=[("a_link4_0", "b_link4_0")] * 2, geometry=GEOMETRY), OptionError,
      "pairs[1]: the pair ('a_link4_0', 'b_link4_0') is given twice"),
-    ("ArmDistance geometry 5", lambda: ArmDistance(ARM, geometry=5), pd.ArgumentTypeError,
+    ("ArmDistance geometry 5", lambda: ArmDistance(ARM, geometry=5), ArgumentTypeError,
      "geometry must be a pinocchio.GeometryModel"),
     ("ArmDistance distances at a short q", lambda: ArmDistance(
-        ARM, geometry=GEOMETRY).distances(np.zeros(3)), pd.DimensionError,
+        ARM, geometry=GEOMETRY).distances(np.zeros(3)), DimensionError,
      "q must have shape (14,)"),
     ("ArmDistance witnesses of pair 10**6", lambda: ArmDistance(
-        ARM, geometry=GEOMETRY).witnesses(ARM.q0, [10**6]), pd.OptionError,
+        ARM, geometry=GEOMETRY).witnesses(ARM.q0, [10**6]), OptionError,
      "pairs[0] = 1000000 is not a pair index"),
     ("JointPositionLimits margin at a short q", lambda: JointPositionLimits(ARM).margin(
-        np.zeros(3), np.zeros(14)), pd.DimensionError, "q must have shape (14,)"),
+        np.zeros(3), np.zeros(14)), DimensionError, "q must have shape (14,)"),
     ("JointVelocityLimits margin of text", lambda: JointVelocityLimits(ARM).margin(
-        ARM.q0, "fast"), pd.DimensionError, "qdot must be 14 numbers"),
+        ARM.q0, "fast"), DimensionError, "qdot must be 14 numbers"),
     ("JointPositionLimits rows dt 0", lambda: JointPositionLimits(ARM).rows(
-        ARM.state(ARM.q0), 0.0), pd.OptionError, "dt must be a finite number > 0"),
+        ARM.state(ARM.q0), 0.0), OptionError, "dt must be a finite number > 0"),
     ("JointPositionLimits rows of None", lambda: JointPositionLimits(ARM).joint_bounds(
-        None, 0.01), pd.ArgumentTypeError, "state must be a KinematicState"),
+        None, 0.01), ArgumentTypeError, "state must be a KinematicState"),
     ("JointPositionLimits rows of another model", lambda: JointPositionLimits(ARM).rows(
-        DualArm.baxter().state(ARM.q0), 0.01), pd.ModelError, "another model"),
+        DualArm.baxter(offset=(0, 0.5, 0)).state(ARM.q0), 0.01), ModelError, "another model"),
     # -- adaptive gain
-    ("AdaptiveGain(10**9)", lambda: AdaptiveGain(10**9), pd.GainError,
+    ("AdaptiveGain(10**9)", lambda: AdaptiveGain(10**9), GainError,
      f"dim must be at most {MAX_DIM}"),
-    ("AdaptiveGain blocks text", lambda: AdaptiveGain(6, blocks="33"), pd.GainError,
+    ("AdaptiveGain blocks text", lambda: AdaptiveGain(6, blocks="33"), GainError,
      "blocks must be a list or tuple"),
-    ("AdaptiveGain blocks a set", lambda: AdaptiveGain(6, blocks={3}), pd.GainError,
+    ("AdaptiveGain blocks a set", lambda: AdaptiveGain(6, blocks={3}), GainError,
      "blocks must be a list or tuple"),
     ("AdaptiveGain a million blocks", lambda: AdaptiveGain(6, blocks=[1] * 10**6),
-     pd.GainError, "blocks must sum to dim = 6"),
-    ("AdaptiveGain dt text", lambda: AdaptiveGain(6)(np.zeros(6), "0.01"), pd.GainError,
+     GainError, "blocks must sum to dim = 6"),
+    ("AdaptiveGain dt text", lambda: AdaptiveGain(6)(np.zeros(6), "0.01"), GainError,
      "finite dt > 0"),
-    ("AdaptiveGain dt inf", lambda: AdaptiveGain(6)(np.zeros(6), math.inf), pd.GainError,
+    ("AdaptiveGain dt inf", lambda: AdaptiveGain(6)(np.zeros(6), math.inf), GainError,
      "finite dt > 0"),
-    ("AdaptiveGain error text", lambda: AdaptiveGain(6)("abcdef", 0.01), pd.GainError,
+    ("AdaptiveGain error text", lambda: AdaptiveGain(6)("abcdef", 0.01), GainError,
      "error must be 6 numbers"),
     ("AdaptiveGain command_into without buffers", lambda: AdaptiveGain(6).command_into(
-        np.zeros(6), 0.01, None, np.zeros(6), np.zeros(6)), pd.GainError,
+        np.zeros(6), 0.01, None, np.zeros(6), np.zeros(6)), GainError,
      "feed-forward, output and command must be arrays of shape (6,)"),
     ("AdaptiveGain scale text", lambda: AdaptiveGain(6).command_scaled("half"),
-     pd.GainError, "scale must be a number"),
+     GainError, "scale must be a number"),
     # -- check_task_jacobian
     ("check_task_jacobian directions 10**9", lambda: check_task_jacobian(
-        _posture(), ARM.q0, directions=10**9), pd.OptionError,
+        _posture(), ARM.q0, directions=10**9), OptionError,
      f"directions must be at most {MAX_DIRECTIONS}"),
     ("check_task_jacobian of a string task", lambda: check_task_jacobian(
-        _StringTask(ARM), ARM.q0), pd.DimensionError, "task 'strings'"),
+        _StringTask(ARM), ARM.q0), DimensionError, "task 'strings'"),
     ("check_task_jacobian at q None", lambda: check_task_jacobian(_posture(), None),
-     pd.DimensionError, "q must have shape (14,)"),
+     DimensionError, "q must have shape (14,)"),
     ("check_task_jacobian short displacement", lambda: check_task_jacobian(
-        _ShortDisplacement(ARM), ARM.q0), pd.DimensionError,
+        _ShortDisplacement(ARM), ARM.q0), DimensionError,
      "task 'short': displacement() has shape (1,), expected (3,)"),
     # -- CSV targets (in code)
-    ("CsvPose of text", lambda: CsvPose("abc"), pd.ArgumentTypeError,
+    ("CsvPose of text", lambda: CsvPose("abc"), ArgumentTypeError,
      "samples must be an array of numbers"),
     ("CsvPose step 1e-300", lambda: CsvPose(np.array([[0.0] * 7, [1e-300, 1.0] + [0.0] * 5])),
-     pd.ConfigError, "samples[1]: the time step 1e-300 s is below the minimum 1e-06 s"),
+     ConfigError, "samples[1]: the time step 1e-300 s is below the minimum 1e-06 s"),
     ("CsvPose positions too far apart", lambda: CsvPose(np.array(
-        [[0.0, -1e308] + [0.0] * 5, [1.0, 1e308] + [0.0] * 5])), pd.ConfigError,
+        [[0.0, -1e308] + [0.0] * 5, [1.0, 1e308] + [0.0] * 5])), ConfigError,
      "feed-forward is not finite"),
     ("CsvPose sampled at NaN", lambda: CsvPose(np.array([[0.0] * 7, [1.0] * 7]))(NAN),
-     pd.OptionError, "t must be a finite number"),
-    ("read_pose_csv(None)", lambda: read_pose_csv(None), pd.ArgumentTypeError,
+     OptionError, "t must be a finite number"),
+    ("read_pose_csv(None)", lambda: read_pose_csv(None), ArgumentTypeError,
      "path must be a file path"),
     ("read_pose_csv max_position NaN", lambda: read_pose_csv(URDF, max_position=NAN),
-     pd.OptionError, "max_position must be a finite number"),
+     OptionError, "max_position must be a finite number"),
 ]
 
 
@@ -345,7 +353,7 @@ CSV_CASES = [
                          ids=[c[0] for c in CSV_CASES])
 def test_bad_csv_targets_name_file_line_and_column_but_not_the_text(tmp_path, body, fragment):
     path = _csv_file(tmp_path, body)
-    with pytest.raises(pd.ConfigError) as info:
+    with pytest.raises(ConfigError) as info:
         read_pose_csv(path, "levels[1].tasks[0].target.csv")
     message = str(info.value)
     assert fragment in message, message

@@ -5,7 +5,8 @@ import pinocchio as pin
 import pytest
 from reference import BAXTER_ROWS, axis_angle, base, dh_geometric_jacobian, so3_log
 
-from pinodual import DualArm, orientation_error
+from pinodual import DualArm
+from pinodual.control import orientation_error
 
 BASES = {
     "paper": dict(offset=(0, 0.5, 0), rpy=(0, 0, 0), a_offset=(0, 0, 0), a_rpy=(0, 0, 0)),
@@ -79,7 +80,7 @@ def test_placements_are_consistent(arm, rng):
     T1, T2, T3 = (arm.placement(q, k) for k in (1, 2, 3))
     np.testing.assert_allclose(arm.relative_placement(q).homogeneous,
                                np.linalg.inv(T2.homogeneous) @ T3.homogeneous, atol=1e-12)
-    np.testing.assert_allclose(arm.absolute_placement(q).homogeneous,
+    np.testing.assert_allclose(arm.hand_a_placement(q).homogeneous,
                                np.linalg.inv(T1.homogeneous) @ T2.homogeneous, atol=1e-12)
     assert arm.placement(q, "b_base") == arm.placement(q, 4)
 
@@ -102,7 +103,7 @@ def test_orientation_error_is_sin_theta_k(rng):
 
 
 def test_small_step_along_pseudo_inverse_reduces_relative_error(rng):
-    arm = DualArm.baxter()
+    arm = DualArm.baxter(offset=(0, 0.5, 0))
     for _ in range(20):
         q = arm.q0 + rng.uniform(-0.3, 0.3, 14)
         T = arm.relative_placement(q)
@@ -121,7 +122,7 @@ def test_small_step_along_pseudo_inverse_reduces_relative_error(rng):
 
 
 def test_q0_is_away_from_singularities_and_inside_limits():
-    arm = DualArm.baxter()
+    arm = DualArm.baxter(offset=(0, 0.5, 0))
     s = np.linalg.svd(arm.relative_jacobian(arm.q0), compute_uv=False)
     assert s.min() > 0.3
     sa = np.linalg.svd(arm.jacobian_a(arm.q0), compute_uv=False)
@@ -133,7 +134,7 @@ def test_q0_is_away_from_singularities_and_inside_limits():
 
 def test_from_urdf_loads_committed_model(root):
     arm = DualArm.from_urdf(root / "urdf" / "dual_baxter.urdf")
-    ref = DualArm.baxter()
+    ref = DualArm.baxter(offset=(0, 0.5, 0))  # urdf/dual_baxter.urdf's placement
     q = np.linspace(-1, 1, 14)
     np.testing.assert_allclose(arm.relative_jacobian(q), ref.relative_jacobian(q), atol=1e-14)
     assert arm.nq == 14

@@ -17,18 +17,18 @@ from hypothesis import strategies as st
 
 from pinodual import (
     NIPID,
-    DHTable,
     DualArm,
     FixedGain,
     FramePoseTask,
-    ModelError,
+    JointVelocityLimits,
     PinodualError,
     RelativePoseTask,
     TaskStack,
-    dual_arm_urdf,
     simulate,
 )
 from pinodual.cli import main as cli_main
+from pinodual.errors import ModelError
+from pinodual.models import DHTable, dual_arm_urdf
 from pinodual.models.loading import load_model_from_string
 from pinodual.study.experiments import experiment_from_dict, load_experiment, run_experiment
 from pinodual.study.reproduce import default_experiment_dir
@@ -172,7 +172,7 @@ SINGULAR = {
 
 
 def _stack(arm, projection, damping, q_target):
-    T23, T12 = arm.relative_placement(q_target), arm.absolute_placement(q_target)
+    T23, T12 = arm.relative_placement(q_target), arm.hand_a_placement(q_target)
     return TaskStack([RelativePoseTask(arm, T23, FixedGain(2.0)),
                       FramePoseTask(arm, T12, FixedGain(3.0))], projection, damping)
 
@@ -196,7 +196,7 @@ def test_near_singular_velocities_are_finite_and_bounded(name, scale, seed, proj
     if projection == "paper":
         bound = (r1 + r2) / (2 * lam)
     else:
-        J2 = ARM.absolute_jacobian(q)
+        J2 = ARM.hand_a_jacobian(q)
         v1 = r1 / (2 * lam)
         bound = v1 + (r2 + np.linalg.norm(J2, 2) * v1) / (2 * lam)
     assert np.linalg.norm(v) <= bound * (1 + 1e-9)
@@ -204,21 +204,23 @@ def test_near_singular_velocities_are_finite_and_bounded(name, scale, seed, proj
 
 def test_coincident_end_effectors_are_handled():
     q = ARM.q0.copy()
-    T12 = ARM.absolute_placement(q)
+    T12 = ARM.hand_a_placement(q)
     target = pin.SE3(np.eye(3), np.zeros(3))  # {3} on top of {2}
     stack = TaskStack([RelativePoseTask(ARM, target, FixedGain(1.0)),
-                       FramePoseTask(ARM, T12, FixedGain(1.0))], damping=0.05)
-    res = simulate(ARM, stack, duration=3.0, dt=0.01, velocity_limits=True)
+                       FramePoseTask(ARM, T12, FixedGain(1.0))], damping=0.05,
+                      constraints=[JointVelocityLimits(ARM, method="scale-all")])
+    res = simulate(stack, duration=3.0, dt=0.01)
     assert np.all(np.isfinite(res.qdot)) and not res.diverged
 
 
 # --- joint limits -------------------------------------------------------------------
 def test_limits_are_enforced_and_reported():
     arm = ARM
-    T12 = arm.absolute_placement(arm.q0)
+    T12 = arm.hand_a_placement(arm.q0)
     far = pin.SE3(T12.rotation, T12.translation + np.array([0.0, 0.0, -0.9]))
-    stack = TaskStack([FramePoseTask(arm, far, FixedGain(5.0))])
-    res = simulate(arm, stack, duration=4.0, dt=0.01, velocity_limits=True)
+    stack = TaskStack([FramePoseTask(arm, far, FixedGain(5.0))],
+                      constraints=[JointVelocityLimits(arm, method="scale-all")])
+    res = simulate(stack, duration=4.0, dt=0.01)
     lo, up = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
     assert np.all(res.q >= lo) and np.all(res.q <= up)
     assert res.velocity_scaled.any()
@@ -235,7 +237,7 @@ def test_position_clamp_reports_active_samples():
     target = q0.copy()
     target[3] = -1.0  # outside the elbow's range
     stack = TaskStack([PostureTask(arm, target, FixedGain(2.0))])
-    res = simulate(arm, stack, q0=q0, duration=1.0, dt=0.01)
+    res = simulate(stack, q0=q0, duration=1.0, dt=0.01)
     assert res.position_limited.any()
     assert res.q[:, 3].min() >= arm.model.lowerPositionLimit[3]
 

@@ -5,19 +5,18 @@ import pinocchio as pin
 import pytest
 
 from pinodual import (
-    ArgumentTypeError,
-    DimensionError,
     DualArm,
     FixedGain,
     FramePoseTask,
-    OptionError,
     PostureTask,
     RelativePoseTask,
     SinusoidalPose,
     TaskStack,
-    pseudo_inverse,
     simulate,
 )
+from pinodual.control import pseudo_inverse
+from pinodual.control.gains import GainProvider
+from pinodual.errors import ArgumentTypeError, DimensionError, OptionError
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +25,7 @@ def arm():
 
 
 def _targets(arm, q):
-    return arm.relative_placement(q), arm.absolute_placement(q)
+    return arm.relative_placement(q), arm.hand_a_placement(q)
 
 
 def _stack(arm, q_star, levels, projection, damping=0.0):
@@ -45,7 +44,7 @@ def test_strict_priority_at_random_configurations(arm, rng, projection):
         v2 = _stack(arm, q_star, 2, projection).velocity(q, 0.0, 0.01)
         v3 = _stack(arm, q_star, 3, projection).velocity(q, 0.0, 0.01)
         J1 = arm.relative_jacobian(q)
-        J2 = arm.absolute_jacobian(q)
+        J2 = arm.hand_a_jacobian(q)
         scale = 1.0 + np.abs(J1 @ v1).max()
         np.testing.assert_allclose(J1 @ v2, J1 @ v1, atol=1e-10 * scale)
         np.testing.assert_allclose(J1 @ v3, J1 @ v1, atol=1e-10 * scale)
@@ -57,7 +56,7 @@ def test_strict_priority_at_random_configurations(arm, rng, projection):
 
 def _run(arm, q_star, projection, duration=15.0):
     stack = _stack(arm, q_star, 2, projection)
-    return simulate(arm, stack, q0=arm.q0, duration=duration, dt=0.01)
+    return simulate(stack, q0=arm.q0, duration=duration, dt=0.01)
 
 
 def test_siciliano_reaches_primary_and_compatible_secondary_exactly(arm, rng):
@@ -82,7 +81,7 @@ def test_simulate_fixed_gain_converges_on_reachable_relative_target(arm):
     T23 = arm.relative_placement(arm.q0)
     target = pin.SE3(T23.rotation, T23.translation + np.array([0.0, 0.0, 0.2]))
     stack = TaskStack([RelativePoseTask(arm, target, FixedGain(2.0))])
-    res = simulate(arm, stack, duration=10.0, dt=0.01)
+    res = simulate(stack, duration=10.0, dt=0.01)
     assert np.linalg.norm(res.errors["R"][-1, :3]) < 1e-4
     assert res.t[-1] == pytest.approx(10.0)
     assert res.q.shape == (1001, 14)
@@ -93,10 +92,10 @@ def test_simulate_fixed_gain_converges_on_reachable_relative_target(arm):
 
 
 def test_feedforward_tracks_a_sinusoid(arm):
-    T12 = arm.absolute_placement(arm.q0)
+    T12 = arm.hand_a_placement(arm.q0)
     traj = SinusoidalPose(T12, amplitude=(0, 0.1, 0), frequency=0.2)
     stack = TaskStack([FramePoseTask(arm, traj, FixedGain(5.0), mode="position")])
-    res = simulate(arm, stack, duration=10.0, dt=0.005)
+    res = simulate(stack, duration=10.0, dt=0.005)
     # with the exact feed-forward the tracking error decays to the discretisation floor
     assert np.abs(res.errors["k"][-500:]).max() < 1e-3
 
@@ -126,9 +125,9 @@ def test_stack_validation(arm):
     with pytest.raises(ArgumentTypeError, match="gain must be a pinodual GainProvider"):
         RelativePoseTask(arm, T23, gain=1.0)
     with pytest.raises(OptionError, match="duration"):
-        simulate(arm, TaskStack([task]), duration=-1.0)
+        simulate(TaskStack([task]), duration=-1.0)
     with pytest.raises(OptionError, match="dt"):
-        simulate(arm, TaskStack([task]), duration=1.0, dt=0.0)
+        simulate(TaskStack([task]), duration=1.0, dt=0.0)
 
 
 def test_pseudo_inverse_matches_numpy_and_is_finite_at_rank_loss(rng):
@@ -162,7 +161,7 @@ def test_a_copied_stack_steps_like_the_original(how):
         return pd.TaskStack(
             [pd.RelativePoseTask(arm, arm.relative_placement(q_star),
                                  pd.NIPID(6, 2.0, 0.1, 0.1, 0.1, seed=3)),
-             pd.FramePoseTask(arm, arm.absolute_placement(q_star), pd.FixedGain(2.0))],
+             pd.FramePoseTask(arm, arm.hand_a_placement(q_star), pd.FixedGain(2.0))],
             projection="siciliano",
             constraints=[pd.JointPositionLimits(arm), pd.JointVelocityLimits(arm, scale=0.2)])
 
@@ -203,7 +202,6 @@ def _twin_stacks(arm, gains):
 def test_replacing_a_gain_or_target_is_seen_at_the_next_step(arm, rng):
     """A replaced target or gain changes the next qdot exactly as a stack built with it;
     the task's revision counts the replacements."""
-    import pinodual as pd
 
     stack, fresh_source = _twin_stacks(arm, (lambda: FixedGain(1.0), lambda: FixedGain(1.0)))
     q = arm.q0 + rng.uniform(-0.2, 0.2, 14)
@@ -215,13 +213,13 @@ def test_replacing_a_gain_or_target_is_seen_at_the_next_step(arm, rng):
     assert relative.revision == 1
     relative.gain = FixedGain(2.0)
     assert relative.revision == 2
-    T12 = arm.absolute_placement(arm.q0)
+    T12 = arm.hand_a_placement(arm.q0)
     fresh = TaskStack([RelativePoseTask(arm, new_target, FixedGain(2.0)),
                        FramePoseTask(arm, T12, FixedGain(1.0))])
     np.testing.assert_array_equal(stack.velocity(q, 0.01, 0.01), fresh.velocity(q, 0.01, 0.01))
     assert stack.compiled == [True, True]
 
-    class Halving(pd.GainProvider):  # a user provider: the stack calls it, not the kernel
+    class Halving(GainProvider):  # a user provider: the stack calls it, not the kernel
         def __call__(self, error, dt):
             return 0.5 * np.asarray(error)
 
@@ -247,7 +245,7 @@ def test_a_failed_compiled_gain_raises_its_providers_error(arm):
 
     class Named(pd.NIPID):
         def kernel_error(self, component):
-            return pd.GainError(f"the second task's provider, component {component}")
+            return pd.errors.GainError(f"the second task's provider, component {component}")
 
     for gain, message in (
             (lambda: pd.NIPID(6, 1.0, 0.1, 0.1, 0.1, weights=zero_in(4)),
@@ -256,5 +254,5 @@ def test_a_failed_compiled_gain_raises_its_providers_error(arm):
              "the second task's provider, component 2")):
         stack, _ = _twin_stacks(arm, (lambda: FixedGain(1.0), gain))
         assert stack.compiled == [True, True]
-        with pytest.raises(pd.GainError, match=message):
+        with pytest.raises(pd.errors.GainError, match=message):
             stack.velocity(arm.q0 + 0.05, 0.0, 0.01)

@@ -79,7 +79,7 @@ def test_joint_task_rows_pick_the_named_joints():
 
 
 def test_the_check_catches_a_wrong_jacobian(rng):
-    class Wrong(pd.Task):
+    class Wrong(pd.control.tasks.Task):
         def __init__(self, arm):
             super().__init__(arm, "wrong", 3, pd.FixedGain(1.0), frames=("b_ee",))
 
@@ -96,7 +96,7 @@ def test_the_check_catches_a_wrong_jacobian(rng):
 
 def test_presets_are_frame_tasks_with_the_paper_frames(rng):
     q = _random_q(rng)
-    T23, T12 = ARM.relative_placement(q), ARM.absolute_placement(q)
+    T23, T12 = ARM.relative_placement(q), ARM.hand_a_placement(q)
     rel = pd.RelativePoseTask(ARM, T23, pd.FixedGain(1.0))
     gen = pd.FrameTask(ARM, "b_ee", T23, pd.FixedGain(1.0), reference="a_ee")
     assert (rel.frame, rel.reference, rel.name) == ("b_ee", "a_ee", "R")
@@ -112,14 +112,14 @@ def _reorient(angle_deg, error, duration):
     """Angle [rad] left after reorienting arm A's hand by `angle_deg` about a random axis."""
     rng = np.random.default_rng(3)
     arm = pd.DualArm.baxter(offset=(0, -0.5, 0))
-    T12 = arm.absolute_placement(arm.q0)
+    T12 = arm.hand_a_placement(arm.q0)
     k = rng.normal(size=3)
     k /= np.linalg.norm(k)
     target = pin.SE3(axis_angle(k, np.deg2rad(angle_deg)) @ T12.rotation, T12.translation)
     task = pd.FramePoseTask(arm, target, pd.FixedGain(2.0), mode="orientation", error=error)
-    res = pd.simulate(arm, pd.TaskStack([task], damping=1e-3), duration=duration, dt=0.01,
+    res = pd.simulate(pd.TaskStack([task], damping=1e-3), duration=duration, dt=0.01,
                       position_limits="none")
-    R = arm.absolute_placement(res.q[-1]).rotation
+    R = arm.hand_a_placement(res.q[-1]).rotation
     return np.linalg.norm(pin.log3(target.rotation @ R.T))
 
 
@@ -146,7 +146,7 @@ def test_log_pose_error_converges_on_a_large_motion(rng):
     start = arm.placement(arm.q0, "b_ee")
     assert np.linalg.norm(pin.log3(target.rotation @ start.rotation.T)) > 3.0  # 177 degrees
     task = pd.FrameTask(arm, "b_ee", target, pd.FixedGain(2.0), error="log")
-    res = pd.simulate(arm, pd.TaskStack([task], damping=1e-3), duration=10.0, dt=0.01,
+    res = pd.simulate(pd.TaskStack([task], damping=1e-3), duration=10.0, dt=0.01,
                       position_limits="none")
     assert np.linalg.norm(res.errors["b_ee"][-1]) < 1e-4
 
@@ -238,13 +238,13 @@ def test_state_is_read_only_and_explicit(rng):
     np.testing.assert_array_equal(J_before, J_copy)
     assert not np.array_equal(s.jacobian("a_ee"), J_copy)
     assert s.H.shape == (2, 4, 4) and s.J.shape == (2, 6, 14)
-    with pytest.raises(pd.FrameNotFound, match="frames are"):
+    with pytest.raises(pd.errors.FrameNotFound, match="frames are"):
         s.jacobian("a_base")
-    with pytest.raises(pd.FrameNotFound):
+    with pytest.raises(pd.errors.FrameNotFound):
         ARM.state(q, ["no_such_frame"])
 
 
-class Recorder(pd.GainProvider):
+class Recorder(pd.control.gains.GainProvider):
     """A user provider that logs an integral."""
 
     def __init__(self):
@@ -266,7 +266,7 @@ def test_simulate_records_any_providers_state():
     T = arm.placement(arm.q0, "b_ee")
     target = pin.SE3(T.rotation, T.translation + np.array([0.0, 0.0, 0.05]))
     task = pd.FrameTask(arm, "b_ee", target, Recorder(), mode="position", name="hand")
-    res = pd.simulate(arm, pd.TaskStack([task]), duration=0.5, dt=0.01)
+    res = pd.simulate(pd.TaskStack([task]), duration=0.5, dt=0.01)
     logged = res.gain_state["hand"]["integral"]
     assert logged.shape == (51, 3)
     np.testing.assert_allclose(logged[-1], res.errors["hand"].sum(axis=0) * 0.01, atol=1e-12)
