@@ -14,7 +14,7 @@ import pinodual as pd
 
 
 def main(duration: float = 5.0) -> pd.Result:
-    arm = pd.DualArm.baxter(offset=(0.0, -0.5, 0.0))
+    arm = pd.DualArm.baxter()  # the paper's set-up: arm B's base at (0, -0.5, 0) m
     q0 = arm.q0
 
     # Level 1: keep arm B's end effector 0.5 m beside arm A's and 0.1 m further along {2}'s z.
@@ -24,7 +24,7 @@ def main(duration: float = 5.0) -> pd.Result:
     )
 
     # Level 2: move arm A's end effector up and back, gains adapted online by NI-PID.
-    T12 = arm.absolute_placement(q0)
+    T12 = arm.hand_a_placement(q0)  # {2} in {1}: arm A's hand in its base
     hand = pd.FramePoseTask(
         arm,
         pin.SE3(T12.rotation, T12.translation + np.array([-0.1, 0.0, 0.15])),
@@ -35,7 +35,7 @@ def main(duration: float = 5.0) -> pd.Result:
     posture = pd.PostureTask(arm, q0, pd.FixedGain(0.5))
 
     stack = pd.TaskStack([relative, hand, posture], projection="siciliano")
-    result = pd.simulate(arm, stack, duration=duration, dt=0.01)
+    result = pd.simulate(stack, duration=duration, dt=0.01)  # from arm.q0
     for name, e in result.errors.items():
         print(f"{name:8s} final |error| = {np.linalg.norm(e[-1]):.2e}")
     return result

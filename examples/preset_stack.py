@@ -23,14 +23,17 @@ def main(preset: str = "panda-pair", duration: float = 4.0,
     arm = pd.DualArm.preset(preset)
     q0 = arm.q0
     T23 = arm.relative_placement(q0)
-    T12 = arm.absolute_placement(q0)
+    T12 = arm.hand_a_placement(q0)  # {2} in {1}: arm A's hand in its base
     lift = pin.SE3(T12.rotation, T12.translation + np.array([0.0, 0.0, 0.05]))
     stack = pd.TaskStack([
         pd.RelativePoseTask(arm, T23, pd.FixedGain(2.0)),
         pd.FramePoseTask(arm, lift, pd.FixedGain(2.0)),
         pd.PostureTask(arm, q0, pd.FixedGain(0.5)),
-    ], projection="siciliano", damping=1e-3)
-    result = pd.simulate(arm, stack, duration=duration, dt=0.01, velocity_limits=True)
+    ], projection="siciliano", damping=1e-3,
+        # qdot scaled down as a whole to the joint speed limits (JointVelocityLimits(arm)
+        # alone would hold them as hard constraints above the levels)
+        constraints=[pd.JointVelocityLimits(arm, method="scale-all")])
+    result = pd.simulate(stack, duration=duration, dt=0.01)
     for name, e in result.errors.items():
         print(f"{preset:10s} {name:8s} final |error| = {np.linalg.norm(e[-1]):.2e}")
     if out is not None:
