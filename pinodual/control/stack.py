@@ -416,7 +416,8 @@ class TaskStack:
         self._external = external
         self._plan_frames = state.frames
         self._planned_changes = self._changes.value
-        # after the solution: the speed limits some providers ask for, then the constraints
+        # after the solution: the level speed scaling (a speed limit's, or a provider's
+        # deprecated request), then the constraints, then the scaling of the whole qdot
         self._limits_speed = self._speed_levels or any(task.gain.limits_joint_speed
                                                        for task in self.tasks)
         self._post = self._limits_speed or bool(self.constraints) or self._scale_all is not None
