@@ -30,7 +30,7 @@ def targets_from_errors(
         T2 = arm.placement(q[i], 2)
         T1 = arm.placement(q[i], 1)
         t23 = arm.relative_placement(q[i]).translation
-        t12 = arm.absolute_placement(q[i]).translation
+        t12 = arm.hand_a_placement(q[i]).translation
         prim[i] = T2.translation + T2.rotation @ (t23 + eR[i, :3])
         sec[i] = T1.translation + T1.rotation @ (t12 + ek[i, :3])
     return prim, sec
