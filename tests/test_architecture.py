@@ -284,7 +284,9 @@ def test_layers_only_look_down():
 
 
 FORWARDS = sorted((name, target, imported) for name, m in MODULES.items()
-                  for target, imported, _ in _targets(m, forwards=True))
+                  for target, imported, _ in _targets(m, forwards=True)
+                  # the warning helper a forward calls is not itself a forward
+                  if target != "pinodual._deprecation")
 """(module, module imported, name imported) of every import in a module-level ``__getattr__``."""
 
 
