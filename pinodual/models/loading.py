@@ -14,7 +14,9 @@ Before Pinocchio sees a URDF, the loader
    limit not above the upper one, a velocity limit that is a number > 0, and a
    finite, non-zero axis;
 5. checks that no mesh file lies outside the allowed folders (see
-   :func:`resolve_meshes`).
+   :func:`resolve_meshes`); package folders follow the rule of
+   :func:`package_folder`, and a mesh opened for the visual geometry must have
+   one of the :data:`MESH_EXTENSIONS`.
 
 Each refusal is a :class:`~pinodual.ModelError` with a one-line message that
 names the URDF and, where it applies, the joint or the mesh.
@@ -43,13 +45,17 @@ from pinodual.models.xml_screen import markup_declaration
 __all__ = [
     "MAX_URDF_BYTES",
     "MAX_URDF_JOINTS",
+    "MESH_EXTENSIONS",
+    "SYSTEM_FOLDERS",
     "MimicJoint",
+    "check_mesh_extension",
     "decode_urdf",
     "frame_id",
     "load_model_from_string",
     "load_urdf_file",
     "mimic_joints",
     "package_dirs",
+    "package_folder",
     "parse_urdf",
     "resolve_meshes",
     "urdf_with_checked_meshes",
@@ -60,6 +66,13 @@ MAX_URDF_BYTES = 32 << 20
 
 MAX_URDF_JOINTS = 256
 """Largest number of ``<joint>`` elements (children of ``<robot>``) a URDF may have."""
+
+MESH_EXTENSIONS = (".dae", ".glb", ".gltf", ".obj", ".off", ".ply", ".stl")
+"""Extensions (any case) of the mesh files the visual geometry opens: formats that both
+Pinocchio's reader (assimp) and the viewer's (trimesh) read."""
+
+SYSTEM_FOLDERS = ("boot", "dev", "etc", "proc", "run", "sys")
+"""Top-level folders that no package folder may be or lie in (see :func:`package_folder`)."""
 
 _BOMS = (
     (codecs.BOM_UTF32_LE, "utf-32-le"),
@@ -259,12 +272,58 @@ def _check_joints(root: etree._Element, source: str, allow_mimic: bool = False) 
                 raise ModelError(f"{where}: velocity limit must be > 0, got {velocity!r}")
 
 
+def package_folder(folder: str | Path) -> Path:
+    """``folder`` with symbolic links resolved, if it may be a package folder.
+
+    A package folder (``robot.package_dirs`` of an experiment or of a run
+    folder's ``metrics.json``, ``package_dirs=`` of :class:`~pinodual.DualArm`,
+    ``extra_packages=`` here) widens the folders meshes may be read from, so
+    after resolving symbolic links it must lie at least two folders below the
+    filesystem root (``/opt/ros``, ``/home/me``; not ``/``, ``/usr``, ``/home``
+    or ``/tmp``) and not in one of the :data:`SYSTEM_FOLDERS` (``/boot``,
+    ``/dev``, ``/etc``, ``/proc``, ``/run``, ``/sys``).
+
+    Raises:
+        ModelError: One line naming the folder and the rule it breaks.
+
+    """
+    try:
+        resolved = Path(folder).resolve()
+    except (OSError, RuntimeError):  # a symbolic-link loop
+        raise ModelError(f"package folder {folder} cannot be resolved (symbolic-link loop?)"
+                         ) from None
+    parts = resolved.parts
+    named = f"package folder {folder}" + ("" if str(resolved) == str(folder)
+                                          else f" (resolves to {resolved})")
+    if len(parts) > 1 and parts[1] in SYSTEM_FOLDERS:
+        raise ModelError(f"{named} is inside /{parts[1]}, a system folder; a package folder "
+                         f"may not lie in {', '.join('/' + f for f in SYSTEM_FOLDERS)}")
+    if len(parts) < 3:
+        what = "the filesystem root" if len(parts) < 2 else "a top-level folder"
+        raise ModelError(f"{named} is {what}; a package folder must lie at least two folders "
+                         "below / (e.g. /opt/ros, /home/me)")
+    return resolved
+
+
+def check_mesh_extension(path: str | Path, where: str) -> None:
+    """Refuse a mesh file without one of the :data:`MESH_EXTENSIONS` (any case).
+
+    Raises:
+        ModelError: ``where``, the file and the extensions allowed.
+
+    """
+    if Path(path).suffix.lower() not in MESH_EXTENSIONS:
+        raise ModelError(f"{where}: {path} is not a mesh file (its extension must be one of "
+                         f"{' '.join(MESH_EXTENSIONS)}, any case)")
+
+
 def package_dirs() -> list[Path]:
     """Folders that ``package://NAME/...`` mesh URIs are looked up in (``DIR/NAME/...``).
 
     example-robot-data's ``share`` folder (its models use
     ``package://example-robot-data/robots/...``), then each entry of the
-    ``ROS_PACKAGE_PATH`` environment variable, all with symbolic links resolved.
+    ``ROS_PACKAGE_PATH`` environment variable, all with symbolic links resolved;
+    an entry that :func:`package_folder` refuses (``/``, ``/etc/...``) is left out.
     """
     out: list[Path] = []
     try:
@@ -276,7 +335,10 @@ def package_dirs() -> list[Path]:
         pass
     for entry in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
         if entry and Path(entry).is_dir():
-            out.append(Path(entry).resolve())
+            try:
+                out.append(package_folder(entry))
+            except ModelError:
+                continue
     return out
 
 
@@ -296,7 +358,9 @@ def resolve_meshes(
     A filename is ``package://NAME/PATH`` (looked up in :func:`package_dirs`),
     ``file:///ABSOLUTE`` or an absolute path, or a path relative to the URDF's
     folder ``urdf_dir``. Symbolic links and ``..`` are resolved first; the
-    file must then lie inside ``urdf_dir`` or one of the package folders.
+    file must then lie inside ``urdf_dir`` or one of the package folders
+    (each of ``extra_packages`` checked by :func:`package_folder`), and, with
+    ``strict``, be a file with one of the :data:`MESH_EXTENSIONS`.
 
     Args:
         root: The ``<robot>`` element (see :func:`parse_urdf`).
@@ -313,12 +377,14 @@ def resolve_meshes(
         that could be resolved when ``strict`` is false).
 
     Raises:
-        ModelError: A mesh is outside the allowed folders (or, with
-            ``strict``, missing or not resolvable).
+        ModelError: A package folder is refused, a mesh is outside the
+            allowed folders (or, with ``strict``, missing, not resolvable or
+            without a mesh extension).
 
     """
     _require_root(root)
-    packages = [p.resolve() for p in folders(extra_packages, "extra_packages")] + package_dirs()
+    packages = [package_folder(p) for p in folders(extra_packages, "extra_packages")] \
+        + package_dirs()
     base = file_path(urdf_dir, "urdf_dir", exc=ModelError).resolve() \
         if urdf_dir is not None else None
     roots = ([base] if base is not None else []) + packages
@@ -366,6 +432,8 @@ def resolve_meshes(
                              f"({shown})")
         if strict and not resolved.is_file():
             raise ModelError(f"{where}: no such file {resolved}")
+        if strict:
+            check_mesh_extension(resolved, where)
         out[name] = resolved
     return out
 

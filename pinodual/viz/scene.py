@@ -194,10 +194,10 @@ var pinodualCommands = [
 
 
 def _allowed_roots(urdf_path: str | Path | None, extra: Sequence[Path] = ()) -> list[Path]:
-    from pinodual.models.loading import package_dirs
+    from pinodual.models.loading import package_dirs, package_folder
 
     roots = [Path(urdf_path).resolve().parent] if urdf_path is not None else []
-    return roots + [Path(p).resolve() for p in extra] + package_dirs()
+    return roots + [package_folder(p) for p in extra] + package_dirs()
 
 
 def _visual_model(model: pin.Model, urdf: str | bytes | None,
@@ -260,6 +260,7 @@ def _check_visual(visual: pin.GeometryModel, urdf_path: str | Path | None,
                   extra_packages: Sequence[Path] = ()) -> None:
     """Refuse a given visual model whose meshes lie outside the allowed folders."""
     from pinodual.exceptions import ModelError
+    from pinodual.models.loading import check_mesh_extension
 
     roots = _allowed_roots(urdf_path, extra_packages)
     shown = ", ".join(str(r) for r in roots) or "none"
@@ -271,6 +272,7 @@ def _check_visual(visual: pin.GeometryModel, urdf_path: str | Path | None,
         if not any(resolved == r or r in resolved.parents for r in roots):
             raise ModelError(f"visual '{obj.name}': mesh {path} resolves to {resolved}, "
                              f"outside the allowed folders ({shown})")
+        check_mesh_extension(resolved, f"visual '{obj.name}': mesh {path}")
 
 
 def targets_from_errors(
