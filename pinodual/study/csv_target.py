@@ -41,6 +41,7 @@ themselves the samples' own feed-forward applies).
 
 from __future__ import annotations
 
+import array
 import csv
 import io
 import math
@@ -66,6 +67,7 @@ MAX_CSV_BYTES = 64 << 20
 """Largest pose CSV file read [bytes]."""
 MIN_CSV_STEP = 1e-6
 """Smallest time step between two samples [s]."""
+_CACHE_ENTRIES = 4096  # rotations, velocities and steps kept by a CsvPose
 
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
                      r"|[+-]?(?:inf|infinity|nan)", re.IGNORECASE | re.ASCII)
@@ -74,6 +76,12 @@ _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?
 def read_pose_csv(path: str | Path, key: str | None = None, max_position: float = 100.0,
                   max_angle: float = 2 * math.pi) -> NDArray[np.float64]:
     """The samples of a pose CSV file, shape (N, 7) in the order of :data:`COLUMNS`.
+
+    The time and memory are linear in the file's size: a file of plain ASCII
+    text (the numbers, commas, blanks and line ends any CSV writer produces) is
+    parsed by numpy's text reader in one pass; any other file (quoted cells,
+    non-ASCII text, letters) is read row by row with :mod:`csv`, values going
+    straight into an array. Both give the same values and the same errors.
 
     Raises:
         ArgumentTypeError: ``path`` is not a str or path-like object.
@@ -94,64 +102,233 @@ def read_pose_csv(path: str | Path, key: str | None = None, max_position: float 
         raw = read_input_file(path, MAX_CSV_BYTES)
     except OSError as exc:
         raise ConfigError(f"CSV target {src}: {exc.strerror}", None, key) from None
+    where = _Where(src, key, max_position, max_angle)
+    plain = _read_plain(raw, where)
+    if plain is not None:
+        return plain
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(f"CSV target {src}: not UTF-8 text", None, key) from None
+    del raw
+    return _read_rows(text, where)
+
+
+class _Where:
+    """The file, key and bounds of one read, and the messages naming them."""
+
+    def __init__(self, src: str, key: str | None, max_position: float, max_angle: float
+                 ) -> None:
+        self.src, self.key = src, key
+        self.bounds = (None, max_position, max_position, max_position,
+                       max_angle, max_angle, max_angle)
+
+    def error(self, text: str) -> ConfigError:
+        return ConfigError(f"CSV target {self.src}: {text}", None, self.key)
+
+    def header(self, header: list[str], line: int) -> None:
+        """Refuse a header that does not name the seven columns once each."""
+        if sorted(header) != sorted(COLUMNS):
+            raise self.error(f"line {line}: the header must name the columns "
+                             f"{', '.join(COLUMNS)}; {_header_problem(header)}")
+
+    def cell(self, text: str, line: int, j: int) -> float:
+        """The value of one cell (column ``COLUMNS[j]``), checked as a number in its bounds."""
+        cell = text.strip(" \t")
+        if not _NUMBER.fullmatch(cell):
+            raise self.error(f"line {line}, column {COLUMNS[j]}: not a number (an ASCII "
+                             "decimal such as -0.25 or 1.5e-3 is expected)")
+        value = float(cell)
+        self.value(value, line, j)
+        return value
+
+    def value(self, value: float, line: int, j: int) -> None:
+        if not math.isfinite(value):
+            raise self.error(f"line {line}, column {COLUMNS[j]}: must be finite, got {value!r}")
+        bound = self.bounds[j]
+        if bound is not None and abs(value) > bound:
+            raise self.error(f"line {line}, column {COLUMNS[j]}: must be within "
+                             f"+-{bound:.6g}, got {value!r}")
+
+    def row(self, cells: list[str], line: int, order: list[int]) -> list[float]:
+        if len(cells) != 7:
+            raise self.error(f"line {line} has {len(cells)} values, expected 7")
+        return [self.cell(cells[col], line, j) for j, col in enumerate(order)]
+
+    def values(self, data: NDArray[np.float64], line_of: Any) -> None:
+        """Refuse the first value (row by row, in the order of COLUMNS) that is out of bounds."""
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(data)
+            limits = np.array([np.inf if b is None else b for b in self.bounds])
+            bad |= np.abs(data) > limits
+        if bad.any():
+            r, j = divmod(int(np.argmax(bad.ravel())), 7)
+            self.value(float(data[r, j]), line_of(r), j)
+
+    def steps(self, data: NDArray[np.float64], line_of: Any) -> NDArray[np.float64]:
+        steps = np.diff(data[:, 0])
+        if np.any(steps <= 0):
+            k = int(np.argmax(steps <= 0)) + 1
+            now, before = float(data[k, 0]), float(data[k - 1, 0])
+            raise self.error(f"column t must strictly increase; line {line_of(k)} has "
+                             f"t = {now!r} after {before!r}")
+        if np.any(steps < MIN_CSV_STEP):
+            k = int(np.argmax(steps < MIN_CSV_STEP)) + 1
+            raise self.error(f"line {line_of(k)}, column t: the step from the previous "
+                             f"sample is {float(steps[k - 1]):.3g} s, below the minimum "
+                             f"{MIN_CSV_STEP:g} s (MIN_CSV_STEP)")
+        return data
+
+
+# --- plain files: numpy's reader --------------------------------------------------------
+# Plain: printable ASCII but '"', tabs and line ends; '\r' only before '\n'; no line
+# longer than csv's field limit. csv then splits every line at its commas, and
+# numpy's reader (Python's own string-to-double conversion) reads the same numbers.
+_PLAIN = bytes(c for c in range(0x20, 0x7F) if c != ord('"')) + b"\t\n\r"
+_BLANKS = re.compile(rb"(?:[ \t,]*\r?\n)*")
+_BLANK_LINE = re.compile(rb"^[ \t,]*\r?(?:\n|\Z)", re.MULTILINE)
+_NONBLANK_LINE = re.compile(rb"^[^\n]*[^ \t,\r\n][^\n]*", re.MULTILINE)
+_CELL = rb"[ \t]*[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*"
+_NOT_A_ROW = re.compile(rb"^(?!(?:" + _CELL + rb"(?:," + _CELL + rb"){6}|[ \t,]*)\r?$)",
+                        re.MULTILINE)
+_CHUNK = 1 << 23
+
+
+def _longest_line(raw: bytes) -> int:
+    """The length of the longest line of ``raw`` [bytes], in chunks (bounded memory)."""
+    arr = np.frombuffer(raw, dtype=np.uint8)
+    longest, start = 0, 0
+    for offset in range(0, arr.size, _CHUNK):
+        ends = np.flatnonzero(arr[offset:offset + _CHUNK] == 10) + offset
+        if ends.size:
+            longest = max(longest, int(ends[0]) - start)
+            if ends.size > 1:
+                longest = max(longest, int(np.diff(ends).max()) - 1)
+            start = int(ends[-1]) + 1
+    return max(longest, arr.size - start)
+
+
+def _blank_lines_end(raw: bytes, pos: int) -> int:
+    """Where the blank lines starting at ``pos`` end (``pos`` itself when there are none)."""
+    match = _BLANKS.match(raw, pos)
+    return pos if match is None else match.end()
+
+
+def _loadtxt(raw: bytes | memoryview, start: int = 0) -> NDArray[np.float64]:
+    """The rows of ``raw[start:]``, 7 numbers each (ValueError otherwise)."""
+    fh = io.BytesIO(raw)
+    fh.seek(start)
+    block = np.loadtxt(fh, delimiter=",", comments=None, dtype=float, ndmin=2)
+    if block.size == 0:
+        return np.empty((0, 7))
+    if block.shape[1] != 7:
+        raise ValueError("not 7 columns")
+    return block
+
+
+def _read_plain(raw: bytes, where: _Where) -> NDArray[np.float64] | None:
+    """:func:`read_pose_csv` of a plain file (see above); None when the file is not plain."""
+    if not raw.isascii() or raw.translate(None, _PLAIN) or \
+            raw.count(b"\r") != raw.count(b"\r\n") or \
+            _longest_line(raw) > csv.field_size_limit():
+        return None
+    head = _blank_lines_end(raw, 0)
+    eol = raw.find(b"\n", head)
+    eol = len(raw) if eol < 0 else eol
+    first = raw[head:eol]
+    if not first.strip(b" \t,\r"):
+        raise where.error("empty file")
+    header_line = raw.count(b"\n", 0, head) + 1
+    header = [c.strip() for c in first.rstrip(b"\r").decode("ascii").split(",")]
+    where.header(header, header_line)
+    order = [header.index(c) for c in COLUMNS]
+    body = min(eol + 1, len(raw))
+    pos = body
+    for _ in range(2):  # two rows of samples
+        pos = _blank_lines_end(raw, pos)
+        nxt = raw.find(b"\n", pos)
+        line = raw[pos:len(raw) if nxt < 0 else nxt]
+        if not line.strip(b" \t,\r"):
+            raise where.error("needs at least two rows of samples")
+        pos = len(raw) if nxt < 0 else nxt + 1
+
+    direct = [False]  # sample k is on line header_line + 1 + k (no blank line before it)
+
+    def line_of(row: int) -> int:
+        """The line of sample ``row`` (blank lines counted)."""
+        if direct[0]:
+            return header_line + 1 + row
+        for k, match in enumerate(_NONBLANK_LINE.finditer(raw, body)):
+            if k == row:
+                return raw.count(b"\n", 0, match.start()) + 1
+        raise AssertionError("row beyond the file")  # pragma: no cover
+
+    try:
+        block = _loadtxt(raw, body)
+        direct[0] = block.shape[0] == raw.count(b"\n", body) + (not raw.endswith(b"\n"))
+    except ValueError:  # a line that is no row of seven numbers, or blanks numpy keeps
+        bad = _NOT_A_ROW.search(raw, body)
+        end = len(raw) if bad is None else bad.start()
+        prefix = _BLANK_LINE.sub(b"", raw[body:end])
+        try:
+            block = _loadtxt(prefix) if prefix else np.empty((0, 7))
+        except ValueError:  # pragma: no cover - the grammar above is numpy's
+            return None
+        if bad is not None:
+            where.values(block[:, order], line_of)  # a value of an earlier row comes first
+            nxt = raw.find(b"\n", bad.start())
+            text = raw[bad.start():len(raw) if nxt < 0 else nxt].rstrip(b"\r").decode("ascii")
+            where.row(text.split(","), raw.count(b"\n", 0, bad.start()) + 1, order)
+            return None  # pragma: no cover - that line was refused just above
+    data = block if order == list(range(7)) else np.ascontiguousarray(block[:, order])
+    del block
+    where.values(data, line_of)
+    return where.steps(data, line_of)
+
+
+# --- other files: csv, row by row ---------------------------------------------------------
+def _read_rows(text: str, where: _Where) -> NDArray[np.float64]:
+    """:func:`read_pose_csv` of any file, read row by row with :mod:`csv`.
+
+    Every row is read before any is refused, as a malformed row anywhere is
+    reported first; values go into an array as they are read.
+    """
     reader = csv.reader(io.StringIO(text))
-    rows: list[list[str]] = []
-    lines: list[int] = []  # the file line each row ends on (blank lines counted)
+    header: list[str] | None = None
+    header_line = 0
+    order: list[int] | None = None
+    values = array.array("d")
+    lines = array.array("q")  # the line each sample row ends on (blank lines counted)
+    first_error: ConfigError | None = None
+    rows = 0
     try:
         for r in reader:
-            if r and any(c.strip() for c in r):
-                rows.append(r)
+            if not (r and any(c.strip() for c in r)):
+                continue
+            if header is None:
+                header, header_line = [c.strip() for c in r], reader.line_num
+                if sorted(header) == sorted(COLUMNS):
+                    order = [header.index(c) for c in COLUMNS]
+                continue
+            rows += 1
+            if order is None or first_error is not None:
+                continue
+            try:
+                values.extend(where.row(r, reader.line_num, order))
                 lines.append(reader.line_num)
+            except ConfigError as exc:
+                first_error = exc
     except csv.Error as exc:  # csv's messages name no content ("field larger than ...")
-        raise ConfigError(f"CSV target {src}: line {reader.line_num}: malformed CSV ({exc})",
-                          None, key) from None
-    if not rows:
-        raise ConfigError(f"CSV target {src}: empty file", None, key)
-    header = [c.strip() for c in rows[0]]
-    if sorted(header) != sorted(COLUMNS):
-        raise ConfigError(f"CSV target {src}: line {lines[0]}: the header must name the "
-                          f"columns {', '.join(COLUMNS)}; {_header_problem(header)}",
-                          None, key)
-    order = [header.index(c) for c in COLUMNS]
-    if len(rows) < 3:
-        raise ConfigError(f"CSV target {src}: needs at least two rows of samples", None, key)
-    data = np.empty((len(rows) - 1, 7))
-    for i, row in enumerate(rows[1:]):
-        line = lines[i + 1]
-        if len(row) != 7:
-            raise ConfigError(f"CSV target {src}: line {line} has {len(row)} values, "
-                              "expected 7", None, key)
-        for j, col in enumerate(order):
-            cell = row[col].strip(" \t")
-            if not _NUMBER.fullmatch(cell):
-                raise ConfigError(f"CSV target {src}: line {line}, column {COLUMNS[j]}: "
-                                  "not a number (an ASCII decimal such as -0.25 or 1.5e-3 "
-                                  "is expected)", None, key)
-            value = float(cell)
-            if not math.isfinite(value):
-                raise ConfigError(f"CSV target {src}: line {line}, column {COLUMNS[j]}: "
-                                  f"must be finite, got {value!r}", None, key)
-            bound = max_position if 1 <= j <= 3 else max_angle if j >= 4 else None
-            if bound is not None and abs(value) > bound:
-                raise ConfigError(f"CSV target {src}: line {line}, column {COLUMNS[j]}: "
-                                  f"must be within +-{bound:.6g}, got {value!r}", None, key)
-            data[i, j] = value
-    steps = np.diff(data[:, 0])
-    if np.any(steps <= 0):
-        k = int(np.argmax(steps <= 0)) + 1
-        now, before = float(data[k, 0]), float(data[k - 1, 0])
-        raise ConfigError(f"CSV target {src}: column t must strictly increase; line "
-                          f"{lines[k + 1]} has t = {now!r} after {before!r}", None, key)
-    if np.any(steps < MIN_CSV_STEP):
-        k = int(np.argmax(steps < MIN_CSV_STEP)) + 1
-        raise ConfigError(f"CSV target {src}: line {lines[k + 1]}, column t: the step from the "
-                          f"previous sample is {float(steps[k - 1]):.3g} s, below the minimum "
-                          f"{MIN_CSV_STEP:g} s (MIN_CSV_STEP)", None, key)
-    return data
+        raise where.error(f"line {reader.line_num}: malformed CSV ({exc})") from None
+    if header is None:
+        raise where.error("empty file")
+    where.header(header, header_line)
+    if rows < 2:
+        raise where.error("needs at least two rows of samples")
+    if first_error is not None:
+        raise first_error
+    data = np.frombuffer(values, dtype=float).reshape(-1, 7).copy()
+    return where.steps(data, lambda k: int(lines[k]))
 
 
 def _header_problem(header: list[str]) -> str:
@@ -209,26 +386,55 @@ class CsvPose(Trajectory):
                               f"{MIN_CSV_STEP:g} s (MIN_CSV_STEP)")
         self.t = t.copy()
         self.p = s[:, 1:4].copy()
-        self.R = np.array([rpy_matrix(*row) for row in s[:, 4:7]])
-        n = t.size
+        self._rpy = s[:, 4:7].copy()
         with np.errstate(over="ignore", invalid="ignore"):  # refused below if so
-            v = np.empty((n, 3))
-            w = np.empty((n, 3))
+            v = np.empty((t.size, 3))
             v[0] = (self.p[1] - self.p[0]) / (t[1] - t[0])
             v[-1] = (self.p[-1] - self.p[-2]) / (t[-1] - t[-2])
-            w[0] = pin.log3(self.R[1] @ self.R[0].T) / (t[1] - t[0])
-            w[-1] = pin.log3(self.R[-1] @ self.R[-2].T) / (t[-1] - t[-2])
-            for k in range(1, n - 1):
-                hm, hp = t[k] - t[k - 1], t[k + 1] - t[k]
-                v[k] = (hm * hm * self.p[k + 1] - hp * hp * self.p[k - 1]
-                        + (hp * hp - hm * hm) * self.p[k]) / (hm * hp * (hm + hp))
-                w[k] = pin.log3(self.R[k + 1] @ self.R[k - 1].T) / (t[k + 1] - t[k - 1])
-        self.velocity = np.hstack([v, w])
-        if not np.isfinite(self.velocity).all():  # positions too far apart for the steps
-            k = int(np.argmax(~np.isfinite(self.velocity).all(axis=1)))
+            hm, hp = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
+            v[1:-1] = (hm * hm * self.p[2:] - hp * hp * self.p[:-2]
+                       + (hp * hp - hm * hm) * self.p[1:-1]) / (hm * hp * (hm + hp))
+        if not np.isfinite(v).all():  # positions too far apart for the steps
+            k = int(np.argmax(~np.isfinite(v).all(axis=1)))
             raise ConfigError(f"CSV target samples[{k}]: the feed-forward is not finite "
                               "(positions too far apart for the time steps)")
-        self._steps = [pin.log3(self.R[k].T @ self.R[k + 1]) for k in range(n - 1)]
+        self._v = v
+        # rotations, angular feed-forward and geodesic steps are computed for the
+        # samples a simulation reaches, when it reaches them (a few at a time)
+        self._cache: dict[tuple[str, int], NDArray[np.float64]] = {}
+
+    def _cached(self, kind: str, k: int, make: Any) -> NDArray[np.float64]:
+        value = self._cache.get((kind, k))
+        if value is None:
+            if len(self._cache) >= _CACHE_ENTRIES:
+                self._cache.clear()
+            value = self._cache[(kind, k)] = make(k)
+        return value
+
+    def _rotation(self, k: int) -> NDArray[np.float64]:
+        """R_k = Rz(yaw) Ry(pitch) Rx(roll) of sample ``k``."""
+        return self._cached("R", k, lambda i: rpy_matrix(*self._rpy[i]))
+
+    def _angular(self, k: int) -> NDArray[np.float64]:
+        """w_k [rad/s]: central (one-sided at the ends) difference of the rotations."""
+        n = self.t.size
+        lo, hi = max(k - 1, 0), min(k + 1, n - 1)
+        return pin.log3(self._rotation(hi) @ self._rotation(lo).T) / (self.t[hi] - self.t[lo])
+
+    def _velocity(self, k: int) -> NDArray[np.float64]:
+        """The feed-forward [v_k; w_k] of sample ``k`` [m/s, rad/s]."""
+        return self._cached("v", k, lambda i: np.concatenate([self._v[i], self._angular(i)]))
+
+    def _step(self, k: int) -> NDArray[np.float64]:
+        """log(R_k^T R_k+1) [rad], the geodesic from sample ``k`` to the next."""
+        return self._cached("s", k, lambda i: pin.log3(self._rotation(i).T
+                                                       @ self._rotation(i + 1)))
+
+    @property
+    def velocity(self) -> NDArray[np.float64]:
+        """The feed-forward [v; w] at every sample, shape (N, 6) [m/s, rad/s] (computed now)."""
+        w = np.array([self._angular(k) for k in range(self.t.size)])
+        return np.hstack([self._v, w])
 
     def __call__(self, t: float) -> TargetSample:
         """The interpolated pose and feed-forward at ``t`` [s].
@@ -242,12 +448,13 @@ class CsvPose(Trajectory):
         ts = self.t
         if t < ts[0] or t > ts[-1]:
             k = 0 if t < ts[0] else ts.size - 1
-            return TargetSample(pin.SE3(self.R[k].copy(), self.p[k].copy()), np.zeros(6))
+            return TargetSample(pin.SE3(self._rotation(k).copy(), self.p[k].copy()),
+                                np.zeros(6))
         k = min(int(np.searchsorted(ts, t, side="right")) - 1, ts.size - 2)
         s = (t - ts[k]) / (ts[k + 1] - ts[k])
         p = (1.0 - s) * self.p[k] + s * self.p[k + 1]
-        R = self.R[k] @ pin.exp3(s * self._steps[k])
-        vel = (1.0 - s) * self.velocity[k] + s * self.velocity[k + 1]
+        R = self._rotation(k) @ pin.exp3(s * self._step(k))
+        vel = (1.0 - s) * self._velocity(k) + s * self._velocity(k + 1)
         return TargetSample(pin.SE3(R, p), vel)
 
     def __repr__(self) -> str:
