@@ -68,6 +68,7 @@ from pinodual.control.tasks.targets import TargetLike
 from pinodual.exceptions import ConfigError, PinodualError
 from pinodual.io import parse_toml, read_input_file
 from pinodual.models.dual_arm import DualArm
+from pinodual.models.loading import package_folder
 from pinodual.models.urdf import rpy_matrix
 from pinodual.study.csv_target import CsvPose, read_pose_csv
 
@@ -77,8 +78,11 @@ __all__ = [
     "MAX_ANGLE_RAD",
     "MAX_FREQUENCY_HZ",
     "MAX_GAIN",
+    "MAX_NAME_CHARS",
+    "MAX_PATH_CHARS",
     "MAX_POSITION_M",
     "MAX_TASKS",
+    "MAX_TEXT_CHARS",
     "TASK_TYPES",
     "Experiment",
     "absolute_path",
@@ -128,6 +132,13 @@ MAX_TASKS = 64
 _MAX_SEED = 2**64
 _MAX_JOINTS = 256
 """Most entries of a joint list or a q0."""
+MAX_NAME_CHARS = 200
+"""Longest name [characters]: the experiment's ``name``, task and constraint names, frame,
+joint, locked-joint and geometry-object names, a preset's name."""
+MAX_TEXT_CHARS = 10_000
+"""Longest ``description`` [characters]."""
+MAX_PATH_CHARS = 4096
+"""Longest file or folder path (URDF, DH table, package folder, CSV target) [characters]."""
 
 CONVERGED_FIRST_LEVEL = 1e-3
 """Default convergence threshold of a task in the first level [m or rad]."""
@@ -325,9 +336,8 @@ def _validate_v1(data: Mapping[str, Any], src: str) -> dict[str, Any]:
                       ("description", "nipid_scaled", "adaptive"))
     if not isinstance(top["name"], str) or not top["name"]:
         raise ConfigError("must be a non-empty string", src, "name")
-    desc = top.get("description", "")
-    if not isinstance(desc, str):
-        raise ConfigError("must be a string", src, "description")
+    _short(top["name"], "name", src, MAX_NAME_CHARS)
+    desc = _text(top.get("description", ""), "description", src)
     model = _model_section(top["model"], src)
     sim = _simulation(top["simulation"], src)
     f = check_table(top["fixed"], "fixed", src, ("K1", "K2"))
@@ -365,10 +375,24 @@ _TASK_KEYS = {
 }
 
 
-def _str(value: Any, key: str, src: str) -> str:
+def _str(value: Any, key: str, src: str, most: int = MAX_NAME_CHARS) -> str:
+    """A non-empty string of at most ``most`` characters (a name, by default)."""
     if not isinstance(value, str) or not value:
         raise ConfigError(f"must be a non-empty string, got {shown(value)}", src, key)
+    return _short(value, key, src, most)
+
+
+def _short(value: str, key: str, src: str, most: int) -> str:
+    if len(value) > most:
+        raise ConfigError(f"must be at most {most} characters, got {len(value)}", src, key)
     return value
+
+
+def _text(value: Any, key: str, src: str) -> str:
+    """A free text (``description``) of at most :data:`MAX_TEXT_CHARS` characters."""
+    if not isinstance(value, str):
+        raise ConfigError("must be a string", src, key)
+    return _short(value, key, src, MAX_TEXT_CHARS)
 
 
 def absolute_path(path: str | Path, base: str | Path = ".") -> Path:
@@ -391,7 +415,7 @@ def absolute_path(path: str | Path, base: str | Path = ".") -> Path:
 
 def _path(value: Any, key: str, src: str, base: Path) -> str:
     """A file path, absolute; relative paths taken from ``base`` (the experiment file's folder)."""
-    text = _str(value, key, src)
+    text = _str(value, key, src, MAX_PATH_CHARS)
     if "\0" in text:
         raise ConfigError(f"not a valid path: {shown(text)}", src, key)
     return str(absolute_path(text, base))
@@ -412,7 +436,7 @@ def _frame_ref(value: Any, key: str, src: str) -> str | int:
                               key)
         return value
     if isinstance(value, str) and value:
-        return value
+        return _short(value, key, src, MAX_NAME_CHARS)
     raise ConfigError(f"must be a frame name or a number 1..4, got {shown(value)}", src, key)
 
 
@@ -455,6 +479,8 @@ def _robot(data: Any, src: str, base: Path) -> dict[str, Any]:
             locked = r["locked"]
             if not isinstance(locked, Mapping):
                 raise ConfigError("must be a table joint = value", src, "robot.locked")
+            for k in locked:
+                _short(str(k), "robot.locked", src, MAX_NAME_CHARS)
             out["locked"] = {str(k): float(_num(v, f"robot.locked.{k}", src))
                              for k, v in locked.items()}
         if "package_dirs" in r:
@@ -463,8 +489,13 @@ def _robot(data: Any, src: str, base: Path) -> dict[str, Any]:
                 raise ConfigError("must be a list of folders", src, "robot.package_dirs")
             out["package_dirs"] = [_path(d, f"robot.package_dirs[{i}]", src, base)
                                    for i, d in enumerate(dirs)]
+            for i, d in enumerate(out["package_dirs"]):
+                try:
+                    package_folder(d)
+                except PinodualError as exc:
+                    raise ConfigError(str(exc), src, f"robot.package_dirs[{i}]") from None
     else:
-        dh = _str(r["dh"], "robot.dh", src)
+        dh = _str(r["dh"], "robot.dh", src, MAX_PATH_CHARS)
         out["dh"] = dh if dh == "baxter" else _path(dh, "robot.dh", src, base)
         for k in ("offset", "rpy", "a_offset", "a_rpy"):
             if k in r:
@@ -525,6 +556,8 @@ def _task(data: Any, key: str, src: str, dt: float, base: Path, level: int) -> d
             if isinstance(j, bool) or not isinstance(j, (str, int)) or j == "":
                 raise ConfigError(f"must be a joint name or index, got {shown(j)}", src,
                                   f"{key}.joints[{i}]")
+            if isinstance(j, str):
+                _short(j, f"{key}.joints[{i}]", src, MAX_NAME_CHARS)
         out["joints"] = list(joints)
         out["target"] = _vec(t["target"], f"{key}.target", src, sizes=(len(joints),),
                              bound=MAX_ANGLE_RAD)
@@ -533,7 +566,7 @@ def _task(data: Any, key: str, src: str, dt: float, base: Path, level: int) -> d
         if "q_ref" in t:
             out["q_ref"] = _numbers(t["q_ref"], f"{key}.q_ref", src, MAX_ANGLE_RAD)
         default = "posture"
-    out["name"] = _str(t.get("name", default), f"{key}.name", src)
+    out["name"] = _str(t["name"], f"{key}.name", src) if "name" in t else default
     out["weight"] = float(_num(t.get("weight", 1.0), f"{key}.weight", src, lo=0.0, lo_open=True,
                                hi=MAX_GAIN))
     if "K" in t:
@@ -613,6 +646,8 @@ def _constraint(data: Any, key: str, src: str) -> dict[str, Any]:
                         or not all(isinstance(n, str) and n for n in pair)):
                     raise ConfigError(f"must be two geometry object names, got {shown(pair)}",
                                       src, f"{key}.pairs[{i}]")
+                for n in pair:
+                    _short(n, f"{key}.pairs[{i}]", src, MAX_NAME_CHARS)
             out["pairs"] = [list(p) for p in pairs]
     return out
 
@@ -635,9 +670,8 @@ def _constraints(data: Any, src: str) -> list[dict[str, Any]]:
 def _header(top: Mapping[str, Any], src: str) -> tuple[str, str]:
     if not isinstance(top["name"], str) or not top["name"]:
         raise ConfigError("must be a non-empty string", src, "name")
-    desc = top.get("description", "")
-    if not isinstance(desc, str):
-        raise ConfigError("must be a string", src, "description")
+    _short(top["name"], "name", src, MAX_NAME_CHARS)
+    desc = _text(top.get("description", ""), "description", src)
     return top["name"], desc
 
 

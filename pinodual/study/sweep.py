@@ -61,6 +61,9 @@ from pinodual.models.loading import MAX_URDF_BYTES
 from pinodual.study.csv_target import MAX_CSV_BYTES
 from pinodual.study.experiments import (
     GAINS,
+    MAX_NAME_CHARS,
+    MAX_PATH_CHARS,
+    MAX_TEXT_CHARS,
     Experiment,
     absolute_path,
     build_stack,
@@ -78,7 +81,11 @@ __all__ = [
     "JOURNAL",
     "JOURNAL_MAX_BYTES",
     "JOURNAL_MAX_LINE",
+    "MAX_INDEX",
+    "MAX_KEY_CHARS",
     "MAX_RUNS",
+    "MAX_VALUES",
+    "MAX_VALUE_CHARS",
     "OUTPUT_FILES",
     "RunSpec",
     "Sweep",
@@ -91,9 +98,16 @@ __all__ = [
 ]
 
 MAX_RUNS = 1_000_000
-"""Most runs a sweep may hold (a sweep file is read like an experiment file, at most 1 MiB)."""
-_MAX_VALUES = 10_000
+"""Most runs a sweep may hold (a sweep file is read like an experiment file, at most 1 MiB);
+the count is the product of the grid's sizes, checked before any run is expanded."""
+MAX_VALUES = 10_000
 """Most values of one parameter."""
+MAX_KEY_CHARS = 200
+"""Longest dotted key of ``[set]``, ``[grid.set]`` or a parameter [characters]."""
+MAX_INDEX = 10_000
+"""Largest array index in a dotted key (``levels[3]``); an index is at most 5 ASCII digits."""
+MAX_VALUE_CHARS = MAX_PATH_CHARS
+"""Longest string anywhere in a value that a sweep sets (a path's length) [characters]."""
 JOURNAL = "journal.jsonl"
 """The file of finished rows kept in a sweep's partial folder (removed once it is complete)."""
 OUTPUT_FILES = ("runs.csv", "summary.json", "summary.md", "config.json", "sweep.toml")
@@ -106,7 +120,7 @@ JOURNAL_MAX_LINE = 1 << 20
 _JOURNAL_FORMAT = 2  # 2: run keys cover the contents of the files a run reads
 _MAX_INPUT_BYTES = max(MAX_CSV_BYTES, MAX_URDF_BYTES)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
-_INDEX = re.compile(r"\[(\d+)\]")
+_INDEX = re.compile(r"\[([0-9]+)\]")
 _FIXED_COLUMNS = ("run", "grid", "experiment", "gains", "seed")
 _RUN_COLUMNS = ("converged", "diverged", "error", "samples", "max_joint_speed",
                 "velocity_scaled_samples", "position_limited_samples")
@@ -247,13 +261,59 @@ class Sweep:
         return out
 
 
-def _str_list(value: Any, key: str, src: str) -> list[str]:
+def _str_list(value: Any, key: str, src: str, most: int = MAX_NAME_CHARS) -> list[str]:
     if not isinstance(value, list) or not value or \
             not all(isinstance(v, str) and v for v in value):
         raise ConfigError(f"must be a non-empty list of strings, got {shown(value)}", src, key)
+    for i, v in enumerate(value):
+        _short(v, f"{key}[{i}]", src, most)
     if len(set(value)) != len(value):
         raise ConfigError(f"lists an entry twice: {shown(value)}", src, key)
     return list(value)
+
+
+def _short(text: str, key: str, src: str, most: int) -> str:
+    """``text`` if it has at most ``most`` characters."""
+    if len(text) > most:
+        raise ConfigError(f"must be at most {most} characters, got {len(text)}", src, key)
+    return text
+
+
+def _check_key(path: str, src: str, where: str) -> None:
+    """Refuse a dotted key that is too long or holds an index beyond :data:`MAX_INDEX`.
+
+    Checked on the text, before any part is converted to an integer (a
+    5 000-digit index is refused as such).
+    """
+    for part in _path_parts(path):
+        if part.isascii() and part.isdigit() and (len(part) > 5 or int(part) > MAX_INDEX):
+            raise ConfigError(f"index {shown(part)} of {shown(path)} is beyond {MAX_INDEX}",
+                              src, where)
+    _short(path, where, src, MAX_KEY_CHARS)
+
+
+def _check_value(value: Any, src: str, where: str, depth: int = 0) -> None:
+    """Refuse a string longer than :data:`MAX_VALUE_CHARS` anywhere in a value."""
+    if isinstance(value, str):
+        _short(value, where, src, MAX_VALUE_CHARS)
+    elif isinstance(value, list):
+        for v in value:
+            _check_value(v, src, where, depth + 1)
+    elif isinstance(value, Mapping):
+        for k, v in value.items():
+            _short(str(k), where, src, MAX_NAME_CHARS)
+            _check_value(v, src, where, depth + 1)
+
+
+def _key_shown(key: str) -> str:
+    """A key of the file for a message, shortened to about 40 characters."""
+    return key if len(key) <= 40 else f"{key[:20]}...({len(key)} characters)"
+
+
+def _shown_value(value: Any) -> str:
+    """A parameter value as JSON, shortened to about 40 characters for a message."""
+    text = json.dumps(value)
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
 
 
 def _seeds(value: Any, key: str, src: str) -> tuple[int | None, ...]:
@@ -296,7 +356,8 @@ def _set_path(data: Any, path: str, value: Any, src: str, where: str) -> None:
         last = depth == len(parts) - 1
         here = ".".join(walked) or "the experiment"
         if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
+            if not (part.isascii() and part.isdigit()) or len(part) > 5 or \
+                    int(part) >= len(node):
                 raise ConfigError(f"'{here}' is an array of {len(node)}; "
                                   f"{shown(part)} is not an index of it", src, where)
             if last:
@@ -326,9 +387,12 @@ def _assignments(data: Any, key: str, src: str) -> list[tuple[str, Any]]:
         raise ConfigError("must be a table of dotted keys and values", src, key)
     out = []
     for k, v in data.items():
+        where = f"{key}.{_key_shown(str(k))}"
+        _check_key(str(k), src, where)
         if isinstance(v, Mapping):
             raise ConfigError("must be a value, not a table (quote the dotted key: "
                               "\"simulation.duration\" = 5.0)", src, f"{key}.{k}")
+        _check_value(v, src, where)
         out.append((str(k), v))
     return out
 
@@ -342,6 +406,9 @@ def _parameters(data: Any, key: str, src: str
                           "{ keys = [...], values = [...] }", src, key)
     out = []
     for label, spec in data.items():
+        if not isinstance(spec, Mapping):  # the label is the key
+            _check_key(str(label), src, f"{key}.{_key_shown(str(label))}")
+        _short(str(label), f"{key}.{_key_shown(str(label))}", src, MAX_NAME_CHARS)
         where = f"{key}.{label}"
         if label in _FIXED_COLUMNS or label in _RUN_COLUMNS or \
                 label.startswith(("primary.", "secondary.", "tasks.")):
@@ -349,13 +416,16 @@ def _parameters(data: Any, key: str, src: str
                               where)
         if isinstance(spec, Mapping):
             t = check_table(spec, where, src, ("keys", "values"))
-            keys = tuple(_str_list(t["keys"], f"{where}.keys", src))
+            keys = tuple(_str_list(t["keys"], f"{where}.keys", src, MAX_KEY_CHARS))
             values = t["values"]
         else:
             keys, values = (str(label),), spec
-        if not isinstance(values, list) or not 1 <= len(values) <= _MAX_VALUES:
-            raise ConfigError(f"must be a list of 1 to {_MAX_VALUES} values, "
+        for i, k in enumerate(keys):
+            _check_key(k, src, f"{where}.keys[{i}]")
+        if not isinstance(values, list) or not 1 <= len(values) <= MAX_VALUES:
+            raise ConfigError(f"must be a list of 1 to {MAX_VALUES} values, "
                               f"got {shown(values)}", src, where)
+        _check_value(values, src, where)
         out.append((str(label), keys, tuple(values)))
     _check_distinct_keys(out, key, src)
     return tuple(out)
@@ -401,6 +471,7 @@ def _requirement(data: Any, key: str, src: str) -> Requirement:
     metric = t["metric"]
     if not isinstance(metric, str) or not metric:
         raise ConfigError(f"must be a column name, got {shown(metric)}", src, f"{key}.metric")
+    _short(metric, f"{key}.metric", src, MAX_NAME_CHARS)
     bounds = [k for k in ("max", "min", "equals") if k in t]
     if not bounds or ("equals" in t and len(bounds) > 1):
         raise ConfigError("give max and/or min, or equals", src, key)
@@ -414,6 +485,8 @@ def _requirement(data: Any, key: str, src: str) -> Requirement:
             isinstance(equals, float) and not math.isfinite(equals))):
         raise ConfigError(f"must be true, false, a finite number or a string, got {shown(equals)}",
                           src, f"{key}.equals")
+    if isinstance(equals, str):
+        _short(equals, f"{key}.equals", src, MAX_NAME_CHARS)
     exps = tuple(_str_list(t["experiments"], f"{key}.experiments", src)) \
         if "experiments" in t else ()
     return Requirement(metric, t.get("max"), t.get("min"), equals, exps)
@@ -426,6 +499,7 @@ def _objective(data: Any, src: str) -> Objective:
     metric = t.get("metric", Objective.metric)
     if not isinstance(metric, str) or not metric:
         raise ConfigError(f"must be a column name, got {shown(metric)}", src, "objective.metric")
+    _short(metric, "objective.metric", src, MAX_NAME_CHARS)
     combos = {}
     for k, choices in (("experiments", _OBJECTIVE_EXPERIMENTS), ("seeds", _OBJECTIVE_SEEDS)):
         v = t.get(k, getattr(Objective, k))
@@ -516,9 +590,11 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<dict>",
     name = top.get("name", Path(source).stem if source != "<dict>" else "sweep")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"must be a non-empty string, got {shown(name)}", src, "name")
+    _short(name, "name", src, MAX_NAME_CHARS)
     desc = top.get("description", "")
     if not isinstance(desc, str):
         raise ConfigError("must be a string", src, "description")
+    _short(desc, "description", src, MAX_TEXT_CHARS)
     common = _assignments(top.get("set"), "set", src)
     objective = _objective(top.get("objective"), src)
     grids_in = top["grid"]
@@ -550,9 +626,15 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<dict>",
                 + ([] if duration is None else
                    [("simulation.duration", duration, "--duration")]))
         params = _parameters(g.get("parameters"), f"{gkey}.parameters", src)
+        entries = _str_list(g["experiments"], f"{gkey}.experiments", src, MAX_PATH_CHARS)
+        # the run count is a product of sizes: checked before anything is built
+        total += math.prod(len(vals) for _, _, vals in params) * len(entries) * len(gains) \
+            * len(seeds)
+        if total > MAX_RUNS:
+            raise ConfigError(f"the sweep would have more than {MAX_RUNS} runs", src, gkey)
         exps: list[Experiment] = []
         names: dict[str, str] = {}
-        for ei, entry in enumerate(_str_list(g["experiments"], f"{gkey}.experiments", src)):
+        for ei, entry in enumerate(entries):
             path = _experiment_file(entry, base, f"{gkey}.experiments[{ei}]", src)
             if path not in loaded:
                 try:
@@ -574,9 +656,6 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<dict>",
         grid = Grid(gname, tuple(exps), tuple(gains), seeds, params)
         grids.append(grid)
         combos = list(itertools.product(*(vals for _, _, vals in params)))
-        total += len(combos) * len(exps) * len(gains) * len(seeds)
-        if total > MAX_RUNS:
-            raise ConfigError(f"the sweep would have more than {MAX_RUNS} runs", src, gkey)
         runs += _expand(grid, combos, src, gkey, start=len(runs))
     _check_objective(objective, grids, src)
     return Sweep(name, desc, src, text, tuple(grids), objective, tuple(runs))
@@ -630,7 +709,7 @@ def _expand(grid: Grid, combos: list[tuple[Any, ...]], src: str, gkey: str, star
             shown_params = []
             for (label, keys, _), value in zip(grid.parameters, combo, strict=True):
                 overrides += [(k, value) for k in keys]
-                shown_params.append(f"{label} = {json.dumps(value)}")
+                shown_params.append(f"{label} = {_shown_value(value)}")
             where = f"{gkey} ('{grid.name}'), gains {gains}" + \
                 (", " + ", ".join(shown_params) if shown_params else "")
             for exp in grid.experiments:
