@@ -1,7 +1,8 @@
 """Sub-commands of ``pinodual`` beyond ``urdf``: run, reproduce, view, animate.
 
 Exit status as documented in :mod:`pinodual.cli`: 0, 2 for bad input (checked
-before anything is computed or written), 3 for a run that diverged.
+before anything is computed or written), 3 for a run that diverged or a Dask
+cluster lost in the middle of a sweep or seed study.
 """
 
 from __future__ import annotations
@@ -223,6 +224,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     from pinodual.io import check_output_dir
     from pinodual.study.experiments import load_experiment
+    from pinodual.study.parallel import ClusterLost
     from pinodual.study.reproduce import (
         EXPERIMENTS,
         check_duration,
@@ -257,6 +259,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         summary = reproduce(out, folder, duration=args.duration,
                             seeds=args.seeds, animate=not args.no_animation, progress=say,
                             cluster=_cluster(args, default_workers=0))
+    except ClusterLost as exc:
+        bar.close()
+        print_error(f"{exc}; {out} was not written (a previous folder there is untouched)")
+        return EXIT_DIVERGED  # 3: the work stopped part-way, as for a run that diverged
     finally:
         bar.close()
     width = max((len(name) for name in summary["runs"]), default=0)
@@ -299,6 +305,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from pinodual.io import check_output_dir
+    from pinodual.study.parallel import ClusterLost
     from pinodual.study.sweep import load_sweep, run_sweep
 
     # every check before the first run: nothing is created when one fails
@@ -331,6 +338,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         with _quiet():
             summary = run_sweep(sweep, out, cluster, progress=say,
                                 note=lambda text: print_error(text, kind="note"))
+    except ClusterLost as exc:
+        bar.close()
+        print_error(str(exc))
+        return EXIT_DIVERGED  # 3: the sweep stopped part-way; its journal is kept
     finally:
         bar.close()
     elapsed = time.perf_counter() - start

@@ -16,6 +16,10 @@ One engine serves ``pinodual sweep`` and the seed study of ``pinodual reproduce`
   worker dies is run again on another worker (Dask's scheduler re-runs the
   tasks of a lost worker up to ``distributed.scheduler.allowed-failures``
   times, 3 by default), and a task that raises is retried ``retries`` times.
+  When the cluster itself goes away (the connection to its scheduler is lost,
+  or no worker has been connected for :data:`NO_WORKERS_TIMEOUT_S` seconds),
+  :func:`run_tasks` raises :class:`ClusterLost`, one line, after handing every
+  finished result to its ``on_result``.
 
 The numbers do not depend on where a task ran: every task is a deterministic
 function of its arguments (seeds included), so a serial run and a run on any
@@ -31,15 +35,16 @@ import socket
 import struct
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from concurrent.futures import CancelledError
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from pinodual._validate import shown
-from pinodual.exceptions import ConfigError
+from pinodual.exceptions import ConfigError, PinodualError
 
-__all__ = ["DEFAULT_RETRIES", "MAX_WORKERS", "Cluster", "connect", "default_workers",
-           "probe_scheduler", "run_tasks", "scheduler_address"]
+__all__ = ["DEFAULT_RETRIES", "MAX_WORKERS", "NO_WORKERS_TIMEOUT_S", "Cluster", "ClusterLost",
+           "connect", "default_workers", "probe_scheduler", "run_tasks", "scheduler_address"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -51,6 +56,27 @@ MAX_WORKERS = 256
 _CONNECT_TIMEOUT_S = 10.0
 """Seconds a scheduler has to accept the connection and send its handshake."""
 _HANDSHAKE_BYTES = 1 << 16  # a Dask handshake is about 60 bytes
+NO_WORKERS_TIMEOUT_S = 60.0
+"""Seconds a Dask cluster may have no worker while tasks wait before :class:`ClusterLost`."""
+_POLL_S = 1.0
+"""Seconds between two looks at the cluster while no task finishes."""
+_CLOSE_TIMEOUT_S = 10.0
+"""Seconds closing a client may take (its scheduler may be gone)."""
+_CLOSED = "the connection to its scheduler closed"
+
+
+class ClusterLost(PinodualError, RuntimeError):
+    """The Dask cluster went away while tasks ran (scheduler lost, or no worker left).
+
+    Attributes:
+        done: Tasks whose results were handed to ``on_result`` before it happened.
+        total: Tasks that were to run.
+    """
+
+    def __init__(self, message: str, done: int = 0, total: int = 0) -> None:
+        super().__init__(message)
+        self.done = done
+        self.total = total
 _ADDRESS = re.compile(r"^tcp://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})$")
 
 
@@ -186,11 +212,29 @@ class Cluster:
 
 
 @contextmanager
+def _quiet_dask() -> Iterator[None]:
+    """Keep Dask's own log lines (a lost scheduler's tracebacks) off stderr for a while."""
+    names = ["distributed", *(n for n in list(logging.root.manager.loggerDict)
+                              if n.startswith("distributed."))]
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
+
+
+@contextmanager
 def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[Any]:
     """Open ``cluster``: yields a ``distributed.Client``, or None for serial runs.
 
     A local cluster is started here and shut down on exit (also on errors and
     Ctrl-C); a client of an existing cluster is closed, the cluster left running.
+    While the client is open Dask's own log lines are not shown: a cluster that
+    goes away is one :class:`ClusterLost` from :func:`run_tasks` instead.
 
     Raises:
         ConfigError: The scheduler cannot be reached within ``timeout`` [s], or
@@ -205,7 +249,7 @@ def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[A
     if cluster.scheduler is not None:
         probe_scheduler(cluster.scheduler, timeout)
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": 3,
+    with _quiet_dask(), dask.config.set({"distributed.scheduler.allowed-failures": 3,
                           # the workers' statistical profiler (every 10 ms) slows
                           # the runs by 5-10 % (docs/performance.md)
                           "distributed.worker.profile.enabled": False}):
@@ -229,7 +273,8 @@ def connect(cluster: Cluster, timeout: float = _CONNECT_TIMEOUT_S) -> Iterator[A
         try:
             yield client
         finally:
-            client.close()
+            with suppress(Exception):  # a scheduler that is gone: nothing to close
+                client.close(timeout=_CLOSE_TIMEOUT_S)
             if local is not None:
                 local.close()
 
@@ -278,37 +323,131 @@ def run_tasks(
             if on_result is not None:
                 on_result(i, results[i])
         return [results[i] for i in range(len(tasks))]
-    from distributed import as_completed
+    from distributed import wait
+
+    total = len(todo)
+    finished = 0
+    where = _address(client)
+
+    def lost(reason: str) -> ClusterLost:
+        return ClusterLost(f"the Dask cluster at {where} was lost ({reason}) after {finished} "
+                           f"of {total} runs", finished, total)
 
     if window is None:
-        threads = sum(client.nthreads().values()) or 1
+        try:
+            threads = sum(client.nthreads().values()) or 1
+        except Exception as exc:  # the scheduler went away since connect()
+            raise lost(_reason(exc)) from None
         window = max(64, 4 * threads)
     pending = iter(todo)
     futures: dict[Any, int] = {}
 
-    def submit_next() -> Any:
+    def submit_next() -> None:
         i = next(pending, None)
         if i is None:
-            return None
+            return
         if on_start is not None:
             on_start(i)
-        future = client.submit(fn, tasks[i], retries=retries, pure=False)
+        try:
+            future = client.submit(fn, tasks[i], retries=retries, pure=False)
+        except Exception as exc:  # a closed client
+            raise lost(_reason(exc)) from None
         futures[future] = i
-        return future
 
-    first = [f for f in (submit_next() for _ in range(window)) if f is not None]
-    queue = as_completed(first, loop=client.loop)
+    gone = False
     try:
-        for future in queue:
-            i = futures.pop(future)
-            results[i] = future.result()
-            future.release()
-            if on_result is not None:
-                on_result(i, results[i])
-            nxt = submit_next()
-            if nxt is not None:
-                queue.add(nxt)
+        for _ in range(window):
+            submit_next()
+        no_workers_since: float | None = None
+        while futures:
+            try:
+                with client.as_current():  # wait() takes the current client
+                    ready = wait(list(futures), timeout=_POLL_S,
+                                 return_when="FIRST_COMPLETED").done
+            except TimeoutError:
+                ready = set()
+            except CancelledError:  # Dask cancels every future when its scheduler is lost
+                raise lost(_CLOSED) from None
+            except Exception as exc:  # a closed client
+                raise lost(_reason(exc)) from None
+            if not ready:
+                no_workers_since = _check_workers(client, no_workers_since, lost)
+                continue
+            for future in sorted(ready, key=futures.__getitem__):
+                i = futures.pop(future)
+                results[i] = _result(future, i, lost)
+                future.release()
+                finished += 1
+                if on_result is not None:
+                    on_result(i, results[i])
+                submit_next()
+    except ClusterLost:
+        gone = True
+        raise
     finally:
-        for future in futures:
-            future.cancel()
+        if not gone:  # a lost scheduler cannot cancel anything
+            for future in futures:
+                with suppress(Exception):
+                    future.cancel()
     return [results[i] for i in range(len(tasks))]
+
+
+def _address(client: Any) -> str:
+    """The scheduler address of a ``distributed.Client``, for messages."""
+    try:
+        return str(client.scheduler.address)
+    except Exception:  # pragma: no cover - a client always has one
+        return "its scheduler"
+
+
+def _reason(exc: BaseException) -> str:
+    """One short phrase for an exception raised by Dask's client."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}"[:160] if text else type(exc).__name__
+
+
+def _result(future: Any, index: int, lost: Callable[[str], ClusterLost]) -> Any:
+    """A finished future's result; the task's own exception is raised as it is.
+
+    Raises:
+        ClusterLost: The future was cancelled (the client lost its scheduler),
+            its result could not be fetched, or its workers died too often.
+    """
+    from distributed import KilledWorker
+
+    status = future.status
+    if status == "error":
+        try:
+            error = future.exception()
+        except Exception as exc:
+            raise lost(_reason(exc)) from None
+        if isinstance(error, KilledWorker):
+            raise lost(f"the workers of run {index} died too often") from None
+        return future.result()  # raises the task's exception
+    if status != "finished":
+        raise lost(_CLOSED)
+    try:
+        return future.result()
+    except CancelledError:
+        raise lost(_CLOSED) from None
+    except Exception as exc:  # the scheduler or the worker went away while fetching it
+        raise lost(_reason(exc)) from None
+
+
+def _check_workers(client: Any, since: float | None,
+                   lost: Callable[[str], ClusterLost]) -> float | None:
+    """When the cluster has had no worker since (monotonic time); ClusterLost past the limit."""
+    if client.status in ("closing", "closed"):
+        raise lost("its client was closed")
+    try:
+        count = len(client.nthreads(callback_timeout=10 * _POLL_S))
+    except Exception:  # no answer: counts as no worker
+        count = 0
+    if count:
+        return None
+    now = time.monotonic()
+    if since is None:
+        return now
+    if now - since > NO_WORKERS_TIMEOUT_S:
+        raise lost(f"no worker was connected for {NO_WORKERS_TIMEOUT_S:g} s")
+    return since

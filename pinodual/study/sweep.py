@@ -75,7 +75,7 @@ from pinodual.study.experiments import (
     task_layout,
 )
 from pinodual.study.metrics import stack_metrics
-from pinodual.study.parallel import Cluster, connect, run_tasks
+from pinodual.study.parallel import Cluster, ClusterLost, connect, run_tasks
 
 __all__ = [
     "JOURNAL",
@@ -1198,6 +1198,9 @@ def run_sweep(
     Raises:
         ConfigError: The cluster cannot be reached, or a run raised one (a file
             a worker cannot see, see :func:`run_point`): the sweep stops.
+        ClusterLost: The Dask cluster went away in the middle of the sweep (its
+            scheduler, or every worker, see :func:`~pinodual.study.parallel.run_tasks`):
+            the message names the journal that keeps the finished rows.
         ResultsError: ``out`` is refused or cannot be written (a full disk:
             the message names the journal that keeps the finished rows).
         Any error after the journal is opened leaves the partial folder and
@@ -1219,6 +1222,10 @@ def run_sweep(
                     raise _Kept(exc, tmp / JOURNAL, journal.rows if journal else 0) from exc
         except _Kept as kept:
             error = kept.error
+            if isinstance(error, ClusterLost):  # the scheduler or every worker went away
+                rows = f"the {kept.rows} finished run{'' if kept.rows == 1 else 's'}"
+                raise ClusterLost(f"{error}; {rows} stay in {kept.journal} for the same "
+                                  "command to resume", error.done, error.total) from None
             if isinstance(error, OSError):  # a full disk, a folder that went away
                 text = str(error) if isinstance(error, ResultsError) else \
                     f"cannot write {target}: {os_reason(error)}"
