@@ -351,6 +351,10 @@ class CsvPose(Trajectory):
     """Sampled poses, interpolated, with a finite-difference feed-forward.
 
     See the module docstring for the interpolation and the differentiation.
+    The linear feed-forward of every sample is computed (and checked finite)
+    here; rotations, angular feed-forward and geodesic steps only for the
+    samples a simulation reaches, when it reaches them, with the same
+    arithmetic, so a target of millions of samples costs what its size does.
 
     Args:
         samples: Shape (N, 7), N >= 2: ``t`` [s] increasing by at least
