@@ -588,7 +588,7 @@ def _edge_successes() -> list[Any]:
                        ("simulation.position_limits", "clamp"), (f"{TASK0}.mode", "position"),
                        (f"{TASK0}.error", "log"),
                        ("nipid.history", "first"), ("nipid.inputs", "time-scaled"),
-                       ("name", "n" * 100_000), ("description", "line\nbreak " * 1000),
+                       ("name", "n" * 200), ("description", "line\nbreak " * 909),  # at the caps
                        (f"{TASK0}.reference", "world"), (f"{TASK0}.frame", "b_ee"),
                        (f"{JOINT_TASK}.joints", [0, 13])):
         out.append(pytest.param(key, value, gains_for(key), id=f"{key} = {str(value)[:40]!r}"))
@@ -1325,7 +1325,7 @@ SWEEP_REFUSALS = [
     (f"{G}.parameters.K.keys", ["simulation.dt.x"], "is a value"),
     (f"{G}.parameters.K.values", [1.0, -1.0], "'levels[0].tasks[0].K'"),
     (f"{G}.parameters.K.values", [1.0, NAN], "'levels[0].tasks[0].K'"),
-    (f"{G}.parameters.K.values", [1.0, "x" * 10_000], "'levels[0].tasks[0].K'"),
+    (f"{G}.parameters.K.values", [1.0, "x" * 4000], "'levels[0].tasks[0].K'"),
     (f"{G}.parameters.converged", [1.0], f"'{G}.parameters.converged'"),
     (f"{G}.parameters.tasks.R.K", [1.0], f"'{G}.parameters.tasks"),
     (f"{G}.parameters.K.extra", 1, "unknown key"),
@@ -1400,7 +1400,7 @@ SWEEP_SUCCESSES = {
                                                                "translation"],
                                     f"{G}.parameters.K.values": [[0.0, -0.5, 0.25]]}, 1 + 2),
     "a unicode label and a long name": ({f"{G}.parameters.K.keys": ["levels[1].tasks[0].K"],
-                                         "name": "\u00e9" * 5000}, 2 + 2 * 2),
+                                         "name": "\u00e9" * 200}, 2 + 2 * 2),
     "a requirement no run meets": ({"objective.require[0]": {"metric": "samples", "max": 0}},
                                    2 + 2 * 2),
 }
