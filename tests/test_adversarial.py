@@ -27,9 +27,7 @@ Every case runs ``pinodual.cli.main`` in this process (``cli_util.cli``) and che
   succeed are bounded by the resident size alone.
 
 Huge sparse files live outside the snapshotted folder (a snapshot reads every file);
-their size and modification time are compared instead. Cases marked ``xfail(strict=True)``
-are inputs pinodual mishandles in a module another engineer owns; each reason says what
-goes wrong.
+their size and modification time are compared instead.
 """
 
 from __future__ import annotations
@@ -418,10 +416,6 @@ def _choice_refusals() -> list[Any]:
 TASK0 = "levels[0].tasks[0]"
 SINE = "levels[1].tasks[0].target.sinusoid"
 JOINT_TASK = "levels[1].tasks[1]"
-NAME_BREAKS_TIMESERIES = pytest.mark.xfail(strict=True, reason=(
-    "pinodual/study/experiments.py accepts this task name; the run then writes a "
-    "timeseries.csv whose header read_timeseries (and so pinodual animate) refuses, or whose "
-    "columns e<name><i> collide with another task's"))
 
 
 def _many_tasks(n: int) -> Callable[[dict], None]:
@@ -525,13 +519,13 @@ STRUCTURE_REFUSALS = [
     _exp_case("a task name that is a number", _setter("levels[1].tasks[0].name", 5),
               "'levels[1].tasks[0].name'"),
     _exp_case("a task name with a comma", _setter("levels[1].tasks[0].name", "a,b"),
-              "'levels[1].tasks[0].name'", marks=NAME_BREAKS_TIMESERIES),
+              "'levels[1].tasks[0].name'"),
     _exp_case("a task name with a line break", _setter("levels[1].tasks[0].name", "a\nb"),
-              "'levels[1].tasks[0].name'", marks=NAME_BREAKS_TIMESERIES),
+              "'levels[1].tasks[0].name'"),
     _exp_case("task names whose columns collide (p, p1)",
               _two(_setter("levels[1].tasks[2].name", "p"), _setter("levels[1].tasks[0].name",
                                                                     "p1")),
-              "'levels[1].tasks", marks=NAME_BREAKS_TIMESERIES),
+              "'levels[1].tasks"),
     _exp_case("the experiment's name empty", _setter("name", ""), "'name'"),
     _exp_case("the experiment's name a table", _setter("name", {"a": 1}), "'name'"),
     _exp_case("the description a number", _setter("description", 5), "'description'"),

@@ -44,6 +44,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -382,6 +383,34 @@ def _str(value: Any, key: str, src: str, most: int = MAX_NAME_CHARS) -> str:
     return _short(value, key, src, most)
 
 
+_TASK_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
+
+
+def _task_name(value: Any, key: str, src: str) -> str:
+    """A task name: it becomes part of time-series column names (``e<name><i>``)."""
+    name = _str(value, key, src)
+    if not _TASK_NAME.fullmatch(name):
+        raise ConfigError("a task name is a letter or '_' then at most 63 ASCII letters, digits, "
+                          f"'_' or '-' (it names time-series columns), got {shown(name)}",
+                          src, key)
+    return name
+
+
+def _distinct_columns(stack: TaskStack, cfg: Mapping[str, Any], src: str) -> None:
+    """Refuse task names whose time-series columns ``e<name><i>`` would coincide (p, p1)."""
+    keys = {t["name"]: f"levels[{i}].tasks[{j}].name"
+            for i, level in enumerate(cfg.get("levels", ())) for j, t in enumerate(level["tasks"])}
+    owner: dict[str, str] = {}
+    for task in stack.tasks:
+        for i in range(task.dim):
+            column = f"e{task.name}{i}"
+            if column in owner:
+                raise ConfigError(f"tasks '{owner[column]}' and '{task.name}' both give the "
+                                  f"time-series column {column}; rename one of them", src,
+                                  keys.get(task.name, "levels"))
+            owner[column] = task.name
+
+
 def _short(value: str, key: str, src: str, most: int) -> str:
     if len(value) > most:
         raise ConfigError(f"must be at most {most} characters, got {len(value)}", src, key)
@@ -566,7 +595,7 @@ def _task(data: Any, key: str, src: str, dt: float, base: Path, level: int) -> d
         if "q_ref" in t:
             out["q_ref"] = _numbers(t["q_ref"], f"{key}.q_ref", src, MAX_ANGLE_RAD)
         default = "posture"
-    out["name"] = _str(t["name"], f"{key}.name", src) if "name" in t else default
+    out["name"] = _task_name(t["name"], f"{key}.name", src) if "name" in t else default
     out["weight"] = float(_num(t.get("weight", 1.0), f"{key}.weight", src, lo=0.0, lo_open=True,
                                hi=MAX_GAIN))
     if "K" in t:
@@ -1224,6 +1253,7 @@ def run_experiment(
     except ConfigError as exc:
         raise ConfigError(exc.problem, experiment.source, exc.key) from None
     stack = build_stack(arm, cfg, gains)
+    _distinct_columns(stack, cfg, experiment.source)
     sim = cfg["simulation"]
     result = simulate(stack, duration=cfg["duration"], dt=cfg["dt"],
                       position_limits=sim["position_limits"], progress=progress)
