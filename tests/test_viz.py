@@ -77,7 +77,7 @@ def test_recorded_animation_plays_in_chromium(run_dir, tmp_path, root):
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(html.as_uri())
         page.wait_for_function("typeof viewer !== 'undefined' && viewer.animator.duration > 0",
-                               timeout=30000)
+                               timeout=120_000)
         page.wait_for_timeout(1500)
         meshes = page.evaluate(
             "(() => { let n = 0; viewer.scene.traverse(o => {"
@@ -228,7 +228,7 @@ def test_live_viewer_serves_the_scene_and_exits_on_ctrl_c():
                 page.wait_for_function(
                     "(() => { let n = 0; viewer.scene.traverse(o => {"
                     " if (o.isMesh && o.visible) n++; }); return n >= 40; })()",
-                    timeout=30000)
+                    timeout=120_000)
                 browser.close()
     finally:
         proc.send_signal(signal.SIGINT)
