@@ -383,15 +383,15 @@ def _str(value: Any, key: str, src: str, most: int = MAX_NAME_CHARS) -> str:
     return _short(value, key, src, most)
 
 
-_TASK_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
+_TASK_NAME = re.compile(r"[!#-&(-+\--~]{1,64}")  # printable ASCII but for , " ' and space
 
 
 def _task_name(value: Any, key: str, src: str) -> str:
     """A task name: it becomes part of time-series column names (``e<name><i>``)."""
     name = _str(value, key, src)
     if not _TASK_NAME.fullmatch(name):
-        raise ConfigError("a task name is a letter or '_' then at most 63 ASCII letters, digits, "
-                          f"'_' or '-' (it names time-series columns), got {shown(name)}",
+        raise ConfigError("a task name is 1 to 64 printable ASCII characters without spaces, "
+                          f"commas or quotes (it names time-series columns), got {shown(name)}",
                           src, key)
     return name
 

@@ -268,7 +268,7 @@ TIMESERIES_MAX_VALUES = 1 << 25
 the byte limit whose numbers average fewer than 8 characters is refused before it is parsed
 (200 MiB of ``0,`` made 2.3 GB of arrays and text)."""
 
-_HEADER_FIELD = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]-]{0,127}$")
+_HEADER_FIELD = re.compile(r"^[!#-&(-+\--~]{1,128}$")  # printable ASCII but for , " ' and space
 _AT_ROW = re.compile(r"at row (\d+), column (\d+)")
 _COLUMNS_AT = re.compile(r"number of columns changed .* at row (\d+)")
 
@@ -277,7 +277,7 @@ def read_timeseries(folder: str | Path) -> tuple[list[str], NDArray[np.float64]]
     """Column names and the numeric table of ``folder/timeseries.csv``.
 
     The file is read as a regular file of at most :data:`TIMESERIES_MAX_BYTES`;
-    the header must be column names and every other line numbers. Errors
+    the header must be column names, the first ``t``, and every other line numbers. Errors
     name the file, line and column, never what the file holds.
 
     Raises:
@@ -303,7 +303,7 @@ def read_timeseries(folder: str | Path) -> tuple[list[str], NDArray[np.float64]]
     header = head.rstrip("\r").split(",")
     if not head.strip():
         raise ResultsError(f"{path}: empty file")
-    if not all(_HEADER_FIELD.match(name) for name in header):
+    if header[0] != "t" or not all(_HEADER_FIELD.match(name) for name in header):
         raise ResultsError(f"{path}: line 1 is not a header of column names")
     try:
         with warnings.catch_warnings():
