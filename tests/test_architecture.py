@@ -44,7 +44,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent / "pinodual"
 
-BOTTOM = ("pinodual.errors", "pinodual.exceptions", "pinodual._validate", "pinodual._deprecation")
+BOTTOM = ("pinodual.errors", "pinodual.exceptions", "pinodual._validate", "pinodual._deprecation",
+          "pinodual._lazy")
 """Helpers below every layer: any layer may import them."""
 
 FORBIDDEN: dict[str, tuple[str, ...]] = {
