@@ -15,7 +15,10 @@ times; the table gives the median CPU time per step [us] (``time.thread_time``).
   regularisation 1e-6, floating base masked, no limits.
 - levels: the step with 1..6 priority levels, each adding one task type.
 - user_task: a task written against the public Task interface (plain numpy error
-  and Jacobian), beside the same task built in.
+  and Jacobian), through terms_into, and with its terms compiled (Task.kernel_terms,
+  pinodual.control.compiled), beside the same task built in.
+- user_gain: the secondary task's FixedGain against a user provider of the same
+  u = K e, plain numpy and with its command compiled (GainProvider.kernel_gain).
 - dof (``--scaling``): a pose task over a posture on 1, 2 and 4 generated arms (7, 14, 28 DoF).
 - constrained (``--constrained``): the constrained step (joint position and velocity
   limits) beside pink and placo with their limits on, from benchmarks/constrained.py.
@@ -248,6 +251,60 @@ class UserPositionInto(UserPosition):
         feedforward[:] = 0.0
 
 
+def _compiled_hooks():
+    """The user task and provider of docs/api.md with compiled hooks, or None (older pinodual)."""
+    try:
+        from pinodual.control.compiled import compiled_gain, compiled_terms
+        from pinodual.control.gains.provider import KernelGain
+        from pinodual.control.tasks.task import KernelTerms
+    except ImportError:
+        return None
+
+    @compiled_terms
+    def position_terms(t, H, J, q, frames, params, e, J_task, xd):
+        f = frames[0]
+        for i in range(3):
+            e[i] = params[i] - H[f, i, 3]
+            xd[i] = 0.0
+            for c in range(J.shape[2]):
+                J_task[i, c] = J[f, i, c]
+        return True
+
+    @compiled_gain
+    def proportional(dt, e, state, u):
+        for i in range(e.shape[0]):
+            u[i] = state[0] * e[i]
+        return -1
+
+    class UserPositionCompiled(UserPosition):
+        """The same task with its terms compiled (Task.kernel_terms)."""
+
+        def kernel_terms(self, state):
+            return KernelTerms.compiled(position_terms, self.p)
+
+    class UserProportionalCompiled(UserProportional):
+        """The same provider with its command compiled (GainProvider.kernel_gain)."""
+
+        def __init__(self, K):
+            super().__init__(K)
+            self.state = np.array([float(K)])
+
+        def kernel_gain(self, dim):
+            return KernelGain.compiled(proportional, self.state)
+
+    return UserPositionCompiled, UserProportionalCompiled
+
+
+class UserProportional(pd.GainProvider):
+    """u = K e, written as a user would: plain numpy in __call__."""
+
+    def __init__(self, K):
+        self.K = float(K)
+
+    def __call__(self, error, dt):
+        return self.K * error
+
+
 def _level_tasks(arm):
     """Level k adds: pose, position, orientation, posture, joint subset, weighted level."""
     t1, t2 = _targets(arm)
@@ -284,6 +341,11 @@ def bench_user(arm, steps):
         "user_numpy_us": UserPosition(arm, arm.frames[2], p, pd.FixedGain(2.0)),
         "user_terms_into_us": UserPositionInto(arm, arm.frames[2], p, pd.FixedGain(2.0)),
     }
+    hooks = _compiled_hooks()
+    if hooks is not None:
+        cases["user_compiled_us"] = hooks[0](arm, arm.frames[2], p, pd.FixedGain(2.0))
+    else:
+        out["user_compiled_us"] = None
     stepping = {}
     for key, task in cases.items():
         stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, pd.FixedGain(2.0)), task])
@@ -294,7 +356,33 @@ def bench_user(arm, steps):
         except AttributeError:  # an older pinodual without KinematicState.frame_arrays
             out[key] = None
     out.update(_time_interleaved(stepping, steps=steps, repeats=REPEATS))
-    for key in ("user_numpy", "user_terms_into"):
+    for key in ("user_numpy", "user_terms_into", "user_compiled"):
+        us = out[f"{key}_us"]
+        out[f"{key}_over_builtin"] = None if us is None else us / out["builtin_us"]
+    return out
+
+
+def bench_user_gain(arm, steps):
+    """The constant experiment's two tasks, the secondary one's FixedGain(3) against a user
+    provider of the same u = K e: plain numpy, and with its command compiled."""
+    t1, t2 = _targets(arm)
+    hooks = _compiled_hooks()
+    gains = {"builtin_us": lambda: pd.FixedGain(3.0),
+             "user_numpy_us": lambda: UserProportional(3.0)}
+    out: dict[str, float | None] = {}
+    if hooks is not None:
+        gains["user_compiled_us"] = lambda: hooks[1](3.0)
+    else:
+        out["user_compiled_us"] = None
+    stepping = {}
+    for key, gain in gains.items():
+        stack = pd.TaskStack([pd.RelativePoseTask(arm, t1, pd.FixedGain(2.0)),
+                              pd.FramePoseTask(arm, t2, gain())])
+        step = _run(stack, arm.model, arm.q0)[1]
+        step()
+        stepping[key] = step
+    out.update(_time_interleaved(stepping, steps=steps, repeats=REPEATS))
+    for key in ("user_numpy", "user_compiled"):
         us = out[f"{key}_us"]
         out[f"{key}_over_builtin"] = None if us is None else us / out["builtin_us"]
     return out
@@ -396,6 +484,7 @@ def measure(args, steps):
     res["pink_us"], res["pink_converged"], res["pink_solver"] = bench_pink(arm)
     res["levels"] = bench_levels(arm, steps)
     res["user_task"] = bench_user(arm, steps)
+    res["user_gain"] = bench_user_gain(arm, steps)
     res["dof"] = bench_dof(steps) if args.scaling else None
     if args.constrained:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -428,6 +517,7 @@ def report(res, args):
                                   "pinodual_nipid_us", "placo_us", "pink_us")]
     rows += [(f"levels {k}", lv[str(k)]) for k in range(1, 7)]  # type: ignore[index]
     rows += [(k, v) for k, v in res["user_task"].items() if k.endswith("_us")]  # type: ignore[union-attr]
+    rows += [(f"gain {k}", v) for k, v in res["user_gain"].items() if k.endswith("_us")]  # type: ignore[union-attr]
     for key, v in rows:
         if v is None or isinstance(v, bool):
             print(f"{key:28s} {'n/a':>9s}")

@@ -309,12 +309,12 @@ def test_one_call_step_equals_the_step_through_the_state(arm, rng, projection, d
     """velocity(q) in one compiled call (planned_step: the stack's own state and workspace
     read at the addresses in its plan) gives the bits of velocity_at on the state updated
     at q, step after step: qdot, errors, commands, placements, Jacobians, NI-PID states."""
-    from pinodual.control import _kernels as K
+    from pinodual.control.plan import HDR
 
     q_star = arm.q0 + rng.uniform(-0.3, 0.3, 14)
     one = TaskStack(_one_call_levels(arm, q_star), projection, damping)
     ref = TaskStack(_one_call_levels(arm, q_star), projection, damping)
-    assert one._fused_state is one.state and one._plan[K.HDR_S_READY] == 1
+    assert one._fused_state is one.state and one._plan[HDR.s_ready] == 1
     q, t, dt = arm.q0.copy(), 0.0, 0.01
     for _ in range(60):
         v = one.velocity(q, t, dt)
@@ -353,21 +353,22 @@ def test_one_call_step_reads_the_current_damping_and_state(arm, rng):
 def test_planned_step_refuses_plans_without_a_state_and_bad_q(arm):
     from pinodual import Task
     from pinodual.control import _kernels as K
+    from pinodual.control.plan import HDR, HEADER, STEP
 
     stack = TaskStack(_tasks(arm, arm.q0, 2))
     q = arm.q0 + 0.1
     pin.computeJointJacobians(arm.model, stack.state._data, q)
     plan = stack._plan.copy()
-    plan[K.HDR_S_READY] = 0
-    assert K.planned_step(q, plan, 0.01, 0.0) == K.STEP_BAD_PLAN
-    assert K.planned_step(q, plan[:K.HEADER - 1], 0.01, 0.0) == K.STEP_BAD_PLAN
+    plan[HDR.s_ready] = 0
+    assert K.planned_step(q, plan, 0.0, 0.01, 0.0) == STEP.bad_plan
+    assert K.planned_step(q, plan[:HEADER - 1], 0.0, 0.01, 0.0) == STEP.bad_plan
     state_q = stack.state.q.copy()
-    assert K.planned_step(q[:7].copy(), stack._plan, 0.01, 0.0) == K.STEP_BAD_Q
+    assert K.planned_step(q[:7].copy(), stack._plan, 0.0, 0.01, 0.0) == STEP.bad_q
     q_nan = q.copy()
     q_nan[3] = np.nan
-    assert K.planned_step(q_nan, stack._plan, 0.01, 0.0) == K.STEP_BAD_Q
+    assert K.planned_step(q_nan, stack._plan, 0.0, 0.01, 0.0) == STEP.bad_q
     np.testing.assert_array_equal(stack.state.q, state_q)  # nothing changed
-    assert K.planned_step(q, stack._plan, 0.01, 0.0) == 2
+    assert K.planned_step(q, stack._plan, 0.0, 0.01, 0.0) == 2
     np.testing.assert_array_equal(stack.state.q, q)
 
     class Plain(Task):  # a user task: the stack steps it through velocity_at
@@ -384,8 +385,8 @@ def test_planned_step_refuses_plans_without_a_state_and_bad_q(arm):
     # a user task: two compiled calls (planned_frames, planned_terms) around its terms
     assert user._fused_state is None and user._split_state is user.state
     assert np.all(np.isfinite(user.velocity(q, 0.0, 0.01)))
-    assert K.planned_frames(q_nan, user._plan) == K.STEP_BAD_Q
-    assert K.planned_terms(plan, 0.01, 0.0) == K.STEP_BAD_PLAN
+    assert K.planned_frames(q_nan, user._plan, 0.0) == STEP.bad_q
+    assert K.planned_terms(plan, 0.0, 0.01, 0.0) == STEP.bad_plan
 
 
 class _UserPosition(Task):

@@ -63,14 +63,15 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
-from pinodual.control import _kernels as K
 from pinodual.control._hierarchy_kernels import bounds_hold, rows_hold
 from pinodual.control._kernels import (
     COND_LIMIT,
+    NIPID_PARAMS,
     copy_target,
     planned_frames,
     planned_step,
     planned_terms,
+    solve_scratch_size,
     stack_solve,
     stack_step,
 )
@@ -82,6 +83,18 @@ from pinodual.control.hierarchy import (
     solve_hierarchy,
 )
 from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
+from pinodual.control.plan import (
+    GAIN,
+    HDR,
+    HEADER,
+    PHASE,
+    STEP,
+    TASK,
+    Header,
+    Item,
+    PlanWriter,
+    workspace,
+)
 from pinodual.control.tasks.targets import Trajectory
 from pinodual.control.tasks.task import ChangeCounter, Task
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
@@ -238,27 +251,21 @@ class TaskStack:
         m = int(self._offsets[-1])
         n_items = len(self.tasks)
         m_max = max(sizes)
-        # One float workspace for the compiled step; the stack's buffers are views of it.
-        regions = [("e", m), ("J", m * nv), ("xd", m), ("r", m), ("u", m), ("qdot", nv),
-                   ("Qa", nv * nv), ("sw", n_items), ("eye", 16),
-                   ("fscr", K.FRAME_SCRATCH + 3 * nv), ("cond", 1),
-                   ("sscr", int(K.solve_scratch_size(nv, m_max)))]
-        starts: dict[str, int] = {}
-        size = 0
-        for name, n in regions:
-            starts[name], size = size, size + n
-        self._W = np.zeros(size)
-        self._wstart = starts
+        # One float workspace for the compiled step (its regions declared in
+        # pinodual.control.plan); the stack's buffers are views of it.
+        ws = workspace(m, nv, n_items, int(solve_scratch_size(nv, m_max)))
+        self._W = np.zeros(ws.size)
+        self._ws = ws
         W = self._W
-        self._e = W[starts["e"]:starts["e"] + m]
-        self._J = W[starts["J"]:starts["J"] + m * nv].reshape(m, nv)
-        self._xd = W[starts["xd"]:starts["xd"] + m]
-        self._r = W[starts["r"]:starts["r"] + m]
-        self._u = W[starts["u"]:starts["u"] + m]
-        self._qdot = W[starts["qdot"]:starts["qdot"] + nv]
-        self._Qa = W[starts["Qa"]:starts["Qa"] + nv * nv].reshape(nv, nv)
-        W[starts["eye"]:starts["eye"] + 16] = np.eye(4).reshape(16)
-        W[starts["cond"]] = self._step_cond
+        self._e = ws.view(W, "e")
+        self._J = ws.view(W, "J").reshape(m, nv)
+        self._xd = ws.view(W, "xd")
+        self._r = ws.view(W, "r")
+        self._u = ws.view(W, "u")
+        self._qdot = ws.view(W, "qdot")
+        self._Qa = ws.view(W, "Qa").reshape(nv, nv)
+        ws.view(W, "eye")[:] = np.eye(4).reshape(16)
+        ws.view(W, "cond")[0] = self._step_cond
         self._level_slices = [slice(int(a), int(b)) for a, b in
                               zip(self._offsets[:-1], self._offsets[1:], strict=True)]
         # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted
@@ -276,7 +283,7 @@ class TaskStack:
                 self._items.append((task, self._e[sl], self._J[sl], self._xd[sl],
                                     self._r[sl], sw, self._u[sl]))
                 row += task.dim
-        W[starts["sw"]:starts["sw"] + n_items] = [item[5] for item in self._items]
+        ws.view(W, "sw")[:] = [item[5] for item in self._items]
         self.errors: list[NDArray[np.float64]] = [item[1] for item in self._items]
         self.commands: list[NDArray[np.float64]] = [item[6] for item in self._items]
         self._n_levels = len(self.levels)
@@ -286,103 +293,116 @@ class TaskStack:
             task.watch(self._changes)
         self._planned_changes = -1
         self._joint_data: pin.Data | None = None
-        self._plan = np.zeros(K.HEADER, dtype=np.int64)
+        self._plan = np.zeros(HEADER, dtype=np.int64)
         self._pinned: list[object] = []
         self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
                                   NDArray[np.float64]]] = []
+        # per task not wholly in the compiled step: (task, e, J, xd, r, u, whether its
+        # terms are computed in Python, whether its command is)
         self._external: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
                                    NDArray[np.float64], NDArray[np.float64],
-                                   NDArray[np.float64]]] = []
+                                   NDArray[np.float64], bool, bool]] = []
         self._build_plan(self.state)
 
     def _build_plan(self, state: KinematicState) -> None:
-        """Describe the step to the compiled kernel, for states with ``state.frames``."""
+        """Describe the step to the compiled kernel, for states with ``state.frames``.
+
+        The plan's layout is :mod:`pinodual.control.plan`'s. A task's terms are
+        computed in the compiled step when it describes them (:meth:`Task.kernel_terms`),
+        else by :meth:`Task.terms_into` before the compiled gains; its command is
+        computed there when its provider describes itself
+        (:meth:`GainProvider.kernel_gain`), else by :meth:`GainProvider.command_into`
+        after the compiled terms. A provider applied in Python for one task is so for
+        all its tasks, so that it steps in task order.
+        """
         nv = int(self.arm.nv)
-        L = self._n_levels
-        n_items = len(self._items)
-        m = int(self._offsets[-1])
         specs = []
         for task, *_ in self._items:
-            ts = task.kernel_terms(state)
-            gs = task.gain.kernel_gain(task.dim) if ts is not None else None
-            specs.append((ts, gs))
-        # A provider shared with a task on the Python path keeps all its tasks there.
+            specs.append((task.kernel_terms(state), task.gain.kernel_gain(task.dim)))
+        # A provider applied in Python for one of its tasks is applied so for all of them.
         by_gain: dict[int, list[int]] = {}
         for i, (task, *_) in enumerate(self._items):
             by_gain.setdefault(id(task.gain), []).append(i)
         for group in by_gain.values():
             if any(specs[i][1] is None for i in group):
                 for i in group:
-                    specs[i] = (None, None)
-        header = np.zeros(K.HEADER, dtype=np.int64)
-        ints: list[int] = []
-        extra: list[int] = []
+                    specs[i] = (specs[i][0], None)
+        writer = PlanWriter(self._offsets, len(self._items))
         pinned: list[object] = []
         dynamic: list[tuple[str, Trajectory, NDArray[np.float64], NDArray[np.float64]]] = []
         external = []
-        item0 = K.HEADER + L + 1
-        extra0 = item0 + n_items * K.ITEM_INTS
 
-        def address(arr: NDArray[np.float64], shape: tuple[int, ...]) -> int:
-            if (arr.dtype != np.float64 or arr.shape != shape
+        def address(arr: NDArray[Any], shape: tuple[int, ...], dtype: np.dtype[Any] = _F64
+                    ) -> int:
+            if (arr.dtype != dtype or arr.shape != shape
                     or not arr.flags.c_contiguous or not arr.flags.aligned):
                 raise DimensionError(f"compiled step: an array of shape {arr.shape} "
-                                     f"({arr.dtype}) where ({shape}, float64) was expected")
+                                     f"({arr.dtype}) where ({shape}, {dtype}) was expected")
             pinned.append(arr)
             return int(arr.ctypes.data)
 
         for (ts, gs), (task, e, J, xd, r, sw, u) in zip(specs, self._items, strict=True):
-            row = int(e.ctypes.data - self._e.ctypes.data) // 8
-            it = [0] * K.ITEM_INTS
-            it[K.IT_ROW], it[K.IT_DIM], it[K.IT_WEIGHTED] = row, task.dim, int(sw != 0.0)
+            item = Item(row=int(e.ctypes.data - self._e.ctypes.data) // 8, dim=task.dim,
+                        weighted=int(sw != 0.0))
             if ts is None or gs is None:
-                external.append((task, e, J, xd, r, u))
-                ints += it
-                continue
-            if ts.kind == "frame":
+                external.append((task, e, J, xd, r, u, ts is None, gs is None))
+            if ts is None:
+                pass
+            elif ts.kind == "frame":
                 assert ts.target is not None
-                it[K.IT_TASK] = K.TASK_FRAME
-                it[K.IT_F], it[K.IT_REF] = ts.frame, ts.reference
-                it[K.IT_MOVES] = int(ts.reference_moves)
-                it[K.IT_R0], it[K.IT_R1] = ts.rows
                 if ts.target.is_constant:
                     Hd, vel = ts.target.sample_arrays(0.0)
                 else:
                     Hd, vel = np.zeros((4, 4)), np.zeros(6)
                     dynamic.append((task.name, ts.target, Hd, vel))
-                it[K.IT_A], it[K.IT_B] = address(Hd, (4, 4)), address(vel, (6,))
-            else:
+                item = item._replace(task=TASK.frame, frame=ts.frame, reference=ts.reference,
+                                     reference_moves=int(ts.reference_moves), r0=ts.rows[0],
+                                     r1=ts.rows[1], target=address(Hd, (4, 4)),
+                                     velocity=address(vel, (6,)))
+            elif ts.kind == "joint":
                 assert ts.indices is not None and ts.joint_target is not None
-                it[K.IT_TASK] = K.TASK_JOINT
-                it[K.IT_A] = extra0 + len(extra)
-                extra += [int(j) for j in ts.indices]
-                it[K.IT_B] = address(ts.joint_target, (task.dim,))
-            if gs.kind == "fixed":
-                it[K.IT_GAIN] = K.GAIN_FIXED
-                it[K.IT_GA] = address(gs.arrays[0], (task.dim,))
+                item = item._replace(task=TASK.joint, joints=writer.add_joints(ts.indices),
+                                     target=address(ts.joint_target, (task.dim,)))
             else:
-                it[K.IT_GAIN] = K.GAIN_NIPID
-                it[K.IT_GA] = address(gs.arrays[0], (task.dim, 7))
-                it[K.IT_GB] = address(gs.arrays[1], (K.NIPID_PARAMS,))
-            ints += it
-        st = self._wstart
-        header[K.HDR_ITEMS], header[K.HDR_LEVELS], header[K.HDR_NV] = n_items, L, nv
-        header[K.HDR_M], header[K.HDR_OFFSETS], header[K.HDR_ITEM0] = m, K.HEADER, item0
-        header[K.HDR_WSIZE] = self._W.shape[0]
-        for key, name in ((K.HDR_E, "e"), (K.HDR_J, "J"), (K.HDR_XD, "xd"), (K.HDR_R, "r"),
-                          (K.HDR_U, "u"), (K.HDR_QDOT, "qdot"), (K.HDR_QA, "Qa"),
-                          (K.HDR_SW, "sw"), (K.HDR_EYE, "eye"), (K.HDR_FSCR, "fscr"),
-                          (K.HDR_SSCR, "sscr")):
-            header[key] = st[name]
-        header[K.HDR_SSIZE] = self._W.shape[0] - st["sscr"]
+                assert ts.function is not None and ts.params is not None
+                frames = np.array([state.index(f) for f in task.frames], dtype=np.int64)
+                item = item._replace(
+                    task=TASK.compiled, function=ts.function.address,
+                    frames=address(frames, frames.shape, np.dtype(np.int64)),
+                    n_frames=frames.shape[0], params=address(ts.params, ts.params.shape),
+                    n_params=ts.params.shape[0])
+                pinned.append(ts.function)
+            if gs is None:
+                pass
+            elif gs.kind == "fixed":
+                item = item._replace(gain=GAIN.fixed,
+                                     gain_state=address(gs.arrays[0], (task.dim,)))
+            elif gs.kind == "nipid":
+                item = item._replace(gain=GAIN.nipid,
+                                     gain_state=address(gs.arrays[0], (task.dim, 7)),
+                                     gain_params=address(gs.arrays[1], (NIPID_PARAMS,)))
+            else:
+                assert gs.function is not None
+                state_arr = gs.arrays[0]
+                item = item._replace(gain=GAIN.compiled, gain_function=gs.function.address,
+                                     gain_state=address(state_arr, state_arr.shape),
+                                     gain_size=state_arr.shape[0])
+                pinned.append(gs.function)
+            writer.items.append(item)
+        ws = self._ws
+        header = Header(items=len(self._items), levels=self._n_levels, nv=nv,
+                        m=int(self._offsets[-1]), wsize=ws.size, e=ws.e[0], J=ws.J[0],
+                        xd=ws.xd[0], r=ws.r[0], u=ws.u[0], qdot=ws.qdot[0], Qa=ws.Qa[0],
+                        sw=ws.sw[0], eye=ws.eye[0], fscr=ws.fscr[0], sscr=ws.sscr[0],
+                        ssize=ws.sscr[1])
         # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
         # the stack's own state, which reads Pinocchio's joint data in place
         own = self.state
-        addressed = (own.buffers.moving and state.frames is own.frames
-                     and self._state_into_plan(header, own))
+        with_state = (self._state_into_plan(header, own)
+                      if own.buffers.moving and state.frames is own.frames else None)
+        addressed = with_state is not None
         fused = addressed and not external
-        self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
-                                     np.array(extra, dtype=np.int64)]).astype(np.int64)
+        self._plan = writer.array(with_state or header)
         self._pinned = pinned
         self._dynamic = dynamic
         self._external = external
@@ -401,44 +421,44 @@ class TaskStack:
         self._joint_data = own.buffers.data
         self._plain = self._fast and not self._post
 
-    def _state_into_plan(self, header: NDArray[np.int64], own: KinematicState) -> bool:
-        """Write the addresses of ``own``'s arrays and of the workspace into the header.
+    def _state_into_plan(self, header: Header, own: KinematicState) -> Header | None:
+        """``header`` with the addresses of ``own``'s arrays and of the workspace.
 
         For :func:`~pinodual.control._kernels.planned_step`, which reads them as
         arrays of the shapes checked here: the state's arrays are made once, at its
         construction, and live as long as it does (the stack holds it); the
-        workspace lives as long as the stack. False, with nothing written, when
-        the state cannot be stepped that way.
+        workspace lives as long as the stack. None when the state cannot be
+        stepped that way.
         """
         b = own.buffers
         oMi = b.joint_placements
         if oMi is None:
-            return False
+            return None
         nv, k = int(self.arm.nv), len(own.frames)
-        arrays = ((K.HDR_S_Q, b.q, (int(b.q.shape[0]),), _F64),
-                  (K.HDR_S_JWT, b.joint_jacobian_T, (nv, 6), _F64),
-                  (K.HDR_S_OMI, oMi, (oMi.shape[0], 12), _F64),
-                  (K.HDR_S_META, b.frame_meta, (k, 2 + nv), np.dtype(np.int64)),
-                  (K.HDR_S_PLACEMENT, b.frame_placements, (k, 12), _F64),
-                  (K.HDR_S_H, b.H, (k, 4, 4), _F64),
-                  (K.HDR_S_J, b.J, (k, 6, nv), _F64),
-                  (K.HDR_S_W, self._W, (int(self._W.shape[0]),), _F64))
+        arrays = (("s_q", b.q, (int(b.q.shape[0]),), _F64),
+                  ("s_jwt", b.joint_jacobian_T, (nv, 6), _F64),
+                  ("s_omi", oMi, (oMi.shape[0], 12), _F64),
+                  ("s_meta", b.frame_meta, (k, 2 + nv), np.dtype(np.int64)),
+                  ("s_placement", b.frame_placements, (k, 12), _F64),
+                  ("s_h", b.H, (k, 4, 4), _F64),
+                  ("s_j", b.J, (k, 6, nv), _F64),
+                  ("s_w", self._W, (int(self._W.shape[0]),), _F64))
         for _key, arr, shape, dtype in arrays:
             if (arr.dtype != dtype or arr.shape != shape or not arr.flags.c_contiguous
                     or not arr.flags.aligned):
-                return False
-        for key, arr, _shape, _dtype in arrays:
-            header[key] = int(arr.ctypes.data)
-        header[K.HDR_S_NQ], header[K.HDR_S_NJ], header[K.HDR_S_K] = (
-            b.q.shape[0], oMi.shape[0], k)
-        header[K.HDR_S_SICILIANO] = int(self._siciliano)
-        header[K.HDR_S_COND] = self._wstart["cond"]
-        header[K.HDR_S_READY] = 1
-        return True
+                return None
+        return header._replace(
+            **{key: int(arr.ctypes.data) for key, arr, _shape, _dtype in arrays},
+            s_nq=b.q.shape[0], s_nj=oMi.shape[0], s_k=k, s_siciliano=int(self._siciliano),
+            s_cond=self._ws.cond[0], s_ready=1)
 
     @property
     def compiled(self) -> list[bool]:
-        """Per task, whether the compiled step computes it (else :meth:`Task.terms_into`)."""
+        """Per task, whether the compiled step computes it wholly: its terms and its command.
+
+        False when :meth:`Task.terms_into` computes its terms or
+        :meth:`GainProvider.command_into` its command.
+        """
         ext = {id(item[0]) for item in self._external}
         return [id(task) not in ext for task in self.tasks]
 
@@ -477,10 +497,10 @@ class TaskStack:
         pin.computeJointJacobians(self.arm.model, self._joint_data, q)
         if self._dynamic:
             self._sample_targets(t)
-        code = planned_step(q, self._plan, dt, self.damping)
+        code = planned_step(q, self._plan, t, dt, self.damping)
         if code == self._n_levels and self._plain:
             return self._qdot.copy()
-        if code == K.STEP_BAD_Q:
+        if code == STEP.bad_q:
             raise DimensionError("q must be finite")  # the state is left as it was
         return self._after(state, self._finish(code, state), dt)
 
@@ -493,17 +513,26 @@ class TaskStack:
         compiled step run between them.
         """
         pin.computeJointJacobians(self.arm.model, self._joint_data, q)
-        code = planned_frames(q, self._plan)
-        if code == K.STEP_BAD_Q:
+        if self._dynamic:
+            self._sample_targets(t)
+        code = planned_frames(q, self._plan, t)
+        if code == STEP.bad_q:
             raise DimensionError("q must be finite")  # the state is left as it was
         if code != 0:
             return self.velocity_at(state.update(q), t, dt)
-        self._sample_targets(t)
-        for task, e, J, xd, r, u in self._external:
-            task.terms_into(state, t, e, J, xd)
-            task.gain.command_into(e, dt, xd, r, u)
-        code = planned_terms(self._plan, dt, self.damping)
+        self._run_external(state, t, dt)
+        code = planned_terms(self._plan, t, dt, self.damping)
+        if code == self._n_levels and self._plain:
+            return self._qdot.copy()
         return self._after(state, self._finish(code, state), dt)
+
+    def _run_external(self, state: KinematicState, t: float, dt: float) -> None:
+        """The terms and commands outside the compiled step, in task order."""
+        for task, e, J, xd, r, u, python_terms, python_gain in self._external:
+            if python_terms:
+                task.terms_into(state, t, e, J, xd)
+            if python_gain:
+                task.gain.command_into(e, dt, xd, r, u)
 
     def velocity_at(self, state: KinematicState, t: float, dt: float) -> NDArray[np.float64]:
         """Joint velocity qdot [rad/s] from a kinematic state computed by the caller.
@@ -521,12 +550,19 @@ class TaskStack:
                 or self._planned_changes != self._changes.value:
             self._build_plan(state)
         self._sample_targets(t)
-        for task, e, J, xd, r, u in self._external:
-            task.terms_into(state, t, e, J, xd)
-            task.gain.command_into(e, dt, xd, r, u)
         b = state.buffers
-        code = stack_step(b.H, b.J, b.q, self._plan, self._W, dt,
-                          self._siciliano, self.damping, self._step_cond)
+        if self._external:
+            # the compiled terms, the others' terms and commands, then the compiled rest
+            code = stack_step(b.H, b.J, b.q, self._plan, self._W, t, dt, self._siciliano,
+                              self.damping, self._step_cond, PHASE.terms)
+            if code < 0:
+                return self._finish(code, state)
+            self._run_external(state, t, dt)
+            phase = PHASE.rest
+        else:
+            phase = PHASE.all
+        code = stack_step(b.H, b.J, b.q, self._plan, self._W, t, dt,
+                          self._siciliano, self.damping, self._step_cond, phase)
         return self._after(state, self._finish(code, state), dt)
 
     def _after(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
@@ -548,9 +584,13 @@ class TaskStack:
         """Joint velocity for the compiled step's result code (SVD path if it handed over)."""
         if code == self._n_levels and self.solver == "fast":
             return self._qdot.copy()
-        if code == K.STEP_GAIN_FAILED:
-            task = self._items[int(self._plan[K.HDR_ERR_ITEM])][0]
-            raise task.gain.kernel_error(int(self._plan[K.HDR_ERR_COMP]))
+        if code == STEP.gain_failed:
+            task = self._items[int(self._plan[HDR.err_item])][0]
+            raise task.gain.kernel_error(int(self._plan[HDR.err_comp]))
+        if code == STEP.terms_failed:
+            task = self._items[int(self._plan[HDR.err_item])][0]
+            raise DimensionError(f"task '{task.name}': its compiled terms function returned "
+                                 "False")
         if code < 0:
             raise DimensionError("the stack's compiled step does not fit its buffers "
                                  f"(state frames {state.frames})")

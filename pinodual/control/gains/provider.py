@@ -4,29 +4,69 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import Literal, NamedTuple
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pinodual.exceptions import GainError
+from pinodual.exceptions import ArgumentTypeError, GainError
+
+if TYPE_CHECKING:
+    from pinodual.control.compiled import CompiledGain
 
 __all__ = ["GainProvider", "KernelGain"]
 
 
 class KernelGain(NamedTuple):
-    """How the stack's compiled step applies a built-in provider (``kernel_gain``).
+    """How the stack's compiled step applies a provider (:meth:`GainProvider.kernel_gain`).
+
+    Built-in providers are ``"fixed"`` or ``"nipid"``; a user provider is
+    ``"compiled"``, made with :meth:`KernelGain.compiled` from a function compiled by
+    :func:`~pinodual.control.compiled.compiled_gain`.
 
     Attributes:
-        kind: ``"fixed"`` (``u = K e``, K one gain per component) or ``"nipid"``.
+        kind: ``"fixed"`` (``u = K e``, K one gain per component), ``"nipid"`` or
+            ``"compiled"``.
         arrays: ``(K,)`` of shape (dim,) for ``"fixed"``; ``(S, P)`` for
             ``"nipid"``, the provider's own packed state (dim x 7) and parameters
-            (see :func:`pinodual.control._kernels.nipid_step`), stepped in place.
+            (see :func:`pinodual.control._kernels.nipid_step`), stepped in place;
+            ``(state,)`` for ``"compiled"``, the provider's 1-D float64 state.
+        function: The compiled gain function (``"compiled"``).
 
     """
 
-    kind: Literal["fixed", "nipid"]
+    kind: Literal["fixed", "nipid", "compiled"]
     arrays: tuple[NDArray[np.float64], ...]
+    function: CompiledGain | None = None
+
+    @classmethod
+    def compiled(cls, function: CompiledGain, state: NDArray[np.float64] | None = None
+                 ) -> KernelGain:
+        """A user provider's description: ``function`` (from ``compiled_gain``) and its state.
+
+        ``state`` (1-D float64, C-contiguous; none: an empty array) is the
+        provider's own array, read and written in place by the function at every
+        step (its parameters and memory).
+
+        Raises:
+            ArgumentTypeError: ``function`` is not a ``CompiledGain``.
+            GainError: ``state`` is not a 1-D float64 C-contiguous array.
+
+        """
+        from pinodual.control.compiled import CompiledGain
+
+        if not isinstance(function, CompiledGain):
+            raise ArgumentTypeError("function must be a function compiled by "
+                                    "pinodual.control.compiled.compiled_gain, got "
+                                    f"{type(function).__name__}")
+        if state is None:
+            state = np.zeros(0)
+        if (type(state) is not np.ndarray or state.dtype != np.float64 or state.ndim != 1
+                or not state.flags.c_contiguous):
+            raise GainError(f"state must be a 1-D C-contiguous float64 numpy array, got "
+                            f"{type(state).__name__} {getattr(state, 'dtype', '')} of shape "
+                            f"{np.shape(state)}")
+        return cls("compiled", (state,), function)
 
 
 class GainProvider(ABC):
@@ -87,6 +127,11 @@ class GainProvider(ABC):
             GainError: The command is not numbers or does not have the shape of ``error``.
 
         """
+        if type(self).kernel_gain is not GainProvider.kernel_gain:
+            spec = self.kernel_gain(error.shape[0])
+            if spec is not None and spec.kind == "compiled":
+                self._compiled_command_into(spec, error, dt, feedforward, out, u)
+                return
         try:
             command = np.asarray(self(error, dt), dtype=float)
         except (TypeError, ValueError):
@@ -95,8 +140,23 @@ class GainProvider(ABC):
         if command.shape != error.shape:
             raise GainError(f"{type(self).__name__} returned a command of shape "
                             f"{command.shape} for an error of shape {error.shape}")
-        u[:] = command
+        np.copyto(u, command)
         np.add(feedforward, command, out=out)
+
+    def _compiled_command_into(
+        self, spec: KernelGain, error: NDArray[np.float64], dt: float,
+        feedforward: NDArray[np.float64], out: NDArray[np.float64], u: NDArray[np.float64],
+    ) -> None:
+        """:meth:`command_into` through the provider's compiled gain function (as the stack)."""
+        assert spec.function is not None
+        for what, buf in (("feed-forward", feedforward), ("output", out), ("command", u)):
+            if buf.shape != error.shape:
+                raise GainError(f"{type(self).__name__}: {what} has shape {buf.shape}, "
+                                f"expected {error.shape}")
+        bad = spec.function(float(dt), error, spec.arrays[0], u)
+        if bad >= 0:
+            raise self.kernel_error(int(bad))
+        np.add(feedforward, u, out=out)
 
     def command_scaled(self, scale: float) -> None:  # noqa: B027 - optional hook
         """Told that the step's command was applied times ``scale`` in [0, 1) (speed limits).

@@ -48,6 +48,7 @@ from pinodual.exceptions import DimensionError, GainError
 from pinodual.kinematics.state import KinematicState
 
 if TYPE_CHECKING:
+    from pinodual.control.compiled import CompiledTerms
     from pinodual.control.tasks.targets import Trajectory
     from pinodual.models.dual_arm import DualArm
 
@@ -111,11 +112,16 @@ class TaskTerms(NamedTuple):
 
 
 class KernelTerms(NamedTuple):
-    """How the stack's compiled step computes a built-in task's terms (:meth:`Task.kernel_terms`).
+    """How the stack's compiled step computes a task's terms (:meth:`Task.kernel_terms`).
+
+    Built-in tasks are ``"frame"`` or ``"joint"``; a user task is ``"compiled"``,
+    made with :meth:`KernelTerms.compiled` from a function compiled by
+    :func:`~pinodual.control.compiled.compiled_terms`.
 
     Attributes:
-        kind: ``"frame"`` (:func:`~pinodual.control._kernels.frame_terms`, paper
-            error) or ``"joint"`` (:func:`~pinodual.control._kernels.joint_terms`).
+        kind: ``"frame"`` (:func:`~pinodual.kinematics.kernels.frame_terms`, paper
+            error), ``"joint"`` (:func:`~pinodual.control._kernels.joint_terms`) or
+            ``"compiled"`` (a user's function).
         frame: Index of the moving frame f in the state (frame tasks; else -1).
         reference: Index of the reference frame r in the state, -1 for the world.
         reference_moves: Whether r moves (its Jacobian is used).
@@ -123,10 +129,12 @@ class KernelTerms(NamedTuple):
         target: The trajectory of T*_rf (frame tasks).
         indices: Velocity indices of the joints (joint tasks), int64.
         joint_target: The target angles [rad] (joint tasks), read at every step.
+        function: The compiled terms function (``"compiled"``).
+        params: Its float64 parameters (``"compiled"``), read in place at every step.
 
     """
 
-    kind: Literal["frame", "joint"]
+    kind: Literal["frame", "joint", "compiled"]
     frame: int = -1
     reference: int = -1
     reference_moves: bool = False
@@ -134,6 +142,40 @@ class KernelTerms(NamedTuple):
     target: Trajectory | None = None
     indices: NDArray[np.int64] | None = None
     joint_target: NDArray[np.float64] | None = None
+    function: CompiledTerms | None = None
+    params: NDArray[np.float64] | None = None
+
+    @classmethod
+    def compiled(cls, function: CompiledTerms, params: NDArray[np.float64] | None = None
+                 ) -> KernelTerms:
+        """A user task's description: ``function`` (from ``compiled_terms``) and its parameters.
+
+        ``params`` (1-D float64, C-contiguous; none: an empty array) is handed to the
+        function at every step as it is then: write into it to change a target, and
+        call :meth:`Task.mark_changed` after replacing the array itself.
+
+        Raises:
+            ArgumentTypeError: ``function`` is not a ``CompiledTerms``.
+            DimensionError: ``params`` is not a 1-D float64 C-contiguous array.
+
+        """
+        from pinodual.control.compiled import CompiledTerms
+
+        require_type(function, "function", CompiledTerms,
+                     "a function compiled by pinodual.control.compiled.compiled_terms")
+        return cls("compiled", function=function, params=_params(params, "params"))
+
+
+def _params(params: NDArray[np.float64] | None, what: str) -> NDArray[np.float64]:
+    """``params`` checked as a 1-D float64 C-contiguous array (an empty one for None)."""
+    if params is None:
+        return np.zeros(0)
+    if (type(params) is not np.ndarray or params.dtype != np.float64 or params.ndim != 1
+            or not params.flags.c_contiguous):
+        raise DimensionError(f"{what} must be a 1-D C-contiguous float64 numpy array, got "
+                             f"{type(params).__name__} {getattr(params, 'dtype', '')} of shape "
+                             f"{np.shape(params)}")
+    return params
 
 
 class Task(ABC):
@@ -287,10 +329,22 @@ class Task(ABC):
             DimensionError: A term has the wrong shape (the message names the task).
 
         """
+        if type(self).kernel_terms is not Task.kernel_terms:
+            spec = self.kernel_terms(state)
+            if spec is not None and spec.kind == "compiled":
+                self._compiled_terms_into(spec, state, t, error, jacobian, feedforward)
+                return
         if type(self).terms is Task.terms:  # the default terms, without its tuple
             e, J, xd = self.error(state, t), self.jacobian(state, t), self.feedforward(state, t)
         else:
             e, J, xd = self.terms(state, t)
+        if (type(e) is np.ndarray and type(J) is np.ndarray and type(xd) is np.ndarray
+                and e.shape == error.shape and J.shape == jacobian.shape
+                and xd.shape == feedforward.shape):
+            np.copyto(error, e, casting="unsafe")
+            np.copyto(jacobian, J, casting="unsafe")
+            np.copyto(feedforward, xd, casting="unsafe")
+            return
         if (_shape(e) != error.shape or _shape(J) != jacobian.shape
                 or _shape(xd) != feedforward.shape):
             for what, value, buf in (("error", e, error), ("jacobian", J, jacobian),
@@ -303,6 +357,25 @@ class Task(ABC):
         error[:] = e
         jacobian[:] = J
         feedforward[:] = xd
+
+    def _compiled_terms_into(
+        self, spec: KernelTerms, state: KinematicState, t: float, error: NDArray[np.float64],
+        jacobian: NDArray[np.float64], feedforward: NDArray[np.float64],
+    ) -> None:
+        """:meth:`terms_into` through the task's compiled terms function (what the stack runs)."""
+        assert spec.function is not None and spec.params is not None
+        for what, buf, shape in (("error", error, (self.dim,)),
+                                 ("jacobian", jacobian, (self.dim, self.nv)),
+                                 ("feedforward", feedforward, (self.dim,))):
+            if buf.shape != shape:
+                raise DimensionError(f"task '{self.name}': {what} buffer has shape {buf.shape}, "
+                                     f"expected {shape}")
+        b = state.buffers
+        frames = np.array([state.index(f) for f in self.frames], dtype=np.int64)
+        if not spec.function(float(t), b.H, b.J, b.q, frames, spec.params, error, jacobian,
+                             feedforward):
+            raise DimensionError(f"task '{self.name}': its compiled terms function "
+                                 f"{spec.function.name} returned False")
 
     def displacement(
         self, state_from: KinematicState, state_to: KinematicState, t: float = 0.0
