@@ -415,3 +415,29 @@ def test_no_module_reads_another_modules_private_names(name):
     """No ``from m import _x``, no ``m._x``, no ``obj._x`` of another module's class."""
     assert [f for f in _private_reads(MODULES[name])
             if _unlined(f) not in KNOWN_PRIVATE_READS] == []
+
+
+MAX_MODULE_LINES = 600
+"""No module of the package is longer (STYLE.md: one concept per module)."""
+
+KNOWN_LARGE_MODULES: dict[str, str] = {
+    # later points of the same architecture issue, on other branches
+    "pinodual.io.folders": "the output-folder helpers, not yet split",
+    "pinodual.models.dual_arm": "DualArm and its constructors, not yet split",
+    "pinodual.viz.scene": "the viewer's scene, not yet split from the experiment reading",
+    "pinodual.study.experiments": "experiment files: reading, checking, building; not split",
+    "pinodual.study.sweep": "sweeps: files, journal and the Dask driver, not yet split",
+}
+"""Modules over :data:`MAX_MODULE_LINES` today, each with its reason (the list only shrinks)."""
+
+
+def test_modules_stay_small():
+    """Every module is at most 600 lines, less the listed ones, which are all still over."""
+    lines = {name: len(m.path.read_text(encoding="utf-8").splitlines())
+             for name, m in MODULES.items()}
+    assert sorted(n for n, k in lines.items() if k > MAX_MODULE_LINES
+                  and n not in KNOWN_LARGE_MODULES) == []
+    assert sorted(n for n in KNOWN_LARGE_MODULES if lines[n] <= MAX_MODULE_LINES) == []
+    for name in ("pinodual.control._kernels", "pinodual.control._hierarchy_kernels",
+                 "pinodual.control.stack"):
+        assert lines[name] <= MAX_MODULE_LINES, name

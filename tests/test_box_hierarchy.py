@@ -18,7 +18,7 @@ from pinodual import (
     RelativePoseTask,
     TaskStack,
 )
-from pinodual.control import _hierarchy_kernels as kernels
+from pinodual.control.active_set import box_certified
 from pinodual.control.hierarchy import solve_box_hierarchy, solve_hierarchy
 
 
@@ -76,7 +76,7 @@ def test_a_feasible_but_wrong_active_set_is_not_certified(rng):
             for side in (-1, 1):
                 pattern = truth.active.copy()
                 pattern[j] = side
-                x, ok, _ = kernels.box_certified(J, r, offsets, lb, ub, pattern.copy(), 1e-8, 1)
+                x, ok, _ = box_certified(J, r, offsets, lb, ub, pattern.copy(), 1e-8, 1)
                 if not np.all((x >= lb - 1e-10) & (x <= ub + 1e-10)):
                     continue  # infeasible: refused for that reason already
                 # a held bound the optimum does not need lowers no cost: only refused
@@ -92,7 +92,7 @@ def test_the_true_active_set_is_certified_at_once(rng):
     for _ in range(20):
         J, r, offsets, lb, ub = _problem(rng, n=7, sizes=(3, 2))
         truth = solve_box_hierarchy(J, r, offsets, lb, ub)
-        x, ok, tries = kernels.box_certified(J, r, offsets, lb, ub, truth.active.copy(),
+        x, ok, tries = box_certified(J, r, offsets, lb, ub, truth.active.copy(),
                                              1e-8, 1)
         assert ok and tries == 1
         np.testing.assert_allclose(x, truth.qdot, rtol=0, atol=1e-12 * (1 + np.abs(x).max()))

@@ -59,6 +59,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual.control import _hierarchy_kernels as kernels
+from pinodual.control.active_set import box_certified
+from pinodual.control.priority.svd import level_step, min_norm, svd_rank
 from pinodual.exceptions import DimensionError
 
 __all__ = ["HIERARCHY_METHODS", "HierarchyMethod", "HierarchyResult", "solve_box_hierarchy",
@@ -104,15 +106,6 @@ def _feasible(Cx: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.f
     return bool(kernels.feasible(Cx, lo, hi))
 
 
-def _svd(M: NDArray[np.float64], rcond: float
-         ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]:
-    U, s, Vt = np.linalg.svd(M, full_matrices=True)
-    if s.size == 0 or s[0] <= 1e-12:
-        return U, s, Vt, 0
-    rank = int(np.sum(s > max(rcond * s[0], 1e-12)))
-    return U, s, Vt, rank
-
-
 def _polish(M: NDArray[np.float64], b: NDArray[np.float64], A: NDArray[np.float64],
             lo: NDArray[np.float64], hi: NDArray[np.float64], z: NDArray[np.float64],
             rcond: float) -> NDArray[np.float64]:
@@ -129,18 +122,18 @@ def _polish(M: NDArray[np.float64], b: NDArray[np.float64], A: NDArray[np.float6
         E = A[act]
         e = np.where(at_lo[act], lo[act], hi[act])
     if E.shape[0]:
-        U, s, Vt, rank = _svd(E, rcond)
+        U, s, Vt, rank = svd_rank(E, rcond)
         r0 = e - E @ z
-        dz0 = Vt[:rank].T @ ((U[:, :rank].T @ r0) / s[:rank])
+        dz0 = min_norm(U, s, Vt, rank, r0)
         N = Vt[rank:].T
     else:
         dz0 = np.zeros(z.size)
         N = np.eye(z.size)
     if N.shape[1]:
         MN = M @ N
-        U2, s2, Vt2, rank2 = _svd(MN, rcond)
+        U2, s2, Vt2, rank2 = svd_rank(MN, rcond)
         res = b - M @ (z + dz0)
-        w = Vt2[:rank2].T @ ((U2[:, :rank2].T @ res) / s2[:rank2])
+        w = min_norm(U2, s2, Vt2, rank2, res)
         cand = z + dz0 + N @ w
     else:
         cand = z + dz0
@@ -171,14 +164,12 @@ def _cascade(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
         p = Z.shape[1]
         if p == 0:
             break
-        M = J @ Z
-        b = r - J @ x
-        U, s, Vt, rank = _svd(M, rcond)
+        step = level_step(J, r, Z, x, rcond)
+        rank, b, z = step.rank, step.b, step.z
         if rank == 0:
             continue
-        Ur, sr, Vr = U[:, :rank], s[:rank], Vt[:rank]
-        Mr = (Ur * sr) @ Vr  # the level's Jacobian without the dropped directions
-        z = Vr.T @ ((Ur.T @ b) / sr)
+        # the level's Jacobian without the dropped directions
+        Mr = (step.U[:, :rank] * step.s[:rank]) @ step.Vt[:rank]
         A = C @ Z
         lo = lower - C @ x
         hi = upper - C @ x
@@ -191,7 +182,7 @@ def _cascade(levels: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
             else:  # infeasible or failed: keep what holds (z = 0 is feasible, see below)
                 z = np.zeros(p) if _feasible(np.zeros(A.shape[0]), lo, hi) else zq
         x = x + Z @ z
-        Z = Z @ Vt[rank:].T
+        Z = step.free(Z)
     return HierarchyResult(x, len(status), False, status)
 
 
@@ -289,7 +280,7 @@ def _solve_box(J: NDArray[np.float64], r: NDArray[np.float64], offsets: NDArray[
     ``GUESS_TRIES - 1`` corrections of it (a crossed bound held, a bound whose
     multiplier has the wrong sign released), each accepted only when its KKT
     conditions certify it optimal
-    (:func:`pinodual.control._hierarchy_kernels.box_certified`). Otherwise the
+    (:func:`pinodual.control.active_set.box_certified`). Otherwise the
     same steps as :func:`_solve` (equality-only try, DAQP's hierarchical mode,
     exact re-solve on its active set, the cascade when that leaves the box), with
     no general rows to carry.
@@ -297,7 +288,7 @@ def _solve_box(J: NDArray[np.float64], r: NDArray[np.float64], offsets: NDArray[
     nv = lb.shape[0]
     if guess is not None:
         pattern = np.array(guess, dtype=np.int8)
-        x, ok, _ = kernels.box_certified(J, r, offsets, lb, ub, pattern, rcond, GUESS_TRIES)
+        x, ok, _ = box_certified(J, r, offsets, lb, ub, pattern, rcond, GUESS_TRIES)
         if ok:
             return HierarchyResult(x, 0, False, [], pattern, True)
     G = np.zeros((0, nv))

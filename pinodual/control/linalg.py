@@ -18,12 +18,13 @@ from numpy.typing import NDArray
 from pinodual._validate import finite_array, finite_float
 from pinodual.exceptions import DimensionError
 
-__all__ = ["DEFAULT_RCOND", "PseudoInverse", "pseudo_inverse", "svd_pseudo_inverse"]
+__all__ = ["ABS_TOL", "DEFAULT_RCOND", "PseudoInverse", "pseudo_inverse", "svd_pseudo_inverse"]
 
 DEFAULT_RCOND = 1e-8
 """Relative singular-value threshold of the rank decision."""
 
-_ABS_TOL = 1e-12
+ABS_TOL = 1e-12
+"""Singular values at most this (absolute) count as zero, whatever rcond says."""
 
 
 class PseudoInverse(NamedTuple):
@@ -70,7 +71,7 @@ def svd_pseudo_inverse(J: NDArray[np.float64], damping: float, rcond: float) -> 
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     if s.size == 0:
         return PseudoInverse(np.zeros(J.shape[::-1]), np.zeros((0, J.shape[1])), 0)
-    tol = max(rcond * s[0], _ABS_TOL)
+    tol = max(rcond * s[0], ABS_TOL)
     keep = s > tol
     rank = int(np.count_nonzero(keep))
     if damping > 0.0:

@@ -19,11 +19,9 @@ higher levels already do to task k, so a lower task compatible with the
 higher ones is achieved exactly; the paper's form does not.
 
 Joint speed limits: when a task's gain provider sets
-:attr:`~pinodual.GainProvider.limits_joint_speed`, the stack keeps every joint
-speed within the model's velocity limits by scaling each level's feed-forward
-and commands, highest priority first, and tells the providers through
-:meth:`~pinodual.GainProvider.command_scaled` (see ``TaskStack._limit_speed``
-and docs/adaptive.md); the priorities still hold.
+:attr:`~pinodual.GainProvider.limits_joint_speed`, the stack scales the levels'
+feed-forward and commands into the model's velocity limits, highest priority
+first (:mod:`pinodual.control.speed_limits`, docs/adaptive.md).
 
 Constraints (``constraints=[...]``) hold above every level: when the solution
 above meets every constraint row it is returned unchanged, otherwise the
@@ -37,19 +35,16 @@ the level, strict priority between levels). A level of one task is unweighted.
 At each step the stack computes one :class:`~pinodual.kinematics.state.KinematicState`
 (the frames its tasks ask for) and hands it to every task.
 
-Built-in tasks with built-in gains (:meth:`Task.kernel_terms`,
-:meth:`GainProvider.kernel_gain`) run in one compiled call per step
+Tasks and providers that describe themselves (:meth:`Task.kernel_terms`,
+:meth:`GainProvider.kernel_gain`: the built-in ones, and user ones with compiled
+functions) run in one compiled call per step
 (:func:`pinodual.control._kernels.stack_step`: terms, gains, weights and the
-solution); other tasks and providers are called through :meth:`Task.terms_into`
-and :meth:`GainProvider.command_into` first, writing into the same buffers. A
-provider shared by several tasks keeps them all on that path when one of them is
-on it, so that it steps in task order. The plan is rebuilt when a task's gain or
-target object is replaced: every task advances the stack's
-:class:`~pinodual.control.tasks.task.ChangeCounter` (:meth:`Task.watch`,
-:meth:`Task.mark_changed`), which the stack compares with the value it planned at.
-A provider that cannot step a component in the compiled step (NI-PID weights that
-sum to zero) names the error the stack raises, through
-:meth:`GainProvider.kernel_error`.
+solution), the others through :meth:`Task.terms_into` and
+:meth:`GainProvider.command_into` around it, into the same buffers
+(:mod:`pinodual.control.planner` says which runs where). The plan is rebuilt when
+a task has advanced the stack's :class:`~pinodual.control.tasks.task.ChangeCounter`
+(:meth:`Task.watch`, :meth:`Task.mark_changed`: a replaced gain or target). The
+solve is the stack's solver's (:mod:`pinodual.control.priority.solvers`).
 """
 
 from __future__ import annotations
@@ -65,36 +60,26 @@ from numpy.typing import NDArray
 from pinodual._validate import choice, finite_float, require_type
 from pinodual.control._hierarchy_kernels import bounds_hold, rows_hold
 from pinodual.control._kernels import (
-    COND_LIMIT,
-    NIPID_PARAMS,
     copy_target,
     planned_frames,
     planned_step,
     planned_terms,
-    solve_scratch_size,
-    stack_solve,
     stack_step,
 )
 from pinodual.control.constraints.constraint import Constraint, merged_joint_bounds
-from pinodual.control.hierarchy import (
-    HIERARCHY_METHODS,
-    HierarchyMethod,
-    solve_box_hierarchy,
-    solve_hierarchy,
+from pinodual.control.hierarchy import HierarchyMethod
+from pinodual.control.linalg import DEFAULT_RCOND
+from pinodual.control.plan import HDR, HEADER, PHASE, STEP, workspace
+from pinodual.control.planner import External, StackItem, plan_step
+from pinodual.control.priority.gram_schmidt import COND_LIMIT, solve_scratch_size
+from pinodual.control.priority.solvers import (
+    ConstrainedSolver,
+    PriorityProblem,
+    PrioritySolver,
+    priority_solver,
 )
-from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
-from pinodual.control.plan import (
-    GAIN,
-    HDR,
-    HEADER,
-    PHASE,
-    STEP,
-    TASK,
-    Header,
-    Item,
-    PlanWriter,
-    workspace,
-)
+from pinodual.control.priority.solvers import constrained_solver as constrained_solver_for
+from pinodual.control.speed_limits import limit_speed
 from pinodual.control.tasks.targets import Trajectory
 from pinodual.control.tasks.task import ChangeCounter, Task
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
@@ -161,11 +146,12 @@ class TaskStack:
         solver: ``"fast"`` (default): compiled Gram-Schmidt solution of the same
             equations, falling back to the SVD whenever a (projected) Jacobian has
             an infinity-norm condition number above 1e6; ``"svd"``: always the
-            rank-revealing SVD of :mod:`pinodual.control.linalg`. Both give the
-            same qdot to rounding error (1e-12 relative on the tests'
-            configurations; a few 1e-10 close to the condition limit). A larger
-            ``rcond`` lowers the fast solver's condition limit, so both drop the
-            same directions.
+            rank-revealing SVD (:mod:`pinodual.control.priority.svd`); or an
+            instance of a :class:`~pinodual.control.priority.solvers.PrioritySolver`
+            subclass. Both built-in solvers give the same qdot to rounding error
+            (1e-12 relative on the tests' configurations; a few 1e-10 close to the
+            condition limit). A larger ``rcond`` lowers the fast solver's condition
+            limit, so both drop the same directions.
 
         constraints: Hard constraints on qdot held above every level
             (:mod:`pinodual.control.constraints`). When the equality-only
@@ -175,7 +161,9 @@ class TaskStack:
             projection this is the constrained Siciliano-Slotine solution,
             undamped).
         constrained_solver: ``"daqp-hierarchical"`` (default) or ``"cascade"``
-            (see :mod:`pinodual.control.hierarchy`; both exact to rounding).
+            (see :mod:`pinodual.control.hierarchy`; both exact to rounding), or an
+            instance of a :class:`~pinodual.control.priority.solvers.ConstrainedSolver`
+            subclass.
 
     Attributes:
         arm: The arm every task acts on.
@@ -195,7 +183,7 @@ class TaskStack:
         DimensionError: No tasks, an empty level or repeated names (of tasks or
             of constraints).
         ModelError: Tasks or constraints built on different arms.
-        OptionError: Unknown projection or solver, bad damping or rcond.
+        OptionError: Unknown projection or solver name, bad damping or rcond.
 
     """
 
@@ -205,9 +193,9 @@ class TaskStack:
         projection: Projection = "paper",
         damping: float = 0.0,
         rcond: float = DEFAULT_RCOND,
-        solver: Solver = "fast",
+        solver: Solver | PrioritySolver = "fast",
         constraints: Iterable[Constraint] = (),
-        constrained_solver: HierarchyMethod = "daqp-hierarchical",
+        constrained_solver: HierarchyMethod | ConstrainedSolver = "daqp-hierarchical",
     ) -> None:
         self.levels = _levels(levels)
         self.tasks = [task for level in self.levels for task in level]
@@ -222,7 +210,8 @@ class TaskStack:
                     f"'{self.tasks[0].name}': build every task of a stack on one arm"
                 )
         self.projection = choice(projection, "projection", PROJECTIONS)
-        self.solver = choice(solver, "solver", SOLVERS)
+        self._solver = priority_solver(solver, "solver")
+        self.solver = solver
         self.damping = finite_float(damping, "damping", lo=0.0)
         self.rcond = finite_float(rcond, "rcond", lo=0.0, hi=1.0)
         # The fast solver keeps a level only while its infinity-norm condition number
@@ -230,8 +219,8 @@ class TaskStack:
         # no singular value it keeps lies below rcond * s_max (what the SVD path drops).
         self.arm = arm
         self.constraints = _constraints(constraints, arm)
-        choice(constrained_solver, "constrained_solver", HIERARCHY_METHODS)
-        self.constrained_solver: HierarchyMethod = constrained_solver
+        self._constrained = constrained_solver_for(constrained_solver, "constrained_solver")
+        self.constrained_solver = constrained_solver
         self.constrained_steps = 0
         self.relaxed_steps = 0
         self._guess: NDArray[np.int8] | None = None
@@ -245,9 +234,10 @@ class TaskStack:
         self._offsets = np.cumsum([0, *sizes]).astype(np.int64)
         self._cond_limit = COND_LIMIT if self.rcond == 0.0 else min(
             COND_LIMIT, 1.0 / (self.rcond * max(sizes)))
-        self._fast = self.solver == "fast"
-        # the compiled step's condition limit; -1 leaves the solution to the SVD path
-        self._step_cond = self._cond_limit if self._fast else -1.0
+        # the compiled step's condition limit; -1 leaves the solution to the solver
+        limit = self._solver.compiled_limit(self._cond_limit)
+        self._fast = limit is not None
+        self._step_cond = -1.0 if limit is None else float(limit)
         m = int(self._offsets[-1])
         n_items = len(self.tasks)
         m_max = max(sizes)
@@ -271,9 +261,7 @@ class TaskStack:
         # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted
         # level, u): the stack owns every buffer, so providers shared between tasks or
         # returning their own buffers never mix up the logged commands.
-        self._items: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
-                                NDArray[np.float64], NDArray[np.float64], float,
-                                NDArray[np.float64]]] = []
+        self._items: list[StackItem] = []
         row = 0
         self._task_level = [k for k, level in enumerate(self.levels) for _ in level]
         for level in self.levels:
@@ -299,158 +287,39 @@ class TaskStack:
                                   NDArray[np.float64]]] = []
         # per task not wholly in the compiled step: (task, e, J, xd, r, u, whether its
         # terms are computed in Python, whether its command is)
-        self._external: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
-                                   NDArray[np.float64], NDArray[np.float64],
-                                   NDArray[np.float64], bool, bool]] = []
+        self._external: list[External] = []
         self._build_plan(self.state)
 
     def _build_plan(self, state: KinematicState) -> None:
         """Describe the step to the compiled kernel, for states with ``state.frames``.
 
-        The plan's layout is :mod:`pinodual.control.plan`'s. A task's terms are
-        computed in the compiled step when it describes them (:meth:`Task.kernel_terms`),
-        else by :meth:`Task.terms_into` before the compiled gains; its command is
-        computed there when its provider describes itself
-        (:meth:`GainProvider.kernel_gain`), else by :meth:`GainProvider.command_into`
-        after the compiled terms. A provider applied in Python for one task is so for
-        all its tasks, so that it steps in task order.
+        :func:`~pinodual.control.planner.plan_step` writes the plan; the stack keeps
+        what it needs to step it.
         """
-        nv = int(self.arm.nv)
-        specs = []
-        for task, *_ in self._items:
-            specs.append((task.kernel_terms(state), task.gain.kernel_gain(task.dim)))
-        # A provider applied in Python for one of its tasks is applied so for all of them.
-        by_gain: dict[int, list[int]] = {}
-        for i, (task, *_) in enumerate(self._items):
-            by_gain.setdefault(id(task.gain), []).append(i)
-        for group in by_gain.values():
-            if any(specs[i][1] is None for i in group):
-                for i in group:
-                    specs[i] = (specs[i][0], None)
-        writer = PlanWriter(self._offsets, len(self._items))
-        pinned: list[object] = []
-        dynamic: list[tuple[str, Trajectory, NDArray[np.float64], NDArray[np.float64]]] = []
-        external = []
-
-        def address(arr: NDArray[Any], shape: tuple[int, ...], dtype: np.dtype[Any] = _F64
-                    ) -> int:
-            if (arr.dtype != dtype or arr.shape != shape
-                    or not arr.flags.c_contiguous or not arr.flags.aligned):
-                raise DimensionError(f"compiled step: an array of shape {arr.shape} "
-                                     f"({arr.dtype}) where ({shape}, {dtype}) was expected")
-            pinned.append(arr)
-            return int(arr.ctypes.data)
-
-        for (ts, gs), (task, e, J, xd, r, sw, u) in zip(specs, self._items, strict=True):
-            item = Item(row=int(e.ctypes.data - self._e.ctypes.data) // 8, dim=task.dim,
-                        weighted=int(sw != 0.0))
-            if ts is None or gs is None:
-                external.append((task, e, J, xd, r, u, ts is None, gs is None))
-            if ts is None:
-                pass
-            elif ts.kind == "frame":
-                assert ts.target is not None
-                if ts.target.is_constant:
-                    Hd, vel = ts.target.sample_arrays(0.0)
-                else:
-                    Hd, vel = np.zeros((4, 4)), np.zeros(6)
-                    dynamic.append((task.name, ts.target, Hd, vel))
-                item = item._replace(task=TASK.frame, frame=ts.frame, reference=ts.reference,
-                                     reference_moves=int(ts.reference_moves), r0=ts.rows[0],
-                                     r1=ts.rows[1], target=address(Hd, (4, 4)),
-                                     velocity=address(vel, (6,)))
-            elif ts.kind == "joint":
-                assert ts.indices is not None and ts.joint_target is not None
-                item = item._replace(task=TASK.joint, joints=writer.add_joints(ts.indices),
-                                     target=address(ts.joint_target, (task.dim,)))
-            else:
-                assert ts.function is not None and ts.params is not None
-                frames = np.array([state.index(f) for f in task.frames], dtype=np.int64)
-                item = item._replace(
-                    task=TASK.compiled, function=ts.function.address,
-                    frames=address(frames, frames.shape, np.dtype(np.int64)),
-                    n_frames=frames.shape[0], params=address(ts.params, ts.params.shape),
-                    n_params=ts.params.shape[0])
-                pinned.append(ts.function)
-            if gs is None:
-                pass
-            elif gs.kind == "fixed":
-                item = item._replace(gain=GAIN.fixed,
-                                     gain_state=address(gs.arrays[0], (task.dim,)))
-            elif gs.kind == "nipid":
-                item = item._replace(gain=GAIN.nipid,
-                                     gain_state=address(gs.arrays[0], (task.dim, 7)),
-                                     gain_params=address(gs.arrays[1], (NIPID_PARAMS,)))
-            else:
-                assert gs.function is not None
-                state_arr = gs.arrays[0]
-                item = item._replace(gain=GAIN.compiled, gain_function=gs.function.address,
-                                     gain_state=address(state_arr, state_arr.shape),
-                                     gain_size=state_arr.shape[0])
-                pinned.append(gs.function)
-            writer.items.append(item)
-        ws = self._ws
-        header = Header(items=len(self._items), levels=self._n_levels, nv=nv,
-                        m=int(self._offsets[-1]), wsize=ws.size, e=ws.e[0], J=ws.J[0],
-                        xd=ws.xd[0], r=ws.r[0], u=ws.u[0], qdot=ws.qdot[0], Qa=ws.Qa[0],
-                        sw=ws.sw[0], eye=ws.eye[0], fscr=ws.fscr[0], sscr=ws.sscr[0],
-                        ssize=ws.sscr[1])
-        # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
-        # the stack's own state, which reads Pinocchio's joint data in place
         own = self.state
-        with_state = (self._state_into_plan(header, own)
-                      if own.buffers.moving and state.frames is own.frames else None)
-        addressed = with_state is not None
-        fused = addressed and not external
-        self._plan = writer.array(with_state or header)
-        self._pinned = pinned
-        self._dynamic = dynamic
-        self._external = external
+        planned = plan_step(self._items, self._offsets, self._ws, self._W, self._e, state, own,
+                            self._siciliano)
+        self._plan = planned.plan
+        self._pinned = planned.pinned
+        self._dynamic = planned.dynamic
+        self._external = planned.external
         self._plan_frames = state.frames
         self._planned_changes = self._changes.value
         # after the solution: the speed limits some providers ask for, then the constraints
         self._limits_speed = any(task.gain.limits_joint_speed for task in self.tasks)
         self._post = self._limits_speed or bool(self.constraints)
+        # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
+        # the stack's own state, which reads Pinocchio's joint data in place
+        fused = planned.with_state and not planned.external
         # the state velocity(q) steps in one call (None: none), and whether its qdot is
         # returned as computed (fast solver, nothing applied after it)
         self._fused_state = own if fused else None
         # the state velocity(q) steps in two compiled calls around the tasks outside them
-        self._split_state = own if addressed and not fused else None
+        self._split_state = own if planned.with_state and not fused else None
         self._q_shape = own.q.shape
         # the Pinocchio data whose joint pass those two paths run (the state's own)
         self._joint_data = own.buffers.data
         self._plain = self._fast and not self._post
-
-    def _state_into_plan(self, header: Header, own: KinematicState) -> Header | None:
-        """``header`` with the addresses of ``own``'s arrays and of the workspace.
-
-        For :func:`~pinodual.control._kernels.planned_step`, which reads them as
-        arrays of the shapes checked here: the state's arrays are made once, at its
-        construction, and live as long as it does (the stack holds it); the
-        workspace lives as long as the stack. None when the state cannot be
-        stepped that way.
-        """
-        b = own.buffers
-        oMi = b.joint_placements
-        if oMi is None:
-            return None
-        nv, k = int(self.arm.nv), len(own.frames)
-        arrays = (("s_q", b.q, (int(b.q.shape[0]),), _F64),
-                  ("s_jwt", b.joint_jacobian_T, (nv, 6), _F64),
-                  ("s_omi", oMi, (oMi.shape[0], 12), _F64),
-                  ("s_meta", b.frame_meta, (k, 2 + nv), np.dtype(np.int64)),
-                  ("s_placement", b.frame_placements, (k, 12), _F64),
-                  ("s_h", b.H, (k, 4, 4), _F64),
-                  ("s_j", b.J, (k, 6, nv), _F64),
-                  ("s_w", self._W, (int(self._W.shape[0]),), _F64))
-        for _key, arr, shape, dtype in arrays:
-            if (arr.dtype != dtype or arr.shape != shape or not arr.flags.c_contiguous
-                    or not arr.flags.aligned):
-                return None
-        return header._replace(
-            **{key: int(arr.ctypes.data) for key, arr, _shape, _dtype in arrays},
-            s_nq=b.q.shape[0], s_nj=oMi.shape[0], s_k=k, s_siciliano=int(self._siciliano),
-            s_cond=self._ws.cond[0], s_ready=1)
 
     @property
     def compiled(self) -> list[bool]:
@@ -581,8 +450,8 @@ class TaskStack:
                 raise DimensionError(f"task '{name}': target arrays have the wrong shape")
 
     def _finish(self, code: int, state: KinematicState) -> NDArray[np.float64]:
-        """Joint velocity for the compiled step's result code (SVD path if it handed over)."""
-        if code == self._n_levels and self.solver == "fast":
+        """Joint velocity for the compiled step's result code (the solver's if it handed over)."""
+        if code == self._n_levels and self._fast:
             return self._qdot.copy()
         if code == STEP.gain_failed:
             task = self._items[int(self._plan[HDR.err_item])][0]
@@ -594,87 +463,38 @@ class TaskStack:
         if code < 0:
             raise DimensionError("the stack's compiled step does not fit its buffers "
                                  f"(state frames {state.frames})")
-        if self.solver == "fast":
+        problem = self._problem(self._r, self._n_levels)
+        if self._fast:  # the compiled solve declined a level
             self.fallbacks += 1
-        return self._solve_svd(self._J, self._r)
+            return self._solver.fallback(problem)
+        return self._solver.solve(problem)[0]
+
+    def _problem(self, r: NDArray[np.float64], levels: int) -> PriorityProblem:
+        rows = int(self._offsets[levels])
+        return PriorityProblem(self._J[:rows], r[:rows], self._offsets[:levels + 1],
+                               self._siciliano, self.damping, self.rcond, self._cond_limit)
 
     def _solve(self, r: NDArray[np.float64], levels: int | None = None, count: bool = True
                ) -> NDArray[np.float64]:
         """Joint velocity of this step's Jacobians for the right-hand sides ``r`` (new array).
 
         With ``levels``, the solution of the stack cut after its first ``levels`` levels;
-        ``count=False`` keeps a hand-over to the SVD out of :attr:`fallbacks`.
+        ``count=False`` keeps a hand-over to a fallback out of :attr:`fallbacks`.
         """
-        n_levels = len(self.levels) if levels is None else levels
-        rows = int(self._offsets[n_levels])
-        if self.solver == "fast":
-            solved = stack_solve(self._J[:rows], r[:rows], self._offsets[:n_levels + 1],
-                                 self._siciliano, self.damping, self._qdot, self._Qa,
-                                 self._cond_limit)
-            if solved == n_levels:
-                return self._qdot.copy()
-            if count:
-                self.fallbacks += 1
-        return self._solve_svd(self._J[:rows], r[:rows], n_levels)
+        qdot, handed_over = self._solver.solve(
+            self._problem(r, len(self.levels) if levels is None else levels))
+        if handed_over and count:
+            self.fallbacks += 1
+        return qdot
 
     def _limit_speed(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Scale the levels' right-hand sides, by priority, into the joint speed limits.
+        """The levels' right-hand sides scaled, by priority, into the joint speed limits.
 
-        The solution is linear in the right-hand sides, so qdot is a sum of parts,
-        in priority order: for each level k, its feed-forward's and its commands'
-        own motion (the stack cut after level k, with only level k's rows), then
-        what the levels below k do to hold their tasks against that motion (the
-        whole stack with only level k's rows, minus the own motion; zero with the
-        paper's projection). When qdot exceeds the model's velocity limits, each
-        part in this order is scaled by the largest factor in [0, 1] that keeps
-        every joint within them given the parts before it, so a lower level is
-        slowed down before a higher one. Every part of level k lies in the null
-        space of the levels above k, so the priorities hold: J_1 qdot is level
-        1's scaled right-hand side. The tasks' commands are scaled by their
-        level's command factor and their providers told through
-        ``command_scaled``.
+        :func:`~pinodual.control.speed_limits.limit_speed` on this step's rows.
         """
-        vmax = self.arm.model.velocityLimit
-        lim = np.where(np.isfinite(vmax) & (vmax > 0.0), vmax, np.inf) * (1.0 - 1e-9)
-        if np.all(np.abs(qdot) <= lim):
-            return qdot
-        r_ff = np.empty_like(self._r)
-        row = 0
-        for _task, _e, _J, xd, _rows, sw, _u in self._items:
-            r_ff[row:row + xd.size] = xd * sw if sw else xd
-            row += xd.size
-        r_fb = self._r - r_ff
-        base = np.zeros_like(qdot)
-
-        def fit(part: NDArray[np.float64]) -> float:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = np.where(part > 0.0, (lim - base) / part,
-                                np.where(part < 0.0, (-lim - base) / part, np.inf))
-            return float(min(1.0, max(0.0, float(np.min(room)))))
-
-        scales = []
-        last = len(self.levels) - 1
-        for k, sl in enumerate(self._level_slices):
-            factors = []
-            hold = np.zeros_like(qdot)
-            for src in (r_ff, r_fb):
-                r_sel = np.zeros_like(self._r)
-                r_sel[sl] = src[sl]
-                own = self._solve(r_sel, k + 1, count=False)
-                s = fit(own)
-                base = base + s * own
-                factors.append(s)
-                if k < last:
-                    hold += s * (self._solve(r_sel, count=False) - own)
-            if k < last:
-                base = base + fit(hold) * hold
-            scales.append(factors[1])
-        for (task, _e, _J, _xd, _r, _sw, u), k in zip(self._items, self._task_level,
-                                                      strict=True):
-            if scales[k] < 1.0:
-                u *= scales[k]
-                task.gain.command_scaled(scales[k])
-        return base
+        return limit_speed(qdot, self.arm.model.velocityLimit, self._r, self._items,
+                           self._level_slices, self._task_level,
+                           lambda r, levels: self._solve(r, levels, count=False))
 
     def _constrain(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                    ) -> NDArray[np.float64]:
@@ -688,30 +508,31 @@ class TaskStack:
         guess: that changes how fast the answer comes, not the answer (the solver
         certifies the active set it returns).
         """
+        solver = self._constrained
         bounds = (merged_joint_bounds(self.constraints, state, dt)
-                  if self.constrained_solver == "daqp-hierarchical" else None)
+                  if solver.takes_bounds else None)
+        result = None
         if bounds is not None:
             lb, ub = bounds
             if bounds_hold(lb, ub, qdot):  # to 1e-12 relative, as rows_hold
                 self._guess = None
                 return qdot
             self.constrained_steps += 1
-            result = solve_box_hierarchy(self._J, self._r, self._offsets, lb, ub, self.rcond,
+            result = solver.solve_bounds(self._J, self._r, self._offsets, lb, ub, self.rcond,
                                          self._try_equalities(), self._first_guess(qdot))
-        else:
+        if result is None:
             rows = [c.rows(state, dt) for c in self.constraints]
-            if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # to 1e-12 relative
-                self._guess = None
-                return qdot
-            self.constrained_steps += 1
+            if bounds is None:
+                if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # 1e-12 relative
+                    self._guess = None
+                    return qdot
+                self.constrained_steps += 1
             C = np.vstack([r.A for r in rows])
             lower = np.concatenate([r.lower for r in rows])
             upper = np.concatenate([r.upper for r in rows])
             levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
-            result = solve_hierarchy(levels, C, lower, upper, self.rcond,
-                                     self.constrained_solver,
-                                     try_equalities=self._try_equalities(),
-                                     guess=self._first_guess(qdot))
+            result = solver.solve(levels, C, lower, upper, self.rcond, self._try_equalities(),
+                                  self._first_guess(qdot))
         self.relaxed_steps += int(result.relaxed)
         self._guess = result.active if result.active.shape == qdot.shape else None
         return result.qdot
@@ -742,41 +563,6 @@ class TaskStack:
                     raise DimensionError(f"task '{task.name}': {what} is not finite at "
                                          f"t = {t:g} s (is its target a finite pose?)")
 
-    def _solve_svd(
-        self, J_all: NDArray[np.float64], r_all: NDArray[np.float64],
-        levels: int | None = None,
-    ) -> NDArray[np.float64]:
-        """The same equations through the rank-revealing SVD at every level (robust path).
-
-        With ``levels``, only the first ``levels`` levels (the rows they hold).
-        """
-        n = J_all.shape[1]
-        qdot = np.zeros(n)
-        N: NDArray[np.float64] | None = None
-        n_levels = len(self.levels) if levels is None else levels
-        last = n_levels - 1
-        for k, sl in enumerate(self._level_slices[:n_levels]):
-            J = J_all[sl]
-            r = r_all[sl]
-            if self.projection == "paper":
-                pi = svd_pseudo_inverse(J, self.damping, self.rcond)
-                step = pi.pinv @ r
-                qdot += step if N is None else N @ step
-                if k < last:
-                    if N is None:
-                        N = np.eye(n) - pi.row_basis.T @ pi.row_basis
-                    else:
-                        basis = svd_pseudo_inverse(J @ N, 0.0, self.rcond).row_basis
-                        N = N - basis.T @ basis
-            else:
-                JN = J if N is None else J @ N
-                pi = svd_pseudo_inverse(JN, self.damping, self.rcond)
-                qdot += pi.pinv @ (r - J @ qdot)
-                if k < last:
-                    base = np.eye(n) if N is None else N
-                    N = base - pi.row_basis.T @ pi.row_basis
-        return qdot
-
     def __reduce__(self) -> tuple[Any, ...]:
         """Copies and pickles rebuild the stack from its levels, options and constraints.
 
@@ -802,8 +588,8 @@ class TaskStack:
 
 
 def _rebuilt_stack(levels: list[list[Task]], projection: Projection, damping: float,
-                   rcond: float, solver: Solver, constraints: list[Constraint],
-                   constrained_solver: HierarchyMethod,
+                   rcond: float, solver: Solver | PrioritySolver, constraints: list[Constraint],
+                   constrained_solver: HierarchyMethod | ConstrainedSolver,
                    counters: tuple[int, int, int, NDArray[np.int8] | None]) -> TaskStack:
     """A :class:`TaskStack` rebuilt from its parts (:meth:`TaskStack.__reduce__`)."""
     stack = TaskStack(levels, projection=projection, damping=damping, rcond=rcond,

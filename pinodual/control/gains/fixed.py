@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pinodual.control._kernels import gain_into
+from pinodual.control.gains.kernels import gain_into
 from pinodual.control.gains.provider import GainProvider, KernelGain
 from pinodual.exceptions import GainError
 

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pinodual._validate import finite_array, finite_float, integer
-from pinodual.control._kernels import NIPID_PARAMS, nipid_step
+from pinodual.control.gains.kernels import NIPID_PARAMS, nipid_step
 from pinodual.control.gains.provider import GainProvider, KernelGain
 from pinodual.exceptions import GainError
 

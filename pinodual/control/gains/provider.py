@@ -29,7 +29,7 @@ class KernelGain(NamedTuple):
             ``"compiled"``.
         arrays: ``(K,)`` of shape (dim,) for ``"fixed"``; ``(S, P)`` for
             ``"nipid"``, the provider's own packed state (dim x 7) and parameters
-            (see :func:`pinodual.control._kernels.nipid_step`), stepped in place;
+            (see :func:`pinodual.control.gains.kernels.nipid_step`), stepped in place;
             ``(state,)`` for ``"compiled"``, the provider's 1-D float64 state.
         function: The compiled gain function (``"compiled"``).
 
