@@ -41,6 +41,16 @@ def proportional(dt, e, state, u):
     return -1
 
 
+@compiled_gain
+def masked(dt, e, state, u):
+    """u = state[0] e, refusing component i where state[1 + i] is not 0."""
+    for i in range(e.shape[0]):
+        if state[1 + i] != 0.0:
+            return i
+        u[i] = state[0] * e[i]
+    return -1
+
+
 class CompiledPosition(pd.Task):
     """The world position of one frame, its terms compiled (docs/api.md's example)."""
 
@@ -141,6 +151,8 @@ def test_a_compiled_terms_function_that_refuses_names_its_task(arm):
     user, _, _ = _stacks(arm, lambda *a: CompiledPosition(*a, terms=refuses))
     with pytest.raises(pd.DimensionError, match="task 'user': its compiled terms function"):
         user.velocity(arm.q0, 0.0, 0.01)
+    with pytest.raises(pd.DimensionError, match="task 'user': its compiled terms function"):
+        user.velocity_at(arm.state(arm.q0, user.frames), 0.0, 0.01)
     state = arm.state(arm.q0, user.tasks[1].frames)
     with pytest.raises(pd.DimensionError, match="task 'user'"):
         user.tasks[1].terms_into(state, 0.0, np.zeros(3), np.zeros((3, 14)), np.zeros(3))
@@ -163,6 +175,18 @@ def test_a_compiled_user_gain_runs_in_the_compiled_step_as_fixed_gain(arm):
     np.testing.assert_array_equal(out, xd + 2.0 * e)
 
 
+class Masked(Proportional):
+    def __init__(self, K, dim):
+        self.state = np.zeros(1 + dim)
+        self.state[0] = K
+
+    def kernel_gain(self, dim):
+        return KernelGain.compiled(masked, self.state)
+
+    def kernel_error(self, component):
+        return pd.GainError(f"refused component {component}")
+
+
 def test_a_compiled_gain_that_refuses_a_component_raises_its_providers_error(arm):
     gain = Proportional(1.0)
     stack = pd.TaskStack([pd.RelativePoseTask(arm, arm.relative_placement(arm.q0), gain)])
@@ -172,6 +196,16 @@ def test_a_compiled_gain_that_refuses_a_component_raises_its_providers_error(arm
     with pytest.raises(pd.GainError, match="refused component 3"):
         gain.command_into(e, 0.01, np.zeros(6), np.zeros(6), np.zeros(6))
     assert np.all(np.isfinite(stack.velocity(arm.q0, 0.0, 0.01)))
+    # in the compiled step, one call (velocity) and through a state (velocity_at)
+    masked_gain = Masked(1.0, 6)
+    stack = pd.TaskStack([pd.RelativePoseTask(arm, arm.relative_placement(arm.q0), masked_gain)])
+    assert stack.compiled == [True]
+    stack.velocity(arm.q0, 0.0, 0.01)
+    masked_gain.state[1 + 4] = 1.0  # read in place: no re-plan
+    with pytest.raises(pd.GainError, match="refused component 4"):
+        stack.velocity(arm.q0, 0.01, 0.01)
+    with pytest.raises(pd.GainError, match="refused component 4"):
+        stack.velocity_at(arm.state(arm.q0, stack.frames), 0.02, 0.01)
 
 
 def test_a_plain_user_task_keeps_a_built_in_gain_in_the_compiled_step(arm):
