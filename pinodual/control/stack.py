@@ -221,6 +221,7 @@ class TaskStack:
         self.constraints = _constraints(constraints, arm)
         self._constrained = constrained_solver_for(constrained_solver, "constrained_solver")
         self.constrained_solver = constrained_solver
+        self._takes_bounds = self._constrained.takes_bounds
         self.constrained_steps = 0
         self.relaxed_steps = 0
         self._guess: NDArray[np.int8] | None = None
@@ -510,7 +511,7 @@ class TaskStack:
         """
         solver = self._constrained
         bounds = (merged_joint_bounds(self.constraints, state, dt)
-                  if solver.takes_bounds else None)
+                  if self._takes_bounds else None)
         result = None
         if bounds is not None:
             lb, ub = bounds

@@ -96,7 +96,8 @@ class GainProvider(ABC):
       (the stack reads the flag when it builds its step: at construction and
       after a task's gain or target is replaced);
     - :meth:`kernel_gain`: the description the stack's compiled step uses for
-      built-in providers; ``None`` (the default) keeps :meth:`command_into`;
+      built-in providers and for user providers with a compiled gain function
+      (:meth:`KernelGain.compiled`); ``None`` (the default) keeps :meth:`command_into`;
     - :meth:`kernel_error`: the error the stack raises when the compiled step
       could not apply the provider to a component.
     """
@@ -168,7 +169,10 @@ class GainProvider(ABC):
         """How the stack's compiled step applies this provider to ``dim`` rows, or ``None``.
 
         ``None`` (the default, and what every user provider inherits) means the
-        stack calls :meth:`command_into` at each step.
+        stack calls :meth:`command_into` at each step. A user provider returns
+        ``KernelGain.compiled(function, state)`` to have the stack's compiled step
+        run its compiled gain function (docs/api.md, "A compiled user gain");
+        :meth:`command_into` then runs it too.
         """
         return None
 

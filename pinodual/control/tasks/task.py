@@ -22,7 +22,9 @@ frames it reads. Everything else has a default built on those:
 - :meth:`Task.displacement` is what the Jacobian maps ``qdot dt`` to, used by
   :func:`pinodual.testing.check_task_jacobian`;
 - :meth:`Task.kernel_terms` describes the task to the stack's compiled step;
-  ``None`` (the default) keeps it on the :meth:`Task.terms_into` path;
+  ``None`` (the default) keeps it on the :meth:`Task.terms_into` path, and a user
+  task joins the compiled step by returning :meth:`KernelTerms.compiled` with a
+  function compiled by :func:`pinodual.control.compiled.compiled_terms`;
 - :meth:`Task.mark_changed`, :attr:`Task.revision` and :meth:`Task.watch`: a
   stack describes its tasks to its compiled step once, gives each task its
   :class:`ChangeCounter`, and describes them again after a task has advanced it,
@@ -286,7 +288,9 @@ class Task(ABC):
         ``None`` (the default, and what every user task inherits) means the stack
         calls :meth:`terms_into` at each step. Built-in tasks return a
         :class:`KernelTerms`; a subclass that changes their error or Jacobian must
-        return ``None``.
+        return ``None``. A user task returns ``KernelTerms.compiled(function,
+        params)`` to have the stack's compiled step run its compiled terms function
+        (docs/api.md, "A compiled user task"); :meth:`terms_into` then runs it too.
         """
         return None
 
