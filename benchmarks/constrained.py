@@ -65,10 +65,10 @@ def targets(arm: pd.DualArm, problem: str) -> tuple[pin.SE3, pin.SE3]:
     """(T*_23, T*_12) of ``problem`` (``"paper"`` or ``"stall"``)."""
     if problem == "paper":
         T23 = arm.relative_placement(arm.q0)
-        T12 = arm.absolute_placement(arm.q0)
+        T12 = arm.hand_a_placement(arm.q0)
         return (pin.SE3(T23.rotation, np.array([0.0, -0.5, 0.2])),
                 pin.SE3(T12.rotation, np.array([0.7, 0.0, 0.5])))
-    return arm.relative_placement(_STALL_Q), arm.absolute_placement(_STALL_Q)
+    return arm.relative_placement(_STALL_Q), arm.hand_a_placement(_STALL_Q)
 
 
 def _time(makers: dict[str, Callable[[], Callable[[], None]]]) -> dict[str, float]:
@@ -151,7 +151,7 @@ def _pink(arm: pd.DualArm, problem: str
                 info["eR_translation_final"] = float(np.linalg.norm(
                     arm.relative_placement(conf.q).translation - T23.translation))
                 info["ek_translation_final"] = float(np.linalg.norm(
-                    arm.absolute_placement(conf.q).translation - T12.translation))
+                    arm.hand_a_placement(conf.q).translation - T12.translation))
 
         return step
 
@@ -201,7 +201,7 @@ def _placo(arm: pd.DualArm, problem: str, urdf_path: Path
                 q = np.array([robot.get_joint(name) for name in names])
                 eR = float(np.linalg.norm(arm.relative_placement(q).translation
                                           - T23.translation))
-                ek = float(np.linalg.norm(arm.absolute_placement(q).translation
+                ek = float(np.linalg.norm(arm.hand_a_placement(q).translation
                                           - T12.translation))
                 lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
                 info.update(eR_translation_final=eR, ek_translation_final=ek,

@@ -25,7 +25,7 @@ REPEATS, STEPS, WARMUP, DT = 7, 3000, 300, 0.01
 
 
 def make_step(arm, gains, levels, moving=False):
-    T23, T12 = arm.relative_placement(arm.q0), arm.absolute_placement(arm.q0)
+    T23, T12 = arm.relative_placement(arm.q0), arm.hand_a_placement(arm.q0)
     t1 = pin.SE3(T23.rotation, np.array([0.0, -0.5, 0.2]))
     if moving:
         t1 = pd.SinusoidalPose(t1, (0.0, 0.1, 0.0), 0.3)

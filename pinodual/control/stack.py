@@ -22,7 +22,7 @@ Joint speed limits: a :class:`~pinodual.JointVelocityLimits` among the
 constraints is held as rows (``method="constraint"``), or kept by scaling:
 ``method="scale-levels"`` scales each level's feed-forward and commands, highest
 priority first, and tells the providers through
-:meth:`~pinodual.GainProvider.command_scaled` (see ``TaskStack._limit_speed`` and
+:meth:`~pinodual.GainProvider.command_scaled` (:mod:`pinodual.control.speed_limits`,
 docs/adaptive.md; the priorities still hold); ``method="scale-all"`` divides the
 whole qdot by its largest ratio to the limits. A gain provider that sets the
 deprecated :attr:`~pinodual.GainProvider.limits_joint_speed` still gets the
@@ -40,19 +40,16 @@ the level, strict priority between levels). A level of one task is unweighted.
 At each step the stack computes one :class:`~pinodual.kinematics.state.KinematicState`
 (the frames its tasks ask for) and hands it to every task.
 
-Built-in tasks with built-in gains (:meth:`Task.kernel_terms`,
-:meth:`GainProvider.kernel_gain`) run in one compiled call per step
+Tasks and providers that describe themselves (:meth:`Task.kernel_terms`,
+:meth:`GainProvider.kernel_gain`: the built-in ones, and user ones with compiled
+functions) run in one compiled call per step
 (:func:`pinodual.control._kernels.stack_step`: terms, gains, weights and the
-solution); other tasks and providers are called through :meth:`Task.terms_into`
-and :meth:`GainProvider.command_into` first, writing into the same buffers. A
-provider shared by several tasks keeps them all on that path when one of them is
-on it, so that it steps in task order. The plan is rebuilt when a task's gain or
-target object is replaced: every task advances the stack's
-:class:`~pinodual.control.tasks.task.ChangeCounter` (:meth:`Task.watch`,
-:meth:`Task.mark_changed`), which the stack compares with the value it planned at.
-A provider that cannot step a component in the compiled step (NI-PID weights that
-sum to zero) names the error the stack raises, through
-:meth:`GainProvider.kernel_error`.
+solution), the others through :meth:`Task.terms_into` and
+:meth:`GainProvider.command_into` around it, into the same buffers
+(:mod:`pinodual.control.planner` says which runs where). The plan is rebuilt when
+a task has advanced the stack's :class:`~pinodual.control.tasks.task.ChangeCounter`
+(:meth:`Task.watch`, :meth:`Task.mark_changed`: a replaced gain or target). The
+solve is the stack's solver's (:mod:`pinodual.control.priority.solvers`).
 """
 
 from __future__ import annotations
@@ -67,26 +64,29 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from pinodual._validate import choice, finite_float, require_type
-from pinodual.control import _kernels as K
-from pinodual.control._hierarchy_kernels import bounds_hold, rows_hold
 from pinodual.control._kernels import (
-    COND_LIMIT,
     copy_target,
     planned_frames,
     planned_step,
     planned_terms,
-    stack_solve,
     stack_step,
 )
-from pinodual.control.constraints.constraint import Constraint, merged_joint_bounds
+from pinodual.control.constrained_pass import constrain
+from pinodual.control.constraints.constraint import Constraint
 from pinodual.control.constraints.velocity import split_speed_limits
-from pinodual.control.hierarchy import (
-    HIERARCHY_METHODS,
-    HierarchyMethod,
-    solve_box_hierarchy,
-    solve_hierarchy,
+from pinodual.control.hierarchy import HierarchyMethod
+from pinodual.control.linalg import DEFAULT_RCOND
+from pinodual.control.plan import HDR, HEADER, PHASE, STEP, workspace
+from pinodual.control.planner import External, StackItem, plan_step
+from pinodual.control.priority.gram_schmidt import COND_LIMIT, solve_scratch_size
+from pinodual.control.priority.solvers import (
+    ConstrainedSolver,
+    PriorityProblem,
+    PrioritySolver,
+    priority_solver,
 )
-from pinodual.control.linalg import DEFAULT_RCOND, svd_pseudo_inverse
+from pinodual.control.priority.solvers import constrained_solver as constrained_solver_for
+from pinodual.control.speed_limits import limit_speed
 from pinodual.control.tasks.targets import Trajectory
 from pinodual.control.tasks.task import ChangeCounter, Task
 from pinodual.exceptions import ArgumentTypeError, DimensionError, ModelError, OptionError
@@ -153,11 +153,12 @@ class TaskStack:
         solver: ``"fast"`` (default): compiled Gram-Schmidt solution of the same
             equations, falling back to the SVD whenever a (projected) Jacobian has
             an infinity-norm condition number above 1e6; ``"svd"``: always the
-            rank-revealing SVD of :mod:`pinodual.control.linalg`. Both give the
-            same qdot to rounding error (1e-12 relative on the tests'
-            configurations; a few 1e-10 close to the condition limit). A larger
-            ``rcond`` lowers the fast solver's condition limit, so both drop the
-            same directions.
+            rank-revealing SVD (:mod:`pinodual.control.priority.svd`); or an
+            instance of a :class:`~pinodual.control.priority.solvers.PrioritySolver`
+            subclass. Both built-in solvers give the same qdot to rounding error
+            (1e-12 relative on the tests' configurations; a few 1e-10 close to the
+            condition limit). A larger ``rcond`` lowers the fast solver's condition
+            limit, so both drop the same directions.
 
         constraints: Hard constraints on qdot held above every level
             (:mod:`pinodual.control.constraints`). When the equality-only
@@ -169,7 +170,9 @@ class TaskStack:
             ``method="scale-levels"`` or ``"scale-all"`` (at most one of each) is
             kept by scaling instead (see the module docstring).
         constrained_solver: ``"daqp-hierarchical"`` (default) or ``"cascade"``
-            (see :mod:`pinodual.control.hierarchy`; both exact to rounding).
+            (see :mod:`pinodual.control.hierarchy`; both exact to rounding), or an
+            instance of a :class:`~pinodual.control.priority.solvers.ConstrainedSolver`
+            subclass.
 
     Attributes:
         arm: The arm every task acts on.
@@ -192,8 +195,8 @@ class TaskStack:
         DimensionError: No tasks, an empty level or repeated names (of tasks or
             of constraints).
         ModelError: Tasks or constraints built on different arms.
-        OptionError: Unknown projection or solver, bad damping or rcond, or more
-            JointVelocityLimits with the same scaling method.
+        OptionError: Unknown projection or solver name, bad damping or rcond, or
+            more JointVelocityLimits with the same scaling method.
 
     """
 
@@ -203,9 +206,9 @@ class TaskStack:
         projection: Projection = "paper",
         damping: float = 0.0,
         rcond: float = DEFAULT_RCOND,
-        solver: Solver = "fast",
+        solver: Solver | PrioritySolver = "fast",
         constraints: Iterable[Constraint] = (),
-        constrained_solver: HierarchyMethod = "daqp-hierarchical",
+        constrained_solver: HierarchyMethod | ConstrainedSolver = "daqp-hierarchical",
     ) -> None:
         self.levels = _levels(levels)
         self.tasks = [task for level in self.levels for task in level]
@@ -220,7 +223,8 @@ class TaskStack:
                     f"'{self.tasks[0].name}': build every task of a stack on one arm"
                 )
         self.projection = choice(projection, "projection", PROJECTIONS)
-        self.solver = choice(solver, "solver", SOLVERS)
+        self._solver = priority_solver(solver, "solver")
+        self.solver = solver
         self.damping = finite_float(damping, "damping", lo=0.0)
         self.rcond = finite_float(rcond, "rcond", lo=0.0, hi=1.0)
         # The fast solver keeps a level only while its infinity-norm condition number
@@ -245,8 +249,9 @@ class TaskStack:
                 "deprecated: give the stack JointVelocityLimits(arm, method='scale-levels') "
                 "among its constraints; the next release removes it", DeprecationWarning,
                 stacklevel=2)
-        choice(constrained_solver, "constrained_solver", HIERARCHY_METHODS)
-        self.constrained_solver: HierarchyMethod = constrained_solver
+        self._constrained = constrained_solver_for(constrained_solver, "constrained_solver")
+        self.constrained_solver = constrained_solver
+        self._takes_bounds = self._constrained.takes_bounds
         self.constrained_steps = 0
         self.relaxed_steps = 0
         self._guess: NDArray[np.int8] | None = None
@@ -260,41 +265,34 @@ class TaskStack:
         self._offsets = np.cumsum([0, *sizes]).astype(np.int64)
         self._cond_limit = COND_LIMIT if self.rcond == 0.0 else min(
             COND_LIMIT, 1.0 / (self.rcond * max(sizes)))
-        self._fast = self.solver == "fast"
-        # the compiled step's condition limit; -1 leaves the solution to the SVD path
-        self._step_cond = self._cond_limit if self._fast else -1.0
+        # the compiled step's condition limit; -1 leaves the solution to the solver
+        limit = self._solver.compiled_limit(self._cond_limit)
+        self._fast = limit is not None
+        self._step_cond = -1.0 if limit is None else float(limit)
         m = int(self._offsets[-1])
         n_items = len(self.tasks)
         m_max = max(sizes)
-        # One float workspace for the compiled step; the stack's buffers are views of it.
-        regions = [("e", m), ("J", m * nv), ("xd", m), ("r", m), ("u", m), ("qdot", nv),
-                   ("Qa", nv * nv), ("sw", n_items), ("eye", 16),
-                   ("fscr", K.FRAME_SCRATCH + 3 * nv), ("cond", 1),
-                   ("sscr", int(K.solve_scratch_size(nv, m_max)))]
-        starts: dict[str, int] = {}
-        size = 0
-        for name, n in regions:
-            starts[name], size = size, size + n
-        self._W = np.zeros(size)
-        self._wstart = starts
+        # One float workspace for the compiled step (its regions declared in
+        # pinodual.control.plan); the stack's buffers are views of it.
+        ws = workspace(m, nv, n_items, int(solve_scratch_size(nv, m_max)))
+        self._W = np.zeros(ws.size)
+        self._ws = ws
         W = self._W
-        self._e = W[starts["e"]:starts["e"] + m]
-        self._J = W[starts["J"]:starts["J"] + m * nv].reshape(m, nv)
-        self._xd = W[starts["xd"]:starts["xd"] + m]
-        self._r = W[starts["r"]:starts["r"] + m]
-        self._u = W[starts["u"]:starts["u"] + m]
-        self._qdot = W[starts["qdot"]:starts["qdot"] + nv]
-        self._Qa = W[starts["Qa"]:starts["Qa"] + nv * nv].reshape(nv, nv)
-        W[starts["eye"]:starts["eye"] + 16] = np.eye(4).reshape(16)
-        W[starts["cond"]] = self._step_cond
+        self._e = ws.view(W, "e")
+        self._J = ws.view(W, "J").reshape(m, nv)
+        self._xd = ws.view(W, "xd")
+        self._r = ws.view(W, "r")
+        self._u = ws.view(W, "u")
+        self._qdot = ws.view(W, "qdot")
+        self._Qa = ws.view(W, "Qa").reshape(nv, nv)
+        ws.view(W, "eye")[:] = np.eye(4).reshape(16)
+        ws.view(W, "cond")[0] = self._step_cond
         self._level_slices = [slice(int(a), int(b)) for a, b in
                               zip(self._offsets[:-1], self._offsets[1:], strict=True)]
         # Per task: (task, e, J rows, xd, r rows, sqrt(weight) or 0 for an unweighted
         # level, u): the stack owns every buffer, so providers shared between tasks or
         # returning their own buffers never mix up the logged commands.
-        self._items: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
-                                NDArray[np.float64], NDArray[np.float64], float,
-                                NDArray[np.float64]]] = []
+        self._items: list[StackItem] = []
         row = 0
         self._task_level = [k for k, level in enumerate(self.levels) for _ in level]
         for level in self.levels:
@@ -304,7 +302,7 @@ class TaskStack:
                 self._items.append((task, self._e[sl], self._J[sl], self._xd[sl],
                                     self._r[sl], sw, self._u[sl]))
                 row += task.dim
-        W[starts["sw"]:starts["sw"] + n_items] = [item[5] for item in self._items]
+        ws.view(W, "sw")[:] = [item[5] for item in self._items]
         self.errors: list[NDArray[np.float64]] = [item[1] for item in self._items]
         self.commands: list[NDArray[np.float64]] = [item[6] for item in self._items]
         self._n_levels = len(self.levels)
@@ -314,106 +312,28 @@ class TaskStack:
             task.watch(self._changes)
         self._planned_changes = -1
         self._joint_data: pin.Data | None = None
-        self._plan = np.zeros(K.HEADER, dtype=np.int64)
+        self._plan = np.zeros(HEADER, dtype=np.int64)
         self._pinned: list[object] = []
         self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
                                   NDArray[np.float64]]] = []
-        self._external: list[tuple[Task, NDArray[np.float64], NDArray[np.float64],
-                                   NDArray[np.float64], NDArray[np.float64],
-                                   NDArray[np.float64]]] = []
+        # per task not wholly in the compiled step: (task, e, J, xd, r, u, whether its
+        # terms are computed in Python, whether its command is)
+        self._external: list[External] = []
         self._build_plan(self.state)
 
     def _build_plan(self, state: KinematicState) -> None:
-        """Describe the step to the compiled kernel, for states with ``state.frames``."""
-        nv = int(self.arm.nv)
-        L = self._n_levels
-        n_items = len(self._items)
-        m = int(self._offsets[-1])
-        specs = []
-        for task, *_ in self._items:
-            ts = task.kernel_terms(state)
-            gs = task.gain.kernel_gain(task.dim) if ts is not None else None
-            specs.append((ts, gs))
-        # A provider shared with a task on the Python path keeps all its tasks there.
-        by_gain: dict[int, list[int]] = {}
-        for i, (task, *_) in enumerate(self._items):
-            by_gain.setdefault(id(task.gain), []).append(i)
-        for group in by_gain.values():
-            if any(specs[i][1] is None for i in group):
-                for i in group:
-                    specs[i] = (None, None)
-        header = np.zeros(K.HEADER, dtype=np.int64)
-        ints: list[int] = []
-        extra: list[int] = []
-        pinned: list[object] = []
-        dynamic: list[tuple[str, Trajectory, NDArray[np.float64], NDArray[np.float64]]] = []
-        external = []
-        item0 = K.HEADER + L + 1
-        extra0 = item0 + n_items * K.ITEM_INTS
+        """Describe the step to the compiled kernel, for states with ``state.frames``.
 
-        def address(arr: NDArray[np.float64], shape: tuple[int, ...]) -> int:
-            if (arr.dtype != np.float64 or arr.shape != shape
-                    or not arr.flags.c_contiguous or not arr.flags.aligned):
-                raise DimensionError(f"compiled step: an array of shape {arr.shape} "
-                                     f"({arr.dtype}) where ({shape}, float64) was expected")
-            pinned.append(arr)
-            return int(arr.ctypes.data)
-
-        for (ts, gs), (task, e, J, xd, r, sw, u) in zip(specs, self._items, strict=True):
-            row = int(e.ctypes.data - self._e.ctypes.data) // 8
-            it = [0] * K.ITEM_INTS
-            it[K.IT_ROW], it[K.IT_DIM], it[K.IT_WEIGHTED] = row, task.dim, int(sw != 0.0)
-            if ts is None or gs is None:
-                external.append((task, e, J, xd, r, u))
-                ints += it
-                continue
-            if ts.kind == "frame":
-                assert ts.target is not None
-                it[K.IT_TASK] = K.TASK_FRAME
-                it[K.IT_F], it[K.IT_REF] = ts.frame, ts.reference
-                it[K.IT_MOVES] = int(ts.reference_moves)
-                it[K.IT_R0], it[K.IT_R1] = ts.rows
-                if ts.target.is_constant:
-                    Hd, vel = ts.target.sample_arrays(0.0)
-                else:
-                    Hd, vel = np.zeros((4, 4)), np.zeros(6)
-                    dynamic.append((task.name, ts.target, Hd, vel))
-                it[K.IT_A], it[K.IT_B] = address(Hd, (4, 4)), address(vel, (6,))
-            else:
-                assert ts.indices is not None and ts.joint_target is not None
-                it[K.IT_TASK] = K.TASK_JOINT
-                it[K.IT_A] = extra0 + len(extra)
-                extra += [int(j) for j in ts.indices]
-                it[K.IT_B] = address(ts.joint_target, (task.dim,))
-            if gs.kind == "fixed":
-                it[K.IT_GAIN] = K.GAIN_FIXED
-                it[K.IT_GA] = address(gs.arrays[0], (task.dim,))
-            else:
-                it[K.IT_GAIN] = K.GAIN_NIPID
-                it[K.IT_GA] = address(gs.arrays[0], (task.dim, 7))
-                it[K.IT_GB] = address(gs.arrays[1], (K.NIPID_PARAMS,))
-            ints += it
-        st = self._wstart
-        header[K.HDR_ITEMS], header[K.HDR_LEVELS], header[K.HDR_NV] = n_items, L, nv
-        header[K.HDR_M], header[K.HDR_OFFSETS], header[K.HDR_ITEM0] = m, K.HEADER, item0
-        header[K.HDR_WSIZE] = self._W.shape[0]
-        for key, name in ((K.HDR_E, "e"), (K.HDR_J, "J"), (K.HDR_XD, "xd"), (K.HDR_R, "r"),
-                          (K.HDR_U, "u"), (K.HDR_QDOT, "qdot"), (K.HDR_QA, "Qa"),
-                          (K.HDR_SW, "sw"), (K.HDR_EYE, "eye"), (K.HDR_FSCR, "fscr"),
-                          (K.HDR_SSCR, "sscr")):
-            header[key] = st[name]
-        header[K.HDR_SSIZE] = self._W.shape[0] - st["sscr"]
-        # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
-        # the stack's own state, which reads Pinocchio's joint data in place
+        :func:`~pinodual.control.planner.plan_step` writes the plan; the stack keeps
+        what it needs to step it.
+        """
         own = self.state
-        addressed = (own.buffers.moving and state.frames is own.frames
-                     and self._state_into_plan(header, own))
-        fused = addressed and not external
-        self._plan = np.concatenate([header, self._offsets, np.array(ints, dtype=np.int64),
-                                     np.array(extra, dtype=np.int64)]).astype(np.int64)
-        self._pinned = pinned
-        self._dynamic = dynamic
-        self._external = external
+        planned = plan_step(self._items, self._offsets, self._ws, self._W, self._e, state, own,
+                            self._siciliano)
+        self._plan = planned.plan
+        self._pinned = planned.pinned
+        self._dynamic = planned.dynamic
+        self._external = planned.external
         self._plan_frames = state.frames
         self._planned_changes = self._changes.value
         # after the solution: the level speed scaling (a speed limit's, or a provider's
@@ -421,54 +341,26 @@ class TaskStack:
         self._limits_speed = self._speed_levels or any(task.gain.limits_joint_speed
                                                        for task in self.tasks)
         self._post = self._limits_speed or bool(self.constraints) or self._scale_all is not None
+        # velocity(q) in one Pinocchio and one compiled call: every task compiled, on
+        # the stack's own state, which reads Pinocchio's joint data in place
+        fused = planned.with_state and not planned.external
         # the state velocity(q) steps in one call (None: none), and whether its qdot is
         # returned as computed (fast solver, nothing applied after it)
         self._fused_state = own if fused else None
         # the state velocity(q) steps in two compiled calls around the tasks outside them
-        self._split_state = own if addressed and not fused else None
+        self._split_state = own if planned.with_state and not fused else None
         self._q_shape = own.q.shape
         # the Pinocchio data whose joint pass those two paths run (the state's own)
         self._joint_data = own.buffers.data
         self._plain = self._fast and not self._post
 
-    def _state_into_plan(self, header: NDArray[np.int64], own: KinematicState) -> bool:
-        """Write the addresses of ``own``'s arrays and of the workspace into the header.
-
-        For :func:`~pinodual.control._kernels.planned_step`, which reads them as
-        arrays of the shapes checked here: the state's arrays are made once, at its
-        construction, and live as long as it does (the stack holds it); the
-        workspace lives as long as the stack. False, with nothing written, when
-        the state cannot be stepped that way.
-        """
-        b = own.buffers
-        oMi = b.joint_placements
-        if oMi is None:
-            return False
-        nv, k = int(self.arm.nv), len(own.frames)
-        arrays = ((K.HDR_S_Q, b.q, (int(b.q.shape[0]),), _F64),
-                  (K.HDR_S_JWT, b.joint_jacobian_T, (nv, 6), _F64),
-                  (K.HDR_S_OMI, oMi, (oMi.shape[0], 12), _F64),
-                  (K.HDR_S_META, b.frame_meta, (k, 2 + nv), np.dtype(np.int64)),
-                  (K.HDR_S_PLACEMENT, b.frame_placements, (k, 12), _F64),
-                  (K.HDR_S_H, b.H, (k, 4, 4), _F64),
-                  (K.HDR_S_J, b.J, (k, 6, nv), _F64),
-                  (K.HDR_S_W, self._W, (int(self._W.shape[0]),), _F64))
-        for _key, arr, shape, dtype in arrays:
-            if (arr.dtype != dtype or arr.shape != shape or not arr.flags.c_contiguous
-                    or not arr.flags.aligned):
-                return False
-        for key, arr, _shape, _dtype in arrays:
-            header[key] = int(arr.ctypes.data)
-        header[K.HDR_S_NQ], header[K.HDR_S_NJ], header[K.HDR_S_K] = (
-            b.q.shape[0], oMi.shape[0], k)
-        header[K.HDR_S_SICILIANO] = int(self._siciliano)
-        header[K.HDR_S_COND] = self._wstart["cond"]
-        header[K.HDR_S_READY] = 1
-        return True
-
     @property
     def compiled(self) -> list[bool]:
-        """Per task, whether the compiled step computes it (else :meth:`Task.terms_into`)."""
+        """Per task, whether the compiled step computes it wholly: its terms and its command.
+
+        False when :meth:`Task.terms_into` computes its terms or
+        :meth:`GainProvider.command_into` its command.
+        """
         ext = {id(item[0]) for item in self._external}
         return [id(task) not in ext for task in self.tasks]
 
@@ -507,10 +399,10 @@ class TaskStack:
         pin.computeJointJacobians(self.arm.model, self._joint_data, q)
         if self._dynamic:
             self._sample_targets(t)
-        code = planned_step(q, self._plan, dt, self.damping)
+        code = planned_step(q, self._plan, t, dt, self.damping)
         if code == self._n_levels and self._plain:
             return self._qdot.copy()
-        if code == K.STEP_BAD_Q:
+        if code == STEP.bad_q:
             raise DimensionError("q must be finite")  # the state is left as it was
         return self._after(state, self._finish(code, state), dt)
 
@@ -523,17 +415,26 @@ class TaskStack:
         compiled step run between them.
         """
         pin.computeJointJacobians(self.arm.model, self._joint_data, q)
-        code = planned_frames(q, self._plan)
-        if code == K.STEP_BAD_Q:
+        if self._dynamic:
+            self._sample_targets(t)
+        code = planned_frames(q, self._plan, t)
+        if code == STEP.bad_q:
             raise DimensionError("q must be finite")  # the state is left as it was
         if code != 0:
             return self.velocity_at(state.update(q), t, dt)
-        self._sample_targets(t)
-        for task, e, J, xd, r, u in self._external:
-            task.terms_into(state, t, e, J, xd)
-            task.gain.command_into(e, dt, xd, r, u)
-        code = planned_terms(self._plan, dt, self.damping)
+        self._run_external(state, t, dt)
+        code = planned_terms(self._plan, t, dt, self.damping)
+        if code == self._n_levels and self._plain:
+            return self._qdot.copy()
         return self._after(state, self._finish(code, state), dt)
+
+    def _run_external(self, state: KinematicState, t: float, dt: float) -> None:
+        """The terms and commands outside the compiled step, in task order."""
+        for task, e, J, xd, r, u, python_terms, python_gain in self._external:
+            if python_terms:
+                task.terms_into(state, t, e, J, xd)
+            if python_gain:
+                task.gain.command_into(e, dt, xd, r, u)
 
     def velocity_at(self, state: KinematicState, t: float, dt: float) -> NDArray[np.float64]:
         """Joint velocity qdot [rad/s] from a kinematic state computed by the caller.
@@ -551,19 +452,28 @@ class TaskStack:
                 or self._planned_changes != self._changes.value:
             self._build_plan(state)
         self._sample_targets(t)
-        for task, e, J, xd, r, u in self._external:
-            task.terms_into(state, t, e, J, xd)
-            task.gain.command_into(e, dt, xd, r, u)
         b = state.buffers
-        code = stack_step(b.H, b.J, b.q, self._plan, self._W, dt,
-                          self._siciliano, self.damping, self._step_cond)
+        if self._external:
+            # the compiled terms, the others' terms and commands, then the compiled rest
+            code = stack_step(b.H, b.J, b.q, self._plan, self._W, t, dt, self._siciliano,
+                              self.damping, self._step_cond, PHASE.terms)
+            if code < 0:
+                return self._finish(code, state)
+            self._run_external(state, t, dt)
+            phase = PHASE.rest
+        else:
+            phase = PHASE.all
+        code = stack_step(b.H, b.J, b.q, self._plan, self._W, t, dt,
+                          self._siciliano, self.damping, self._step_cond, phase)
         return self._after(state, self._finish(code, state), dt)
 
     def _after(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                ) -> NDArray[np.float64]:
         """The level speed scaling, then the constraints, then the scaling of qdot."""
-        if self._limits_speed:
-            qdot = self._limit_speed(qdot)
+        if self._limits_speed:  # by priority (pinodual.control.speed_limits)
+            qdot = limit_speed(qdot, self._speed_vmax, self._r, self._items, self._level_slices,
+                               self._task_level,
+                               lambda r, levels: self._solve(r, levels, count=False))
         if self.constraints:
             qdot = self._constrain(state, qdot, dt)
         if self._scale_all is not None:
@@ -578,147 +488,58 @@ class TaskStack:
                 raise DimensionError(f"task '{name}': target arrays have the wrong shape")
 
     def _finish(self, code: int, state: KinematicState) -> NDArray[np.float64]:
-        """Joint velocity for the compiled step's result code (SVD path if it handed over)."""
-        if code == self._n_levels and self.solver == "fast":
+        """Joint velocity for the compiled step's result code (the solver's if it handed over)."""
+        if code == self._n_levels and self._fast:
             return self._qdot.copy()
-        if code == K.STEP_GAIN_FAILED:
-            task = self._items[int(self._plan[K.HDR_ERR_ITEM])][0]
-            raise task.gain.kernel_error(int(self._plan[K.HDR_ERR_COMP]))
+        if code == STEP.gain_failed:
+            task = self._items[int(self._plan[HDR.err_item])][0]
+            raise task.gain.kernel_error(int(self._plan[HDR.err_comp]))
+        if code == STEP.terms_failed:
+            task = self._items[int(self._plan[HDR.err_item])][0]
+            raise DimensionError(f"task '{task.name}': its compiled terms function returned "
+                                 "False")
         if code < 0:
             raise DimensionError("the stack's compiled step does not fit its buffers "
                                  f"(state frames {state.frames})")
-        if self.solver == "fast":
+        problem = self._problem(self._r, self._n_levels)
+        if self._fast:  # the compiled solve declined a level
             self.fallbacks += 1
-        return self._solve_svd(self._J, self._r)
+            return self._solver.fallback(problem)
+        return self._solver.solve(problem)[0]
+
+    def _problem(self, r: NDArray[np.float64], levels: int) -> PriorityProblem:
+        rows = int(self._offsets[levels])
+        return PriorityProblem(self._J[:rows], r[:rows], self._offsets[:levels + 1],
+                               self._siciliano, self.damping, self.rcond, self._cond_limit)
 
     def _solve(self, r: NDArray[np.float64], levels: int | None = None, count: bool = True
                ) -> NDArray[np.float64]:
         """Joint velocity of this step's Jacobians for the right-hand sides ``r`` (new array).
 
         With ``levels``, the solution of the stack cut after its first ``levels`` levels;
-        ``count=False`` keeps a hand-over to the SVD out of :attr:`fallbacks`.
+        ``count=False`` keeps a hand-over to a fallback out of :attr:`fallbacks`.
         """
-        n_levels = len(self.levels) if levels is None else levels
-        rows = int(self._offsets[n_levels])
-        if self.solver == "fast":
-            solved = stack_solve(self._J[:rows], r[:rows], self._offsets[:n_levels + 1],
-                                 self._siciliano, self.damping, self._qdot, self._Qa,
-                                 self._cond_limit)
-            if solved == n_levels:
-                return self._qdot.copy()
-            if count:
-                self.fallbacks += 1
-        return self._solve_svd(self._J[:rows], r[:rows], n_levels)
-
-    def _limit_speed(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Scale the levels' right-hand sides, by priority, into the joint speed limits.
-
-        The solution is linear in the right-hand sides, so qdot is a sum of parts,
-        in priority order: for each level k, its feed-forward's and its commands'
-        own motion (the stack cut after level k, with only level k's rows), then
-        what the levels below k do to hold their tasks against that motion (the
-        whole stack with only level k's rows, minus the own motion; zero with the
-        paper's projection). When qdot exceeds the model's velocity limits, each
-        part in this order is scaled by the largest factor in [0, 1] that keeps
-        every joint within them given the parts before it, so a lower level is
-        slowed down before a higher one. Every part of level k lies in the null
-        space of the levels above k, so the priorities hold: J_1 qdot is level
-        1's scaled right-hand side. The tasks' commands are scaled by their
-        level's command factor and their providers told through
-        ``command_scaled``.
-        """
-        lim = self._speed_vmax * (1.0 - 1e-9)
-        if np.all(np.abs(qdot) <= lim):
-            return qdot
-        r_ff = np.empty_like(self._r)
-        row = 0
-        for _task, _e, _J, xd, _rows, sw, _u in self._items:
-            r_ff[row:row + xd.size] = xd * sw if sw else xd
-            row += xd.size
-        r_fb = self._r - r_ff
-        base = np.zeros_like(qdot)
-
-        def fit(part: NDArray[np.float64]) -> float:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = np.where(part > 0.0, (lim - base) / part,
-                                np.where(part < 0.0, (-lim - base) / part, np.inf))
-            return float(min(1.0, max(0.0, float(np.min(room)))))
-
-        scales = []
-        last = len(self.levels) - 1
-        for k, sl in enumerate(self._level_slices):
-            factors = []
-            hold = np.zeros_like(qdot)
-            for src in (r_ff, r_fb):
-                r_sel = np.zeros_like(self._r)
-                r_sel[sl] = src[sl]
-                own = self._solve(r_sel, k + 1, count=False)
-                s = fit(own)
-                base = base + s * own
-                factors.append(s)
-                if k < last:
-                    hold += s * (self._solve(r_sel, count=False) - own)
-            if k < last:
-                base = base + fit(hold) * hold
-            scales.append(factors[1])
-        for (task, _e, _J, _xd, _r, _sw, u), k in zip(self._items, self._task_level,
-                                                      strict=True):
-            if scales[k] < 1.0:
-                u *= scales[k]
-                task.gain.command_scaled(scales[k])
-        return base
+        qdot, handed_over = self._solver.solve(
+            self._problem(r, len(self.levels) if levels is None else levels))
+        if handed_over and count:
+            self.fallbacks += 1
+        return qdot
 
     def _constrain(self, state: KinematicState, qdot: NDArray[np.float64], dt: float
                    ) -> NDArray[np.float64]:
-        """The equality-only qdot if it meets every constraint row, else the constrained one.
+        """The joint velocity held to the constraints (:func:`.constrained_pass.constrain`).
 
-        When every constraint declares :meth:`~pinodual.Constraint.joint_bounds`
-        their bounds are merged and the stacked levels solved in place
-        (:func:`~pinodual.control.hierarchy.solve_box_hierarchy`); otherwise the
-        rows go to :func:`~pinodual.control.hierarchy.solve_hierarchy`. Both give
-        the same answer. The previous step's active bounds are the solver's first
-        guess: that changes how fast the answer comes, not the answer (the solver
-        certifies the active set it returns).
+        Not trying the equality-only optimum first with the undamped
+        Siciliano-Slotine projection: its qdot, just checked against the rows, is
+        that optimum.
         """
-        bounds = (merged_joint_bounds(self.constraints, state, dt)
-                  if self.constrained_solver == "daqp-hierarchical" else None)
-        if bounds is not None:
-            lb, ub = bounds
-            if bounds_hold(lb, ub, qdot):  # to 1e-12 relative, as rows_hold
-                self._guess = None
-                return qdot
-            self.constrained_steps += 1
-            result = solve_box_hierarchy(self._J, self._r, self._offsets, lb, ub, self.rcond,
-                                         self._try_equalities(), self._first_guess(qdot))
-        else:
-            rows = [c.rows(state, dt) for c in self.constraints]
-            if all(rows_hold(r.A, r.lower, r.upper, qdot) for r in rows):  # to 1e-12 relative
-                self._guess = None
-                return qdot
-            self.constrained_steps += 1
-            C = np.vstack([r.A for r in rows])
-            lower = np.concatenate([r.lower for r in rows])
-            upper = np.concatenate([r.upper for r in rows])
-            levels = [(self._J[sl], self._r[sl]) for sl in self._level_slices]
-            result = solve_hierarchy(levels, C, lower, upper, self.rcond,
-                                     self.constrained_solver,
-                                     try_equalities=self._try_equalities(),
-                                     guess=self._first_guess(qdot))
-        self.relaxed_steps += int(result.relaxed)
-        self._guess = result.active if result.active.shape == qdot.shape else None
-        return result.qdot
-
-    def _try_equalities(self) -> bool:
-        """Whether the solver should try the equality-only optimum first.
-
-        Not with the undamped Siciliano-Slotine projection: its qdot, just checked
-        against the rows, is that optimum.
-        """
-        return not (self._siciliano and self.damping == 0.0)
-
-    def _first_guess(self, qdot: NDArray[np.float64]) -> NDArray[np.int8]:
-        """The previous step's active bounds, or none held."""
-        return self._guess if self._guess is not None else np.zeros(qdot.shape[0], np.int8)
+        step = constrain(self._constrained, self._takes_bounds, self.constraints, state, qdot,
+                         dt, self._J, self._r, self._offsets, self._level_slices, self.rcond,
+                         not (self._siciliano and self.damping == 0.0), self._guess)
+        self.constrained_steps += int(step.constrained)
+        self.relaxed_steps += int(step.relaxed)
+        self._guess = step.active
+        return step.qdot
 
     def check_terms_finite(self, t: float) -> None:
         """Check the error, Jacobian and feed-forward of every task at the last step.
@@ -733,41 +554,6 @@ class TaskStack:
                 if not np.all(np.isfinite(arr)):
                     raise DimensionError(f"task '{task.name}': {what} is not finite at "
                                          f"t = {t:g} s (is its target a finite pose?)")
-
-    def _solve_svd(
-        self, J_all: NDArray[np.float64], r_all: NDArray[np.float64],
-        levels: int | None = None,
-    ) -> NDArray[np.float64]:
-        """The same equations through the rank-revealing SVD at every level (robust path).
-
-        With ``levels``, only the first ``levels`` levels (the rows they hold).
-        """
-        n = J_all.shape[1]
-        qdot = np.zeros(n)
-        N: NDArray[np.float64] | None = None
-        n_levels = len(self.levels) if levels is None else levels
-        last = n_levels - 1
-        for k, sl in enumerate(self._level_slices[:n_levels]):
-            J = J_all[sl]
-            r = r_all[sl]
-            if self.projection == "paper":
-                pi = svd_pseudo_inverse(J, self.damping, self.rcond)
-                step = pi.pinv @ r
-                qdot += step if N is None else N @ step
-                if k < last:
-                    if N is None:
-                        N = np.eye(n) - pi.row_basis.T @ pi.row_basis
-                    else:
-                        basis = svd_pseudo_inverse(J @ N, 0.0, self.rcond).row_basis
-                        N = N - basis.T @ basis
-            else:
-                JN = J if N is None else J @ N
-                pi = svd_pseudo_inverse(JN, self.damping, self.rcond)
-                qdot += pi.pinv @ (r - J @ qdot)
-                if k < last:
-                    base = np.eye(n) if N is None else N
-                    N = base - pi.row_basis.T @ pi.row_basis
-        return qdot
 
     def __reduce__(self) -> tuple[Any, ...]:
         """Copies and pickles rebuild the stack from its levels, options and constraints.
@@ -796,8 +582,8 @@ class TaskStack:
 
 
 def _rebuilt_stack(levels: list[list[Task]], projection: Projection, damping: float,
-                   rcond: float, solver: Solver, constraints: list[Constraint],
-                   constrained_solver: HierarchyMethod,
+                   rcond: float, solver: Solver | PrioritySolver, constraints: list[Constraint],
+                   constrained_solver: HierarchyMethod | ConstrainedSolver,
                    counters: tuple[int, int, int, NDArray[np.int8] | None, int]) -> TaskStack:
     """A :class:`TaskStack` rebuilt from its parts (:meth:`TaskStack.__reduce__`)."""
     with warnings.catch_warnings():  # the original warned about its providers already
