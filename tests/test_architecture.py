@@ -462,9 +462,7 @@ MAX_MODULE_LINES = 600
 
 KNOWN_LARGE_MODULES: dict[str, str] = {
     # later points of the same architecture issue, on other branches
-    "pinodual.io.folders": "the output-folder helpers, not yet split",
     "pinodual.models.dual_arm": "DualArm and its constructors, not yet split",
-    "pinodual.viz.scene": "the viewer's scene, not yet split from the experiment reading",
     "pinodual.study.experiments": "experiment files: reading, checking, building; not split",
     "pinodual.study.sweep": "sweeps: files, journal and the Dask driver, not yet split",
 }
