@@ -121,11 +121,13 @@ def _add_cluster_flags(p: argparse.ArgumentParser, default: str) -> None:
 
 def register(sub: Any) -> None:
     """Add the sub-commands to ``sub`` (an argparse sub-parser action)."""
-    from pinodual.study.experiments import GAINS
+    from pinodual.study.spec.gains import GAIN_PROVIDERS
 
+    gains = GAIN_PROVIDERS.names()
     p = sub.add_parser("run", help="run one experiment with one controller")
     p.add_argument("config", type=path_arg, metavar="CONFIG.toml", help="experiment file")
-    p.add_argument("--gains", choices=GAINS, required=True, help="controller")
+    p.add_argument("--gains", choices=gains, required=True,
+                   help="controller: " + "; ".join(f"{k.name}, {k.summary}" for k in GAIN_PROVIDERS))
     p.add_argument("--out", type=path_arg, required=True, metavar="DIR",
                    help="results folder: new, empty, or one pinodual wrote (then replaced)")
     p.add_argument("--seed", type=_nonneg_int, default=None,
@@ -161,7 +163,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser("view", help="live meshcat viewer (127.0.0.1) of q0 or of a run")
     p.add_argument("config", type=path_arg, nargs="?", default=None, metavar="CONFIG.toml")
-    p.add_argument("--gains", choices=GAINS, default=None, help="controller of the run")
+    p.add_argument("--gains", choices=gains, default=None, help="controller of the run")
     p.add_argument("--host", type=_host, default="127.0.0.1",
                    help="address the viewer listens on (default 127.0.0.1, this machine only)")
     p.add_argument("--port", type=_port, default=None,

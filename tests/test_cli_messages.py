@@ -218,9 +218,11 @@ def test_good_host_parses(host):
 # drive a run into overflow, as a hand-built stack can.
 @pytest.fixture
 def unbounded_gains(monkeypatch):
-    import pinodual.study.experiments as experiments
+    import pinodual.study.spec.gains as gains
+    import pinodual.study.spec.tasks as tasks
 
-    monkeypatch.setattr(experiments, "MAX_GAIN", math.inf)
+    monkeypatch.setattr(tasks, "MAX_GAIN", math.inf)  # K
+    monkeypatch.setattr(gains, "MAX_GAIN", math.inf)  # the NI-PID's gain
 
 
 def _diverging(tmp_path, section="fixed"):
@@ -258,7 +260,7 @@ def test_diverged_run_exits_3_and_says_when(tmp_path, gains, unbounded_gains):
 
 def test_diverged_run_prints_no_runtime_warning_in_a_real_process(tmp_path):
     cfg = _diverging(tmp_path)
-    code = ("import math, sys; import pinodual.study.experiments as e; e.MAX_GAIN = math.inf; "
+    code = ("import math, sys; import pinodual.study.spec.tasks as t; t.MAX_GAIN = math.inf; "
             "from pinodual.cli import main; sys.exit(main(sys.argv[1:]))")
     proc = subprocess.run([sys.executable, "-c", code, "run", str(cfg), "--gains", "fixed",
                            "--duration", "0.05", "--out", str(tmp_path / "out")],
