@@ -463,7 +463,6 @@ MAX_MODULE_LINES = 600
 KNOWN_LARGE_MODULES: dict[str, str] = {
     # later points of the same architecture issue, on other branches
     "pinodual.models.dual_arm": "DualArm and its constructors, not yet split",
-    "pinodual.study.experiments": "experiment files: reading, checking, building; not split",
     "pinodual.study.sweep": "sweeps: files, journal and the Dask driver, not yet split",
 }
 """Modules over :data:`MAX_MODULE_LINES` today, each with its reason (the list only shrinks)."""
