@@ -97,20 +97,20 @@ def full_disk_child() -> None:
     ``OSError(ENOSPC)``.
     """
     from pinodual.cli import main
-    from pinodual.study import sweep
+    from pinodual.study.sweep.journal import Journal
 
     where = os.environ[FULL_ENV]
     full = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
     if where.startswith("journal:"):
         at = int(where.split(":")[1])
-        write = sweep._Journal._write
+        write = Journal._write
 
-        def failing(self: sweep._Journal, text: str) -> None:
+        def failing(self: Journal, text: str) -> None:
             if self.rows == at and not text.startswith('{"pinodual_sweep_journal"'):
                 raise full
             write(self, text)
 
-        sweep._Journal._write = failing  # type: ignore[method-assign]
+        Journal._write = failing  # type: ignore[method-assign]
     else:
         def no_space(fd: int) -> None:
             raise full
