@@ -127,7 +127,8 @@ def register(sub: Any) -> None:
     p = sub.add_parser("run", help="run one experiment with one controller")
     p.add_argument("config", type=path_arg, metavar="CONFIG.toml", help="experiment file")
     p.add_argument("--gains", choices=gains, required=True,
-                   help="controller: " + "; ".join(f"{k.name}, {k.summary}" for k in GAIN_PROVIDERS))
+                   help="controller: " + "; ".join(f"{k.name}, {k.summary}"
+                                                   for k in GAIN_PROVIDERS))
     p.add_argument("--out", type=path_arg, required=True, metavar="DIR",
                    help="results folder: new, empty, or one pinodual wrote (then replaced)")
     p.add_argument("--seed", type=_nonneg_int, default=None,
