@@ -72,12 +72,7 @@ list only shrinks.
 KNOWN_CYCLES: dict[tuple[str, ...], str] = {}
 """Import cycles that remain, each with its reason (checked like the crossings)."""
 
-KNOWN_PRIVATE_READS: dict[str, str] = {
-    # models/geometry.py rebuilds merged models with the helper DualArm.from_arms uses;
-    # making that helper public is an edit of models/dual_arm.py's body (see above).
-    "pinodual.models.geometry: from pinodual.models.dual_arm import _prefixed":
-        "the model-prefix helper lives in dual_arm.py",
-}
+KNOWN_PRIVATE_READS: dict[str, str] = {}
 """Private reads that remain, each with its reason (checked like the crossings).
 
 Keys are findings of :func:`_private_reads` without their ``(line N)``.

@@ -1,16 +1,9 @@
 """The dual-arm model: frames {1}..{4}, placements, arm and relative Jacobians.
 
 Frames (the paper's Fig. 1), each a frame of the Pinocchio model, named in
-``arm.frames`` (the defaults are those of the generated models):
-
-=====  ==========  ==========================================
-frame  default     what
-=====  ==========  ==========================================
-{1}    ``a_base``  base of arm A (DH frame 0 of arm A)
-{2}    ``a_ee``    end effector of arm A (DH frame 7 of arm A)
-{3}    ``b_ee``    end effector of arm B
-{4}    ``b_base``  base of arm B
-=====  ==========  ==========================================
+``arm.frames``: {1} the base of arm A, {2} its end effector, {3} the end
+effector of arm B, {4} its base; the defaults ``a_base``, ``a_ee``, ``b_ee``,
+``b_base`` are those of the generated models (:mod:`pinodual.models.paper_frames`).
 
 ``T_ij`` is the pose of frame {j} in frame {i} (a point ``p_j`` in {j} has
 coordinates ``T_ij p_j`` in {i}); ``R_ij`` and ``t_ij`` are its rotation and
@@ -25,6 +18,13 @@ robots of :mod:`pinodual.models.presets`. Arm joints must be 1-DoF revolute
 or prismatic joints; continuous joints (nq = 2) are refused in an arm, and
 can only be locked.
 
+The constructors' work is done in modules of their own: one URDF reduced to its
+arms (:mod:`pinodual.models.reduction`), two single-arm models merged
+(:mod:`pinodual.models.merge`), the arms' joints and their checks
+(:mod:`pinodual.models.arm_joints`), frame numbers to names
+(:mod:`pinodual.models.paper_frames`); the former method names are
+:mod:`pinodual.models.deprecated_names`.
+
 Every method computes from its own ``q`` argument, on a Pinocchio ``Data`` of
 its own: nothing is cached between calls, and what a user does to
 ``arm.data`` (which is there for other libraries) cannot change a result.
@@ -32,41 +32,33 @@ its own: nothing is cached between calls, and what a user does to
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from pinodual._deprecation import deprecated
-from pinodual._validate import check_rotation, file_path, folders, ordered_names, shown
-from pinodual.exceptions import (
-    ArgumentTypeError,
-    DimensionError,
-    DimensionTypeError,
-    FrameNotFound,
-    ModelError,
-)
+from pinodual._validate import file_path, shown
+from pinodual.exceptions import ArgumentTypeError, DimensionError, DimensionTypeError, ModelError
 from pinodual.kinematics.frames import frame_pose, frame_relative_jacobian
 from pinodual.kinematics.state import KinematicState
-from pinodual.models.catalogue import lookup
-from pinodual.models.dh import DHTable
-from pinodual.models.loading import (
-    MimicJoint,
-    frame_id,
-    load_model_from_string,
-    load_urdf_file,
-    mimic_joints,
-    parse_urdf,
+from pinodual.models.arm_joints import (
+    JointSpec,
+    check_arms,
+    check_one_dof,
+    select_joints,
+    within_limits,
 )
+from pinodual.models.catalogue import lookup
+from pinodual.models.deprecated_names import DeprecatedNames
+from pinodual.models.dh import DHTable
+from pinodual.models.loading import frame_id, given_package_dirs, load_model_from_string
+from pinodual.models.merge import ArmPart, merge_arms
+from pinodual.models.paper_frames import FRAMES, check_frames, frame_map, resolve_frame
+from pinodual.models.reduction import reduce_to_arms
 
 __all__ = ["BAXTER_B_OFFSET", "BAXTER_Q0_ARM", "FRAMES", "ArmPart", "DualArm", "JointSpec"]
-
-FRAMES = {1: "a_base", 2: "a_ee", 3: "b_ee", 4: "b_base"}
-"""The paper's frame numbers and the default model frame names they map to."""
 
 BAXTER_Q0_ARM = (0.0, 0.6, 0.0, 1.2, 0.0, 0.9, 0.0)
 """Start joint angles of each Baxter arm [rad] (Table 1 coordinates).
@@ -84,277 +76,8 @@ Arm A's base at the origin, arm B's 0.5 m along -y, bases parallel: the
 the sign). Before this release ``DualArm.baxter()`` put it at (0, +0.5, 0) m.
 """
 
-JointSpec = str | Sequence[str]
-"""An arm's joints: a name prefix (``"left_"``: every joint whose name starts
-with it, in model order) or a list or tuple of joint names (in that order).
-Unordered collections (``set``, ``frozenset``, dict views) are refused with
-:class:`~pinodual.ArgumentTypeError`: their order, hence the order of the
-arm's joints, can change from one process to the next."""
 
-_ROLES = {1: "a_base", 2: "a_ee", 3: "b_ee", 4: "b_base"}  # keyword naming each frame
-
-
-# -- helpers: names, candidates, mimic joints -----------------------------------------
-def _closest(name: str, names: Sequence[str]) -> list[str]:
-    """Up to 5 of ``names`` closest to ``name`` (difflib ratio, then substrings)."""
-    close = difflib.get_close_matches(name, list(names), n=5, cutoff=0.6)
-    low = name.lower()
-    for other in names:
-        if len(close) >= 5:
-            break
-        if other not in close and low and (low in other.lower() or other.lower() in low):
-            close.append(other)
-    return close
-
-
-def _listing(what: str, names: Sequence[str], limit: int = 40) -> str:
-    shown = ", ".join(names[:limit])
-    more = "" if len(names) <= limit else f", ... ({len(names)} in all)"
-    return f"{what} are: {shown}{more}"
-
-
-def _missing_frames(model: pin.Model, wanted: Sequence[tuple[str, str]]) -> None:
-    """Raise FrameNotFound if a ``(name, role)`` frame is missing, listing candidates.
-
-    The message names every missing frame with its role (the keyword or frame
-    number it was given for), the closest names of the model, then all frames.
-    """
-    missing = [(n, r) for n, r in wanted if not model.existFrame(n)]
-    if not missing:
-        return
-    frames = [f.name for f in model.frames]
-    exc = FrameNotFound(missing[0][0], frames)
-    hints = []
-    for name, _ in missing:
-        close = _closest(name, frames)
-        if close:
-            to = "" if len(missing) == 1 else f" to {name}"
-            hints.append(f"closest{to}: {', '.join(close)}; ")
-    shown = ", ".join(f"{n} ({r})" for n, r in missing)
-    exc.args = (f"the model lacks frame(s) {shown}; {''.join(hints)}"
-                f"{_listing('frames', frames)}",)
-    raise exc
-
-
-def _joint_names(model: pin.Model) -> list[str]:
-    return [str(model.names[j]) for j in range(1, model.njoints)]
-
-
-def _load(path: str | Path, package_dirs: Sequence[Path] = ()
-          ) -> tuple[pin.Model, bytes, dict[str, MimicJoint]]:
-    """Read and screen a URDF file: (full model, its text, its mimic joints).
-
-    Mimic joints are accepted here and built as independent joints; the caller
-    refuses them in an arm and locks them otherwise (at their master's value).
-    """
-    model, raw = load_urdf_file(path, allow_mimic=True, extra_packages=package_dirs)
-    return model, raw, mimic_joints(parse_urdf(raw, str(path), allow_mimic=True), str(path))
-
-
-def _select(model: pin.Model, spec: JointSpec, arm: str, keyword: str) -> list[str]:
-    """Joint names of one arm from a prefix or a list (see :data:`JointSpec`)."""
-    names = _joint_names(model)
-    if isinstance(spec, str):
-        chosen = [n for n in names if n.startswith(spec)]
-        if not chosen:
-            raise ModelError(f"arm {arm} ({keyword}={spec!r}): no joint name starts with "
-                             f"{spec!r}; {_listing('joints', names)}")
-        return chosen
-    chosen = ordered_names(spec, keyword,
-                           "a list or tuple of joint names, or a name prefix (str)")
-    if not chosen:
-        raise ModelError(f"arm {arm} ({keyword}): the joint list is empty; "
-                         f"{_listing('joints', names)}")
-    for n in chosen:
-        if n not in names:
-            raise _unknown_joint(f"arm {arm} ({keyword}): joint", n, names)
-    if len(set(chosen)) != len(chosen):
-        raise ModelError(f"arm {arm} ({keyword}): a joint is listed twice: {chosen}")
-    return chosen
-
-
-def _unknown_joint(what: str, name: str, names: Sequence[str]) -> ModelError:
-    """``{what} '{name}' not found``, the closest names, then every joint, on one line."""
-    close = _closest(name, names)
-    hint = f"closest: {', '.join(close)}; " if close else ""
-    return ModelError(f"{what} '{name}' not found; {hint}{_listing('joints', names)}")
-
-
-def _lock_configuration(
-    model: pin.Model, keep: Sequence[str], locked: Mapping[str, float],
-    mimics: Mapping[str, MimicJoint], source: str,
-) -> tuple[list[int], NDArray[np.float64], dict[str, float]]:
-    """Joints to lock, the reference configuration to lock them at, and their values.
-
-    A joint is locked at ``locked[name]``, else (a mimic joint whose master is
-    locked) at ``multiplier * master + offset``, else at its neutral value:
-    0 clamped into the joint's position range.
-    """
-    names = _joint_names(model)
-    for n in locked:
-        if n not in names:
-            raise _unknown_joint(f"{source}: locked joint", n, names)
-        if n in keep:
-            raise ModelError(f"{source}: joint '{n}' is both an arm joint and locked")
-    q_ref = np.array(pin.neutral(model), dtype=float)
-    values: dict[str, float] = {}
-    lock_ids: list[int] = []
-    order = [n for n in names if n not in keep and n not in mimics]
-    order += [n for n in names if n not in keep and n in mimics]  # masters first
-    for n in order:
-        jid = model.getJointId(n)
-        joint = model.joints[jid]
-        iq = joint.idx_q
-        lo, up = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
-        given = n in locked
-        if given:
-            try:
-                value = float(locked[n])
-            except OverflowError:
-                raise ModelError(f"{source}: locked value of joint '{n}' must be finite (an "
-                                 "integer is too large for a float)") from None
-            except (TypeError, ValueError):
-                raise ModelError(f"{source}: locked value of joint '{n}' must be a number, "
-                                 f"got {shown(locked[n])}") from None
-        elif n in mimics and mimics[n].master in keep:
-            raise ModelError(f"{source}: joint '{n}' mimics arm joint '{mimics[n].master}', "
-                             "which a locked joint cannot follow; give its value in locked= "
-                             "to lock it anyway")
-        elif n in mimics and mimics[n].master in values:
-            m = mimics[n]
-            value = m.multiplier * values[m.master] + m.offset
-        else:
-            value = float(np.clip(0.0, lo, up)) if joint.nq == 1 else 0.0
-        if not np.isfinite(value):
-            raise ModelError(f"{source}: locked value of joint '{n}' must be finite")
-        if joint.nq == 1 and joint.nv == 1:
-            if not lo - 1e-12 <= value <= up + 1e-12:
-                raise ModelError(f"{source}: joint '{n}' locked at {value:g}, outside its "
-                                 f"range [{lo:g}, {up:g}]")
-            q_ref[iq] = value
-        elif joint.nq == 2 and joint.nv == 1:  # continuous: (cos, sin)
-            q_ref[iq:iq + 2] = (np.cos(value), np.sin(value))
-        elif given:
-            raise ModelError(f"{source}: joint '{n}' ({joint.shortname()}) can only be locked "
-                             "at its neutral configuration")
-        values[n] = value
-        lock_ids.append(jid)
-    return sorted(lock_ids), q_ref, {n: values[n] for n in names if n in values}
-
-
-def _within_limits(model: pin.Model, q0: NDArray[np.float64]) -> None:
-    """Raise ModelError naming the first joint whose ``q0`` value is outside its range."""
-    lo, up = model.lowerPositionLimit, model.upperPositionLimit
-    if np.all((q0 >= lo) & (q0 <= up)):
-        return
-    for j in range(1, model.njoints):
-        iq = model.joints[j].idx_q
-        if not lo[iq] <= q0[iq] <= up[iq]:
-            raise ModelError(f"q0: joint '{model.names[j]}' = {q0[iq]:g} is outside its range "
-                             f"[{lo[iq]:g}, {up[iq]:g}] (q0 is refused, not clamped)")
-
-
-def _arm_chain(model: pin.Model, base: str, ee: str) -> list[str]:
-    """Joints that move ``ee`` but not ``base``, root first."""
-    fb, fe = frame_id(model, base), frame_id(model, ee)
-    below = set(model.supports[model.frames[fb].parentJoint])
-    return [str(model.names[j]) for j in model.supports[model.frames[fe].parentJoint]
-            if j != 0 and j not in below]
-
-
-def _check_arms(model: pin.Model, frames: Mapping[int, str], a_names: Sequence[str],
-                b_names: Sequence[str], mimics: Mapping[str, MimicJoint] | None = None,
-                source: str = "") -> None:
-    """Refuse shared joints, joints off the base-to-end-effector chain, and mimic joints."""
-    for arm, n in [*(("A", n) for n in a_names), *(("B", n) for n in b_names)]:
-        joint = model.joints[model.getJointId(n)]
-        if joint.nq != 1 or joint.nv != 1:
-            kind = "a continuous joint" if joint.nq == 2 and joint.nv == 1 else \
-                f"a {joint.shortname()} joint"
-            raise ModelError(f"joint '{n}' of arm {arm} is {kind}; arm joints must be 1-DoF "
-                             f"revolute or prismatic joints (leave it out of {arm.lower()}_joints "
-                             "to lock it)")
-        if mimics and n in mimics:
-            raise ModelError(f"{source}: joint '{n}' is a mimic joint; mimic joints are not "
-                             f"supported in an arm (it mimics '{mimics[n].master}'; leave it "
-                             f"out of {arm.lower()}_joints to lock it)")
-    shared = sorted(set(a_names) & set(b_names))
-    if shared:
-        raise ModelError(f"joints {', '.join(shared)} are in both arms")
-    for arm, joints, base, ee in (("A", a_names, frames[1], frames[2]),
-                                  ("B", b_names, frames[4], frames[3])):
-        chain = _arm_chain(model, base, ee)
-        below = set(model.supports[model.frames[frame_id(model, base)].parentJoint])
-        for n in joints:
-            if model.getJointId(n) in below:
-                raise ModelError(f"joint '{n}' of arm {arm} moves the arm's base frame "
-                                 f"'{base}'")
-            if n not in chain:
-                raise ModelError(f"joint '{n}' of arm {arm} does not move its end "
-                                 f"effector '{ee}'; joints between '{base}' and '{ee}' "
-                                 f"are: {', '.join(chain) or 'none'}")
-
-
-def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
-    """A copy of ``model`` with ``prefix`` before every joint and frame name."""
-    out = pin.Model(model)
-    for j in range(1, out.njoints):
-        out.names[j] = prefix + out.names[j]
-    for i in range(1, len(out.frames)):  # frame 0 is the universe
-        out.frames[i].name = prefix + out.frames[i].name
-    return out
-
-
-def _placement(value: pin.SE3, name: str) -> pin.SE3:
-    """A copy of a finite ``pin.SE3`` whose rotation is one (see :func:`check_rotation`)."""
-    if not isinstance(value, pin.SE3):
-        raise ModelError(f"{name} must be a pinocchio.SE3 placement, got {type(value).__name__}")
-    if not np.all(np.isfinite(value.homogeneous)):
-        raise ModelError(f"{name} must be finite")
-    check_rotation(value.rotation, f"{name}'s rotation", exc=ModelError)
-    return pin.SE3(value)
-
-
-def _frame_pair(value: str | tuple[str, str], name: str) -> tuple[str, str]:
-    """A frame name (for both arms) or a pair (arm A's, arm B's), as a pair."""
-    if isinstance(value, str):
-        return value, value
-    if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(
-            isinstance(v, str) for v in value):
-        raise ArgumentTypeError(f"{name} must be a frame name or a pair of frame names "
-                                f"(arm A's, arm B's), got {shown(value)}")
-    return str(value[0]), str(value[1])
-
-
-def _dirs(package_dirs: Sequence[str | Path] | None) -> tuple[Path, ...]:
-    out = folders(package_dirs, "package_dirs")
-    for folder in out:
-        if not folder.is_dir():
-            raise ModelError(f"package_dirs: {folder} is not a folder")
-    return out
-
-
-@dataclass(frozen=True)
-class ArmPart:
-    """How :meth:`DualArm.from_arms` built one arm (to rebuild its visual geometry).
-
-    Attributes:
-        urdf_path: The single-arm URDF file.
-        prefix: The prefix of its joint and frame names in the merged model.
-        locked_ids: Joint indices of the single-arm model locked out of it.
-        q_ref: The configuration of the single-arm model they were locked at [rad].
-        placement: Placement of the single-arm model's root in the world, T_w_root.
-
-    """
-
-    urdf_path: Path
-    prefix: str
-    locked_ids: tuple[int, ...]
-    q_ref: NDArray[np.float64]
-    placement: pin.SE3
-
-
-class DualArm:
+class DualArm(DeprecatedNames):
     """Two arms in one Pinocchio model, with frames {1}..{4}.
 
     Holds the immutable Pinocchio ``model``; every method takes the
@@ -422,18 +145,7 @@ class DualArm:
     ) -> None:
         if not isinstance(model, pin.Model):
             raise ArgumentTypeError(f"model must be a pinocchio.Model, got {type(model).__name__}")
-        try:
-            names = dict(FRAMES) if frames is None else \
-                {int(k): v for k, v in frames.items()}
-        except (AttributeError, TypeError, ValueError):
-            raise ModelError(f"frames must map 1, 2, 3 and 4 to frame names, got {shown(frames)}"
-                             ) from None
-        if sorted(names) != [1, 2, 3, 4]:
-            raise ModelError(f"frames must map 1, 2, 3 and 4 to frame names, got {names}")
-        for k, v in names.items():
-            if not isinstance(v, str):
-                raise ArgumentTypeError(f"frames[{k}] must be a frame name (str), "
-                                        f"got {type(v).__name__}")
+        names = frame_map(frames)
         if urdf is not None and not isinstance(urdf, (str, bytes)):
             raise ArgumentTypeError(f"urdf must be the URDF text (str or bytes) or None, "
                                     f"got {type(urdf).__name__}")
@@ -443,22 +155,15 @@ class DualArm:
                 isinstance(p, ArmPart) for p in parts):
             raise ArgumentTypeError(f"parts must be a list or tuple of ArmPart, "
                                     f"got {shown(parts)}")
-        _missing_frames(model, [(names[k], f"{_ROLES[k]}, frame {{{k}}}") for k in sorted(names)])
-        for j in range(1, model.njoints):
-            joint = model.joints[j]
-            if joint.nq != 1 or joint.nv != 1:
-                kind = "a continuous joint" if joint.nq == 2 and joint.nv == 1 else \
-                    f"nq={joint.nq}, nv={joint.nv}"
-                raise ModelError(
-                    f"joint '{model.names[j]}' is {kind}; only 1-DoF revolute or prismatic "
-                    "joints are supported (lock it with DualArm.from_urdf(..., locked=...))")
-        a_names = _select(model, a_joints, "A", "a_joints")
-        b_names = _select(model, b_joints, "B", "b_joints")
-        _check_arms(model, names, a_names, b_names)
+        check_frames(model, names)
+        check_one_dof(model)
+        a_names = select_joints(model, a_joints, "A", "a_joints")
+        b_names = select_joints(model, b_joints, "B", "b_joints")
+        check_arms(model, names, a_names, b_names)
         self.model = model
         self.urdf = urdf.encode("utf-8") if isinstance(urdf, str) else urdf
         self.urdf_path = Path(urdf_path) if urdf_path is not None else None
-        self.package_dirs = _dirs(package_dirs)
+        self.package_dirs = given_package_dirs(package_dirs)
         self.parts = tuple(parts)
         self.data = model.createData()
         self.frames = names
@@ -478,7 +183,7 @@ class DualArm:
                               model.upperPositionLimit)
         else:
             self.q0 = np.array(self.check_q(q0, "q0"))
-            _within_limits(model, self.q0)
+            within_limits(model, self.q0)
         self.q0.setflags(write=False)
 
     # -- construction ----------------------------------------------------
@@ -571,32 +276,11 @@ class DualArm:
             FrameNotFound: A frame is missing (a :class:`ModelError`).
 
         """
-        file_path(path, "path", exc=ModelError)
-        for keyword, value in (("a_base", a_base), ("a_ee", a_ee), ("b_ee", b_ee),
-                               ("b_base", b_base)):
-            if value is not None and not isinstance(value, str):
-                raise ArgumentTypeError(f"{keyword} must be a frame name (str), "
-                                        f"got {type(value).__name__}")
-        if locked is not None and not isinstance(locked, Mapping):
-            raise ArgumentTypeError(f"locked must map joint names to values, "
-                                    f"got {type(locked).__name__}")
-        for name in locked or {}:
-            if not isinstance(name, str):
-                raise ArgumentTypeError(f"locked: joint names must be str, got {shown(name)}")
-        full, text, mimics = _load(path, _dirs(package_dirs))
-        frames = {1: FRAMES[1] if a_base is None else a_base,
-                  2: FRAMES[2] if a_ee is None else a_ee,
-                  3: FRAMES[3] if b_ee is None else b_ee,
-                  4: FRAMES[4] if b_base is None else b_base}
-        _missing_frames(full, [(frames[k], f"{_ROLES[k]}, frame {{{k}}}") for k in sorted(frames)])
-        a_names = _select(full, "a_" if a_joints is None else a_joints, "A", "a_joints")
-        b_names = _select(full, "b_" if b_joints is None else b_joints, "B", "b_joints")
-        _check_arms(full, frames, a_names, b_names, mimics, str(path))
-        lock_ids, q_ref, values = _lock_configuration(
-            full, [*a_names, *b_names], dict(locked or {}), mimics, str(path))
-        model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
-        return cls(model, q0=q0, urdf=text, frames=frames, a_joints=a_names,
-                   b_joints=b_names, locked=values, urdf_path=path, package_dirs=package_dirs)
+        r = reduce_to_arms(path, a_joints=a_joints, b_joints=b_joints, a_ee=a_ee, b_ee=b_ee,
+                           a_base=a_base, b_base=b_base, locked=locked, package_dirs=package_dirs)
+        return cls(r.model, q0=q0, urdf=r.urdf, frames=r.frames, a_joints=r.a_joints,
+                   b_joints=r.b_joints, locked=r.locked, urdf_path=path,
+                   package_dirs=package_dirs)
 
     @classmethod
     def from_arms(
@@ -644,38 +328,10 @@ class DualArm:
                 outside the joint ranges.
 
         """
-        file_path(urdf_a, "urdf_a", exc=ModelError)
-        if urdf_b is not None:
-            file_path(urdf_b, "urdf_b", exc=ModelError)
-        placements = (_placement(base_a, "base_a"), _placement(base_b, "base_b"))
-        world = pin.Model()
-        world.name = "dual_arm"
-        locked: dict[str, float] = {}
-        joints: list[list[str]] = []
-        parts: list[ArmPart] = []
-        ees = _frame_pair(ee, "ee")
-        bases = _frame_pair(base, "base")
-        for prefix, path, T_w_base, ee_i, base_i in zip(
-                ("a_", "b_"), (urdf_a, urdf_a if urdf_b is None else urdf_b), placements, ees,
-                bases, strict=True):
-            single, _, mimics = _load(path, _dirs(package_dirs))
-            _missing_frames(single, [(base_i, f"base, in {path}"), (ee_i, f"ee, in {path}")])
-            chain = _arm_chain(single, base_i, ee_i)
-            if not chain:
-                raise ModelError(f"{path}: no joint between frames '{base_i}' and '{ee_i}'")
-            lock_ids, q_ref, values = _lock_configuration(single, chain, {}, mimics, str(path))
-            reduced = pin.buildReducedModel(single, lock_ids, q_ref) if lock_ids else single
-            data = reduced.createData()
-            pin.framesForwardKinematics(reduced, data, pin.neutral(reduced))
-            T_root_base = data.oMf[reduced.getFrameId(base_i)]
-            T_w_root = T_w_base * T_root_base.inverse()
-            world = pin.appendModel(world, _prefixed(reduced, prefix), 0, T_w_root)
-            parts.append(ArmPart(Path(path), prefix, tuple(lock_ids), q_ref.copy(), T_w_root))
-            locked.update({prefix + n: v for n, v in values.items()})
-            joints.append([prefix + n for n in chain])
-        frames = {1: "a_" + bases[0], 2: "a_" + ees[0], 3: "b_" + ees[1], 4: "b_" + bases[1]}
-        return cls(world, q0=q0, frames=frames, a_joints=joints[0], b_joints=joints[1],
-                   locked=locked, package_dirs=package_dirs, parts=parts)
+        m = merge_arms(urdf_a, urdf_b, base_a=base_a, base_b=base_b, ee=ee, base=base,
+                       package_dirs=package_dirs)
+        return cls(m.model, q0=q0, frames=m.frames, a_joints=m.a_joints, b_joints=m.b_joints,
+                   locked=m.locked, package_dirs=package_dirs, parts=m.parts)
 
     @classmethod
     def preset(cls, name: str) -> DualArm:
@@ -749,19 +405,9 @@ class DualArm:
                                         f"got {type(frames).__name__}") from None
         return KinematicState(self.model, names, self.check_q(q))
 
-    def _frame(self, frame: str | int) -> str:
-        if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
-            if int(frame) not in self.frames:
-                raise ModelError(f"paper frame number must be 1, 2, 3 or 4, got {frame}")
-            return self.frames[int(frame)]
-        if not isinstance(frame, str):
-            raise ArgumentTypeError(f"frame must be a frame name or a paper frame number "
-                                    f"1..4, got {type(frame).__name__}")
-        return frame
-
     def placement(self, q: NDArray[np.float64], frame: str | int) -> pin.SE3:
         """World placement T_wf of ``frame`` (a name, or a paper frame number 1..4)."""
-        fid = frame_id(self.model, self._frame(frame))
+        fid = frame_id(self.model, resolve_frame(self.frames, frame))
         pin.framesForwardKinematics(self.model, self._data, self.check_q(q))
         return self._data.oMf[fid].copy()
 
@@ -776,12 +422,6 @@ class DualArm:
         mid-frame of the two hands.)
         """
         return frame_pose(self.state(q), self.frames[2], self.frames[1])
-
-    def absolute_placement(self, q: NDArray[np.float64]) -> pin.SE3:
-        """Deprecated name of :meth:`hand_a_placement` (T_12, arm A's hand in its base)."""
-        deprecated("DualArm.absolute_placement is deprecated; use DualArm.hand_a_placement "
-                   "(T_12, arm A's hand in its base)")
-        return self.hand_a_placement(q)
 
     # -- Jacobians ----------------------------------------------------------
     def jacobian_a(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -817,9 +457,3 @@ class DualArm:
         its angular velocity, both in {1} axes [m/s, rad/s].
         """
         return frame_relative_jacobian(self.state(q), self.frames[2], self.frames[1])
-
-    def absolute_jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Deprecated name of :meth:`hand_a_jacobian` (J_k = [J_A, 0])."""
-        deprecated("DualArm.absolute_jacobian is deprecated; use DualArm.hand_a_jacobian "
-                   "(J_k = [J_A, 0], arm A's hand in its base)")
-        return self.hand_a_jacobian(q)

@@ -144,8 +144,8 @@ def _merged(arm: DualArm, kind: GeometryKind, check_meshes: CheckMeshes | None,
             the model's (or whatever building one arm's geometry raises).
 
     """
-    from pinodual.models.dual_arm import _prefixed
     from pinodual.models.loading import load_urdf_file
+    from pinodual.models.merge import prefixed
 
     model = pin.Model()
     geometry = pin.GeometryModel()
@@ -159,7 +159,7 @@ def _merged(arm: DualArm, kind: GeometryKind, check_meshes: CheckMeshes | None,
                                                  part.q_ref)
         for obj in geom.geometryObjects:
             obj.name = part.prefix + obj.name
-        model, geometry = pin.appendModel(model, _prefixed(single, part.prefix), geometry,
+        model, geometry = pin.appendModel(model, prefixed(single, part.prefix), geometry,
                                           geom, 0, part.placement)
     if list(model.names) != list(arm.model.names):
         raise error(f"the arms' {kind} geometry does not match the model's joints")

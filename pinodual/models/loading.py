@@ -51,6 +51,7 @@ __all__ = [
     "check_mesh_extension",
     "decode_urdf",
     "frame_id",
+    "given_package_dirs",
     "load_model_from_string",
     "load_urdf_file",
     "mimic_joints",
@@ -303,6 +304,22 @@ def package_folder(folder: str | Path) -> Path:
         raise ModelError(f"{named} is {what}; a package folder must lie at least two folders "
                          "below / (e.g. /opt/ros, /home/me)")
     return resolved
+
+
+def given_package_dirs(package_dirs: Sequence[str | Path] | None) -> tuple[Path, ...]:
+    """The folders given as ``package_dirs=`` (one path or a list), in their order.
+
+    Raises:
+        ArgumentTypeError: Not a path or a list or tuple of paths.
+        OptionError: An empty path or one with a NUL character.
+        ModelError: An entry is not a folder.
+
+    """
+    out = folders(package_dirs, "package_dirs")
+    for folder in out:
+        if not folder.is_dir():
+            raise ModelError(f"package_dirs: {folder} is not a folder")
+    return out
 
 
 def check_mesh_extension(path: str | Path, where: str) -> None:
