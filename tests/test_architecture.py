@@ -455,10 +455,7 @@ def test_no_module_reads_another_modules_private_names(name):
 MAX_MODULE_LINES = 600
 """No module of the package is longer (STYLE.md: one concept per module)."""
 
-KNOWN_LARGE_MODULES: dict[str, str] = {
-    # later points of the same architecture issue, on other branches
-    "pinodual.models.dual_arm": "DualArm and its constructors, not yet split",
-}
+KNOWN_LARGE_MODULES: dict[str, str] = {}
 """Modules over :data:`MAX_MODULE_LINES` today, each with its reason (the list only shrinks)."""
 
 
