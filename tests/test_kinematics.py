@@ -1,5 +1,7 @@
 """The kinematics layer: KinematicState's checks and buffers, frame poses and Jacobians, skew."""
 
+import copy
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -48,7 +50,7 @@ def test_a_single_name_and_duplicates_are_accepted():
 
 
 def test_buffers_are_the_states_own_arrays(rng):
-    """The view holds this step's values, in place: what the accessors copy, and the same
+    """The view holds this step's values, in place: what the accessors show, and the same
     objects after an update."""
     q = _random_q(rng)
     state = KinematicState(ARM.model, FRAMES, q)
@@ -96,6 +98,50 @@ def test_completing_an_update_through_the_buffers_equals_pinocchio(rng):
             np.testing.assert_array_equal(state.homogeneous(name), H)
             np.testing.assert_array_equal(state.jacobian(name), J)
         np.testing.assert_array_equal(state.q, q)
+
+
+def test_homogeneous_and_jacobian_are_read_only_views_of_the_current_step(rng):
+    """At two configurations, against Pinocchio's own pass on another Data
+    (framesForwardKinematics, then computeJointJacobians and getFrameJacobian in
+    LOCAL_WORLD_ALIGNED): the arrays are the same read-only objects at every call and
+    after every update, and hold the current step's H_wf and J_f."""
+    model, data = ARM.model, ARM.model.createData()
+    state = KinematicState(model, FRAMES)
+    first = {name: (state.homogeneous(name), state.jacobian(name)) for name in FRAMES}
+    kept = {}
+    for step in range(2):
+        q = _random_q(rng)
+        assert state.update(q) is state
+        pin.framesForwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)
+        for name in FRAMES:
+            fid = model.getFrameId(name)
+            H, J = state.homogeneous(name), state.jacobian(name)
+            assert H is first[name][0] and J is first[name][1]
+            H_pair, J_pair = state.frame_arrays(name)
+            assert H_pair is H and J_pair is J
+            assert H.shape == (4, 4) and J.shape == (6, model.nv)
+            for arr in (H, J):
+                assert not arr.flags.writeable
+                with pytest.raises(ValueError, match="read-only"):
+                    arr[0, 0] = 1.0
+            np.testing.assert_allclose(H, data.oMf[fid].homogeneous, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(
+                J, pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED),
+                rtol=0, atol=1e-12)
+            if step == 1 and state.moves(name):  # the view moved on; the copy did not
+                assert not np.array_equal(kept[name], H)
+            kept[name] = H.copy()
+    with pytest.raises(pd.FrameNotFound, match="a_link5"):
+        state.homogeneous("a_link5")
+    with pytest.raises(pd.FrameNotFound, match="a_link5"):
+        state.jacobian("a_link5")
+    with pytest.raises(pd.FrameNotFound, match="a_link5"):
+        state.frame_arrays("a_link5")
+    twin = copy.deepcopy(state)  # a copy's views are of its own buffers
+    np.testing.assert_array_equal(twin.homogeneous("b_ee"), state.homogeneous("b_ee"))
+    assert not np.shares_memory(twin.homogeneous("b_ee"), state.buffers.H)
+    assert np.shares_memory(twin.jacobian("b_ee"), twin.buffers.J)
 
 
 @pytest.mark.parametrize(("frame", "reference"), [

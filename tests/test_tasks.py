@@ -234,9 +234,13 @@ def test_state_is_read_only_and_explicit(rng):
     J_copy = J_before.copy()
     ARM.state(_random_q(rng), ["a_ee", "b_ee"])  # another state does not touch this one
     np.testing.assert_array_equal(s.H, before)
-    s.update(_random_q(rng))  # an update replaces the arrays, it never writes into them
     np.testing.assert_array_equal(J_before, J_copy)
-    assert not np.array_equal(s.jacobian("a_ee"), J_copy)
+    # jacobian(f) is a view of the current step: an update writes into it, copies keep theirs
+    s.update(_random_q(rng))
+    assert s.jacobian("a_ee") is J_before and not J_before.flags.writeable
+    assert not np.array_equal(J_before, J_copy)
+    np.testing.assert_array_equal(J_before, s.J[0])
+    assert not np.array_equal(s.H, before)  # H is a new array: the one taken before is kept
     assert s.H.shape == (2, 4, 4) and s.J.shape == (2, 6, 14)
     with pytest.raises(pd.errors.FrameNotFound, match="frames are"):
         s.jacobian("a_base")
@@ -281,3 +285,140 @@ def test_import_pinodual_is_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=60, check=True).stdout.strip()
     assert out == "[]", out
+
+
+class _Position(pd.control.tasks.Task):
+    """World position of b_ee: e = p* - p [m], the linear rows of J_f (views of the state)."""
+
+    def __init__(self, arm, p, name="pos"):
+        super().__init__(arm, name, 3, pd.FixedGain(2.0), frames=("b_ee",))
+        self.p = np.asarray(p, dtype=float)
+
+    def error(self, state, t):
+        return self.p - state.homogeneous("b_ee")[:3, 3]
+
+    def jacobian(self, state, t):
+        return state.jacobian("b_ee")[:3]
+
+
+class _Moving(_Position):
+    """The same with a feed-forward xdot_d = (t, 2t, 3t)."""
+
+    def feedforward(self, state, t):
+        return t * np.array([1.0, 2.0, 3.0])
+
+
+class _Lists(_Position):
+    """Terms as nested lists (array-likes), the default terms_into converts them."""
+
+    def error(self, state, t):
+        return [float(v) for v in super().error(state, t)]
+
+    def jacobian(self, state, t):
+        return super().jacobian(state, t).tolist()
+
+
+class _Short(_Position):
+    def jacobian(self, state, t):
+        return state.jacobian("b_ee")[:2]
+
+
+def _rows(task):
+    return np.zeros(task.dim), np.zeros((task.dim, task.nv)), np.full(task.dim, 7.0)
+
+
+@pytest.mark.parametrize("kind", [_Position, _Moving, _Lists])
+def test_the_bound_default_terms_into_writes_what_terms_into_writes(rng, kind):
+    """default_terms_writer (what a stack binds to a plain task's rows) against the task's
+    own terms_into and against error / jacobian / feedforward, bit for bit, at two states."""
+    from pinodual.control.tasks.task import default_terms_writer
+
+    task = kind(ARM, [0.5, -0.2, 0.4])
+    rows = _rows(task)
+    write = default_terms_writer(task, *rows)
+    assert write is not None
+    for t in (0.0, 0.37):
+        state = ARM.state(_random_q(rng), task.frames)
+        write(state, t)
+        expected = _rows(task)
+        task.terms_into(state, t, *expected)
+        for got, want in zip(rows, expected, strict=True):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(rows[0], np.asarray(task.error(state, t)))
+        np.testing.assert_array_equal(rows[1], np.asarray(task.jacobian(state, t)))
+        np.testing.assert_array_equal(rows[2], task.feedforward(state, t))
+
+
+def test_the_bound_default_terms_into_raises_what_terms_into_raises(rng):
+    from pinodual.control.tasks.task import default_terms_writer
+
+    task = _Short(ARM, [0.5, -0.2, 0.4], name="short")
+    state = ARM.state(_random_q(rng), task.frames)
+    with pytest.raises(pd.errors.DimensionError) as direct:
+        task.terms_into(state, 0.0, *_rows(task))
+    with pytest.raises(pd.errors.DimensionError) as bound:
+        default_terms_writer(task, *_rows(task))(state, 0.0)
+    assert str(bound.value) == str(direct.value) == (
+        "task 'short': jacobian has shape (2, 14), expected (3, 14)")
+    with pytest.raises(pd.errors.DimensionError, match="task 'short': jacobian buffer has shape"):
+        default_terms_writer(task, np.zeros(3), np.zeros((3, 7)), np.zeros(3))
+    stack = pd.TaskStack([task])
+    with pytest.raises(pd.errors.DimensionError, match="jacobian has shape"):
+        stack.velocity(ARM.q0, 0.0, 0.01)
+
+
+def test_tasks_with_their_own_terms_are_not_bound():
+    """A task overriding terms_into, terms or kernel_terms (in its class or on the instance)
+    keeps its own: the stack calls its terms_into."""
+    from pinodual.control.tasks.task import TaskTerms, default_terms_writer
+
+    class Into(_Position):
+        def terms_into(self, state, t, error, jacobian, feedforward):
+            super().terms_into(state, t, error, jacobian, feedforward)
+
+    class Terms(_Position):
+        def terms(self, state, t):
+            return TaskTerms(self.error(state, t), self.jacobian(state, t), np.ones(3))
+
+    class Described(_Position):
+        def kernel_terms(self, state):
+            return None
+
+    instance = _Position(ARM, [0.5, -0.2, 0.4])
+    instance.terms = lambda state, t: TaskTerms(np.zeros(3), np.zeros((3, 14)), np.ones(3))
+    for task in (Into(ARM, [0.5, -0.2, 0.4]), Terms(ARM, [0.5, -0.2, 0.4]),
+                 Described(ARM, [0.5, -0.2, 0.4]), instance):
+        assert default_terms_writer(task, *_rows(task)) is None
+        stack = pd.TaskStack([task])
+        assert stack.compiled == [False]
+        stack.velocity(ARM.q0, 0.0, 0.01)
+        expected = _rows(task)
+        task.terms_into(stack.state, 0.0, *expected)
+        np.testing.assert_array_equal(stack.errors[0], expected[0])
+
+
+def test_a_plain_user_task_in_a_stack_is_the_built_in_task():
+    """A plain position task reading the state's views, under the relative pose: the same
+    qdot as FrameTask(mode="position") over 20 steps; with a feed-forward, its rows are this
+    step's terms (the stack runs it through the bound default terms_into)."""
+    p = np.array([0.6, -0.1, 0.35])
+    T23 = ARM.relative_placement(ARM.q0)
+
+    def stack(task):
+        return pd.TaskStack([pd.RelativePoseTask(ARM, T23, pd.FixedGain(1.0)), task])
+
+    user, moving = stack(_Position(ARM, p)), stack(_Moving(ARM, p))
+    builtin = stack(pd.FrameTask(ARM, "b_ee", pin.SE3(np.eye(3), p), pd.FixedGain(2.0),
+                                 mode="position"))
+    assert user.compiled == moving.compiled == [True, False]
+    assert user._external[0][6] is not None and moving._external[0][6] is not None
+    q, dt = ARM.q0 + 0.1, 0.01
+    for k in range(20):
+        t = k * dt
+        qdot = user.velocity(q, t, dt)
+        np.testing.assert_allclose(qdot, builtin.velocity(q, t, dt), rtol=0, atol=1e-12)
+        moving.velocity(q, t, dt)
+        task, xd = moving.tasks[1], moving._external[0][3]
+        np.testing.assert_array_equal(moving.errors[1], task.error(moving.state, t))
+        np.testing.assert_array_equal(xd, task.feedforward(moving.state, t))
+        q = pin.integrate(ARM.model, q, qdot * dt)

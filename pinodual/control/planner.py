@@ -6,7 +6,9 @@ every provider for :meth:`~pinodual.GainProvider.kernel_gain`, and writes one
 :mod:`pinodual.control.plan`):
 
 - a task's terms are computed in the compiled step when it describes them, else
-  by :meth:`~pinodual.Task.terms_into` before the compiled gains;
+  by :meth:`~pinodual.Task.terms_into` before the compiled gains (for a task that
+  keeps the default one, by the same copy bound to its rows here,
+  :func:`~pinodual.control.tasks.task.default_terms_writer`);
 - its command is computed there when its provider describes itself, else by
   :meth:`~pinodual.GainProvider.command_into` after the compiled terms; a
   provider applied in Python for one task is so for all its tasks, so that it
@@ -27,12 +29,13 @@ from numpy.typing import NDArray
 
 from pinodual.control.gains.kernels import NIPID_PARAMS
 from pinodual.control.plan import GAIN, TASK, Header, Item, PlanWriter, Workspace
+from pinodual.control.tasks.task import default_terms_writer
 from pinodual.exceptions import DimensionError
 from pinodual.kinematics.state import KinematicState
 
 if TYPE_CHECKING:
     from pinodual.control.tasks.targets import Trajectory
-    from pinodual.control.tasks.task import Task
+    from pinodual.control.tasks.task import Task, TermsWriter
 
 __all__ = ["External", "StackItem", "StepPlan", "plan_step"]
 
@@ -44,9 +47,10 @@ StackItem = tuple["Task", NDArray[np.float64], NDArray[np.float64], NDArray[np.f
 level, u), every array a view of the stack's workspace."""
 
 External = tuple["Task", NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                 NDArray[np.float64], NDArray[np.float64], bool, bool]
-"""Per task not wholly in the compiled step: (task, e, J, xd, r, u, whether its terms are
-computed in Python, whether its command is)."""
+                 NDArray[np.float64], NDArray[np.float64], "TermsWriter | None", bool, bool]
+"""Per task not wholly in the compiled step: (task, e, J, xd, r, u, for a task that keeps the
+default ``terms_into`` the :func:`~pinodual.control.tasks.task.default_terms_writer` bound to
+its rows (else ``None``), whether its terms are computed in Python, whether its command is)."""
 
 
 class StepPlan(NamedTuple):
@@ -112,7 +116,8 @@ def plan_step(items: Sequence[StackItem], offsets: NDArray[np.int64], ws: Worksp
         item = Item(row=int(e.ctypes.data - e_all.ctypes.data) // 8, dim=task.dim,
                     weighted=int(sw != 0.0))
         if ts is None or gs is None:
-            external.append((task, e, J, xd, r, u, ts is None, gs is None))
+            write = default_terms_writer(task, e, J, xd) if ts is None else None
+            external.append((task, e, J, xd, r, u, write, ts is None, gs is None))
         if ts is None:
             pass
         elif ts.kind == "frame":

@@ -316,8 +316,7 @@ class TaskStack:
         self._pinned: list[object] = []
         self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
                                   NDArray[np.float64]]] = []
-        # per task not wholly in the compiled step: (task, e, J, xd, r, u, whether its
-        # terms are computed in Python, whether its command is)
+        # per task not wholly in the compiled step (planner.External)
         self._external: list[External] = []
         self._build_plan(self.state)
 
@@ -418,9 +417,9 @@ class TaskStack:
         if self._dynamic:
             self._sample_targets(t)
         code = planned_frames(q, self._plan, t)
-        if code == STEP.bad_q:
-            raise DimensionError("q must be finite")  # the state is left as it was
         if code != 0:
+            if code == STEP.bad_q:
+                raise DimensionError("q must be finite")  # the state is left as it was
             return self.velocity_at(state.update(q), t, dt)
         self._run_external(state, t, dt)
         code = planned_terms(self._plan, t, dt, self.damping)
@@ -430,8 +429,10 @@ class TaskStack:
 
     def _run_external(self, state: KinematicState, t: float, dt: float) -> None:
         """The terms and commands outside the compiled step, in task order."""
-        for task, e, J, xd, r, u, python_terms, python_gain in self._external:
-            if python_terms:
+        for task, e, J, xd, r, u, write, python_terms, python_gain in self._external:
+            if write is not None:  # the default terms_into, bound to the rows when planned
+                write(state, t)
+            elif python_terms:
                 task.terms_into(state, t, e, J, xd)
             if python_gain:
                 task.gain.command_into(e, dt, xd, r, u)

@@ -15,8 +15,14 @@ linear velocity of f's origin and the angular velocity of f, both in world
 axes [m/s, rad/s].
 
 The state is explicit: it changes only when :meth:`KinematicState.update` is
-called with a new q. Its accessors hand out read-only copies, so one read
-before an update keeps its values; ``q`` is a read-only view refreshed in place.
+called with a new q. :meth:`~KinematicState.homogeneous`,
+:meth:`~KinematicState.jacobian`, :meth:`~KinematicState.frame_arrays` and ``q``
+are read-only views of the state's own buffers, made once when the state is built
+and refreshed in place by every update (like Pinocchio's ``data.oMf``): they show
+the state's current step, and a caller keeping one across an update copies it.
+The buffers are never reallocated, so a view stays the state's for its lifetime.
+:attr:`~KinematicState.H`, :attr:`~KinematicState.J` and
+:meth:`~KinematicState.placement` return new objects.
 
 An update is one Pinocchio call (``computeJointJacobians``) and one compiled
 call (:func:`pinodual.kinematics.kernels.frames_into`) that forms the frame
@@ -52,12 +58,6 @@ from pinodual.exceptions import (
 from pinodual.kinematics.kernels import copy_finite, frames_into
 
 __all__ = ["KinematicState", "StateBuffers"]
-
-
-def _read_only_copy(arr: NDArray[np.float64]) -> NDArray[np.float64]:
-    out = arr.copy()
-    out.setflags(write=False)
-    return out
 
 
 def _read_only_view(arr: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -160,6 +160,10 @@ class KinematicState:
         q: Configuration to compute at [rad]; ``None`` leaves the state at the
             model's neutral configuration until :meth:`update` is called.
 
+    :meth:`homogeneous`, :meth:`jacobian` and :meth:`frame_arrays` return read-only
+    views of the state's buffers that every :meth:`update` refreshes in place (the
+    module docstring): copy what must outlive the step.
+
     Attributes:
         model: The Pinocchio model (not copied; do not modify it).
         frames: The frame names, in the order of :attr:`H` and :attr:`J`.
@@ -223,8 +227,12 @@ class KinematicState:
         self._oMi = _joint_placements(model, self._data) if self._JwT.flags.c_contiguous \
             else None
         self._update_moving = [(i, fid) for i, fid in enumerate(ids) if self._moving[i]]
-        self._views = [(_read_only_view(self._H[i]), _read_only_view(self._J[i]))
-                       for i in range(k)]
+        # Read-only views of each frame's rows, made once: the buffers above are never
+        # reallocated (every update writes into them), so the views stay valid.
+        self._views = {name: (_read_only_view(self._H[i]), _read_only_view(self._J[i]))
+                       for i, name in enumerate(names)}
+        self._H_views = {name: views[0] for name, views in self._views.items()}
+        self._J_views = {name: views[1] for name, views in self._views.items()}
         self._buffers = StateBuffers(self._q, self._H, self._J, self._data, self._JwT,
                                      self._oMi, self._meta, self._placement, self._any_moving)
         self.update(self._q if q is None else q)
@@ -314,32 +322,56 @@ class KinematicState:
             raise FrameNotFound(frame, self.frames) from None
 
     def homogeneous(self, frame: str) -> NDArray[np.float64]:
-        """H_wf of ``frame``, 4x4 (a read-only copy: the next update does not change it)."""
-        i = self._index.get(frame)
-        return _read_only_copy(self._H[self.index(frame) if i is None else i])
+        """H_wf of ``frame``, 4x4 [m]: a read-only view of the state's current step.
 
-    def placement(self, frame: str) -> pin.SE3:
-        """T_wf of ``frame`` as a new ``pin.SE3``."""
-        return pin.SE3(self._H[self.index(frame)].copy())
-
-    def jacobian(self, frame: str) -> NDArray[np.float64]:
-        """J_f, 6 x nv, [v; w] in world axes (a read-only copy; updates do not change it)."""
-        i = self._index.get(frame)
-        return _read_only_copy(self._J[self.index(frame) if i is None else i])
-
-    def frame_arrays(self, frame: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(H_wf, J_f) of ``frame`` as read-only views of the state's own buffers (no copy).
-
-        The fast path for a task's :meth:`~pinodual.control.tasks.task.Task.terms_into`:
-        the views hold this step's values and the next :meth:`update` writes into
-        them, so read them during the step and copy what must outlive it
-        (:meth:`homogeneous` and :meth:`jacobian` return copies).
+        The same array at every call, made when the state was built: each
+        :meth:`update` writes the new placement into it (like Pinocchio's
+        ``data.oMf[f]``), so copy it (``H.copy()``) to keep this step's values.
 
         Raises:
             FrameNotFound: The state does not hold this frame.
 
         """
-        return self._views[self.index(frame)]
+        try:
+            return self._H_views[frame]
+        except KeyError:
+            raise FrameNotFound(frame, self.frames) from None
+
+    def placement(self, frame: str) -> pin.SE3:
+        """T_wf of ``frame`` as a new ``pin.SE3`` (a copy: later updates do not change it)."""
+        return pin.SE3(self._H[self.index(frame)].copy())
+
+    def jacobian(self, frame: str) -> NDArray[np.float64]:
+        """J_f, 6 x nv, ``J_f qdot = [v; w]`` in world axes: a read-only view of the current step.
+
+        The same array at every call, made when the state was built: each
+        :meth:`update` writes the new Jacobian into it, so copy it to keep this
+        step's values.
+
+        Raises:
+            FrameNotFound: The state does not hold this frame.
+
+        """
+        try:
+            return self._J_views[frame]
+        except KeyError:
+            raise FrameNotFound(frame, self.frames) from None
+
+    def frame_arrays(self, frame: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(H_wf, J_f) of ``frame``: :meth:`homogeneous` and :meth:`jacobian` in one call.
+
+        The same read-only views of the state's own buffers (no copy): they hold the
+        current step's values and the next :meth:`update` writes into them, so read
+        them during the step and copy what must outlive it.
+
+        Raises:
+            FrameNotFound: The state does not hold this frame.
+
+        """
+        try:
+            return self._views[frame]
+        except KeyError:
+            raise FrameNotFound(frame, self.frames) from None
 
     def moves(self, frame: str) -> bool:
         """False when ``frame`` is fixed to the world (its Jacobian is zero at every q)."""

@@ -18,7 +18,8 @@ frames it reads. Everything else has a default built on those:
 
 - :meth:`Task.terms` returns all three at once;
 - :meth:`Task.terms_into` is the stack's fast path: it writes the three into
-  the stack's buffers. Built-in tasks override it with compiled kernels.
+  the stack's buffers. Built-in tasks override it with compiled kernels; a stack
+  runs the default one as :func:`default_terms_writer`, bound to the task's rows;
 - :meth:`Task.displacement` is what the Jacobian maps ``qdot dt`` to, used by
   :func:`pinodual.testing.check_task_jacobian`;
 - :meth:`Task.kernel_terms` describes the task to the stack's compiled step;
@@ -30,15 +31,18 @@ frames it reads. Everything else has a default built on those:
   :class:`ChangeCounter`, and describes them again after a task has advanced it,
   which replacing the task's gain (or a built-in task's target) does.
 
-A user task is fastest when it overrides :meth:`Task.terms_into` and writes
-straight into the buffers it is given (the stack's own rows, no copy).
+Outside the compiled step, a user task is fastest when it overrides
+:meth:`Task.terms_into` and writes straight into the buffers it is given (the
+stack's own rows, no copy); one that keeps the defaults reads the state's views
+(``state.homogeneous(f)``, ``state.jacobian(f)``, no copy) and is copied into its
+rows once.
 """
 
 from __future__ import annotations
 
 import weakref
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
@@ -54,7 +58,20 @@ if TYPE_CHECKING:
     from pinodual.control.tasks.targets import Trajectory
     from pinodual.models.dual_arm import DualArm
 
-__all__ = ["MODES", "ChangeCounter", "KernelTerms", "Mode", "Task", "TaskTerms", "mode_rows"]
+__all__ = [
+    "MODES",
+    "ChangeCounter",
+    "KernelTerms",
+    "Mode",
+    "Task",
+    "TaskTerms",
+    "TermsWriter",
+    "default_terms_writer",
+    "mode_rows",
+]
+
+
+_ndarray = np.ndarray
 
 
 def _shape(value: ArrayLike) -> tuple[int, ...]:
@@ -178,6 +195,27 @@ def _params(params: NDArray[np.float64] | None, what: str) -> NDArray[np.float64
                              f"{type(params).__name__} {getattr(params, 'dtype', '')} of shape "
                              f"{np.shape(params)}")
     return params
+
+
+def _copy_terms(task: Task, e: ArrayLike, J: ArrayLike, xd: ArrayLike,
+                error: NDArray[np.float64], jacobian: NDArray[np.float64],
+                feedforward: NDArray[np.float64]) -> None:
+    """Copy terms that are not all ndarrays of their buffers' shapes (the default terms_into).
+
+    Array-likes are converted; a wrong shape raises a DimensionError naming the task and term.
+    """
+    if (_shape(e) != error.shape or _shape(J) != jacobian.shape
+            or _shape(xd) != feedforward.shape):
+        for what, value, buf in (("error", e, error), ("jacobian", J, jacobian),
+                                 ("feedforward", xd, feedforward)):
+            shape = np.shape(value)
+            if shape != buf.shape:
+                raise DimensionError(
+                    f"task '{task.name}': {what} has shape {shape}, expected {buf.shape}"
+                )
+    error[:] = e
+    jacobian[:] = J
+    feedforward[:] = xd
 
 
 class Task(ABC):
@@ -327,7 +365,8 @@ class Task(ABC):
         """Write e (dim,), J (dim, nv) and xdot_d (dim,) into the given buffers.
 
         The stack's fast path. The default copies :meth:`terms` after checking
-        the shapes; built-in tasks write directly with compiled kernels.
+        the shapes (a stack runs the same copy as :func:`default_terms_writer`,
+        bound to the task's rows); built-in tasks write directly with compiled kernels.
 
         Raises:
             DimensionError: A term has the wrong shape (the message names the task).
@@ -342,25 +381,15 @@ class Task(ABC):
             e, J, xd = self.error(state, t), self.jacobian(state, t), self.feedforward(state, t)
         else:
             e, J, xd = self.terms(state, t)
-        if (type(e) is np.ndarray and type(J) is np.ndarray and type(xd) is np.ndarray
+        if (type(e) is _ndarray and type(J) is _ndarray and type(xd) is _ndarray
                 and e.shape == error.shape and J.shape == jacobian.shape
                 and xd.shape == feedforward.shape):
-            np.copyto(error, e, casting="unsafe")
-            np.copyto(jacobian, J, casting="unsafe")
-            np.copyto(feedforward, xd, casting="unsafe")
+            # shapes equal, so no broadcasting: a plain (unsafe-casting) copy of each term
+            error[...] = e
+            jacobian[...] = J
+            feedforward[...] = xd
             return
-        if (_shape(e) != error.shape or _shape(J) != jacobian.shape
-                or _shape(xd) != feedforward.shape):
-            for what, value, buf in (("error", e, error), ("jacobian", J, jacobian),
-                                     ("feedforward", xd, feedforward)):
-                shape = np.shape(value)
-                if shape != buf.shape:
-                    raise DimensionError(
-                        f"task '{self.name}': {what} has shape {shape}, expected {buf.shape}"
-                    )
-        error[:] = e
-        jacobian[:] = J
-        feedforward[:] = xd
+        _copy_terms(self, e, J, xd, error, jacobian, feedforward)
 
     def _compiled_terms_into(
         self, spec: KernelTerms, state: KinematicState, t: float, error: NDArray[np.float64],
@@ -403,3 +432,66 @@ class Task(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, dim={self.dim}, gain={self.gain!r})"
+
+
+TermsWriter = Callable[[KinematicState, float], None]
+"""``write(state, t)``: a task's terms at ``state`` and ``t`` [s], into rows bound to it."""
+
+_DEFAULTS = ("terms_into", "terms", "kernel_terms")
+
+
+def default_terms_writer(task: Task, error: NDArray[np.float64], jacobian: NDArray[np.float64],
+                         feedforward: NDArray[np.float64]) -> TermsWriter | None:
+    """The default :meth:`Task.terms_into` with its rows bound, or ``None``.
+
+    For a task that keeps :class:`Task`'s ``terms_into``, ``terms`` and
+    ``kernel_terms`` (its class overrides none of them and its instance replaces
+    none), ``write(state, t)`` is ``task.terms_into(state, t, error, jacobian,
+    feedforward)``: the same values and the same errors, with the rows' shapes
+    checked here, once, instead of at every call. When ``feedforward`` is Task's
+    too (zero), the ``feedforward`` rows are filled with zeros here, once, and not
+    written again: whoever binds the writer leaves them to it (a stack's compiled
+    step and gains only read them). A :class:`~pinodual.TaskStack` binds one to each
+    such task's rows when it plans its step; ``None`` for any other task (the stack
+    then calls its ``terms_into``).
+
+    Raises:
+        DimensionError: A row buffer is not float64 of shape (dim,), (dim, nv), (dim,).
+
+    """
+    cls = type(task)
+    if any(getattr(cls, name) is not getattr(Task, name) or name in vars(task)
+           for name in _DEFAULTS):
+        return None
+    for what, buf, shape in (("error", error, (task.dim,)),
+                             ("jacobian", jacobian, (task.dim, task.nv)),
+                             ("feedforward", feedforward, (task.dim,))):
+        if type(buf) is not _ndarray or buf.dtype != np.float64 or buf.shape != shape:
+            raise DimensionError(f"task '{task.name}': {what} buffer has shape "
+                                 f"{np.shape(buf)}, expected {shape} (float64)")
+    e_shape, J_shape = error.shape, jacobian.shape
+
+    if cls.feedforward is Task.feedforward and "feedforward" not in vars(task):
+        feedforward.fill(0.0)  # what Task.feedforward returns, once: only write() writes here
+
+        def write(state: KinematicState, t: float) -> None:
+            e, J = task.error(state, t), task.jacobian(state, t)
+            if type(e) is _ndarray and type(J) is _ndarray and e.shape == e_shape \
+                    and J.shape == J_shape:
+                error[...] = e
+                jacobian[...] = J
+            else:
+                _copy_terms(task, e, J, task.feedforward(state, t), error, jacobian,
+                            feedforward)
+        return write
+
+    def write_with_feedforward(state: KinematicState, t: float) -> None:
+        e, J, xd = task.error(state, t), task.jacobian(state, t), task.feedforward(state, t)
+        if (type(e) is _ndarray and type(J) is _ndarray and type(xd) is _ndarray
+                and e.shape == e_shape and J.shape == J_shape and xd.shape == e_shape):
+            error[...] = e
+            jacobian[...] = J
+            feedforward[...] = xd
+        else:
+            _copy_terms(task, e, J, xd, error, jacobian, feedforward)
+    return write_with_feedforward
