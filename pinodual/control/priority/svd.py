@@ -13,8 +13,9 @@ One rank rule for every SVD of the package: singular values above
 - :func:`lstsq_step`: the same step in compiled code, for the exact re-solve on an
   active set (:func:`pinodual.control._hierarchy_kernels.on_active_set`);
 - :func:`svd_solve`: the stack's equations (both projections, damped or not) level
-  by level, what the ``"svd"`` solver computes and the ``"fast"`` one falls back
-  to when the compiled Gram-Schmidt solve (:mod:`.gram_schmidt`) declines a level.
+  by level, in projector form, what the ``"svd"`` solver computes and the ``"fast"``
+  one falls back to when the compiled Gram-Schmidt solve (:mod:`.gram_schmidt`)
+  declines a level.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from pinodual.control.linalg import ABS_TOL
+from pinodual.control.linalg import ABS_TOL, svd_pseudo_inverse
 
 __all__ = ["LevelStep", "level_step", "lstsq_step", "min_norm", "rank_of", "svd_rank",
            "svd_solve"]
@@ -129,26 +130,34 @@ def svd_solve(J_all: NDArray[np.float64], r_all: NDArray[np.float64],
 
     ``siciliano``: ``qdot_k = qdot_{k-1} + (J_k N_{k-1})^+ (r_k - J_k qdot_{k-1})``;
     else the paper's ``qdot = sum_k N_{k-1} J_k^+ r_k``; N_k the exact projector onto
-    the null space of the levels 1..k (pinodual.control.stack), here ``Z_k Z_k^T``
-    with Z_k the orthonormal basis :func:`level_step` carries down. ``damping > 0``
-    replaces each pseudo-inverse by the damped least-squares inverse (the rank
-    decision, which N follows, stays undamped). Returns a new array [rad/s].
+    the null space of the levels 1..k (pinodual.control.stack), formed as
+    ``N_{k-1} - B^T B`` with B the row basis the level's SVD reveals (the same
+    arithmetic as every earlier release, so runs that hand a level to this solve
+    keep their results to the last bit). ``damping > 0`` replaces each
+    pseudo-inverse by the damped least-squares inverse (the rank decision, which N
+    follows, stays undamped). Returns a new array [rad/s].
     """
     n = J_all.shape[1]
     qdot = np.zeros(n)
-    Z = np.eye(n)
+    N: NDArray[np.float64] | None = None
     last = len(slices) - 1
     for k, sl in enumerate(slices):
-        if Z.shape[1] == 0:
-            break  # the levels above fix every joint: N = 0
         J, r = J_all[sl], r_all[sl]
-        if siciliano:
-            step = level_step(J, r, Z, qdot, rcond, damping)
-            qdot = qdot + Z @ step.z
+        if not siciliano:
+            pi = svd_pseudo_inverse(J, damping, rcond)
+            step = pi.pinv @ r
+            qdot += step if N is None else N @ step
+            if k < last:
+                if N is None:
+                    N = np.eye(n) - pi.row_basis.T @ pi.row_basis
+                else:
+                    basis = svd_pseudo_inverse(J @ N, 0.0, rcond).row_basis
+                    N = N - basis.T @ basis
         else:
-            own = level_step(J, r, np.eye(n), np.zeros(n), rcond, damping)  # J^+ r
-            qdot = qdot + Z @ (Z.T @ own.z)
-            step = own if k == 0 else level_step(J, r, Z, qdot, rcond)
-        if k < last:
-            Z = step.free(Z)
+            JN = J if N is None else J @ N
+            pi = svd_pseudo_inverse(JN, damping, rcond)
+            qdot += pi.pinv @ (r - J @ qdot)
+            if k < last:
+                base = np.eye(n) if N is None else N
+                N = base - pi.row_basis.T @ pi.row_basis
     return qdot
