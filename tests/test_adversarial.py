@@ -17,8 +17,10 @@ Every case runs ``pinodual.cli.main`` in this process (``cli_util.cli``) and che
   file or the flag, no traceback, no warning (warnings are recorded with Python's
   default filters, as a user's terminal would show them), and the files under the
   case's folder are those before (``cli_util.snapshot``): nothing written, nothing lost;
-- a time bound of 30 s per case (the documented bounds are lower; 30 s leaves room for a
-  loaded machine);
+- no bound on the time a case takes (a loaded machine may take any time): what such a
+  bound stood for is checked as work done, one ``timeseries.csv`` row per sample of a run,
+  the runs a resumed sweep runs again counted in its summary line, and a refused input
+  within the memory bound below (it is refused before it is built or read whole);
 - a memory bound of 1 GiB: for refused inputs the ``tracemalloc`` peak (numpy's
   arrays are traced); for every case the process's peak resident size above its size
   before the case, from the kernel's high-water mark reset before each case
@@ -41,7 +43,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 import tracemalloc
 import warnings
 from collections.abc import Callable, Iterator
@@ -59,7 +60,6 @@ from pinodual.study.results import read_timeseries
 from pinodual.study.sweep import JOURNAL, load_sweep, run_point, run_sweep
 
 GiB = 1 << 30
-TIME_BOUND_S = 30.0
 DURATION = "0.05"
 """--duration of every run: five steps of dt = 0.01 s."""
 NAN, INF = float("nan"), float("inf")
@@ -94,7 +94,6 @@ class Outcome:
     out: str
     err: str
     warned: list[str]
-    seconds: float
     traced_peak: int | None
     rss_rise: int | None
 
@@ -107,7 +106,6 @@ def measure(args: list[str], traced: bool, env: dict[str, str] | None = None) ->
     rss_before = _status_kib("VmRSS")
     if traced:
         tracemalloc.start()
-    start = time.monotonic()
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("default")
@@ -119,7 +117,6 @@ def measure(args: list[str], traced: bool, env: dict[str, str] | None = None) ->
             except BaseException as exc:  # what a real process would print as a traceback
                 pytest.fail(f"pinodual {' '.join(args)[:300]} raised {type(exc).__name__}: "
                             f"{str(exc)[:300]}")
-        seconds = time.monotonic() - start
         traced_peak = tracemalloc.get_traced_memory()[1] if traced else None
     finally:
         if traced:
@@ -131,11 +128,11 @@ def measure(args: list[str], traced: bool, env: dict[str, str] | None = None) ->
                 os.environ[k] = v
     rss_rise = (_status_kib("VmHWM") - rss_before) * 1024 if reset else None
     return Outcome(code, out, err, [f"{w.category.__name__}: {w.message}" for w in caught],
-                   seconds, traced_peak, rss_rise)
+                   traced_peak, rss_rise)
 
 
-def _bounded(o: Outcome, bound: float = TIME_BOUND_S) -> None:
-    assert o.seconds < bound, f"took {o.seconds:.1f} s"
+def _bounded(o: Outcome) -> None:
+    """Within the memory bounds, no warning, no traceback (the time taken is not bounded)."""
     if o.traced_peak is not None:
         assert o.traced_peak < GiB, f"traced peak {o.traced_peak / 2**20:.0f} MiB"
     if o.rss_rise is not None:

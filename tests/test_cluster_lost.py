@@ -63,7 +63,7 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(10)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+            proc.wait(GUARD_S)
 
 
 @contextmanager
@@ -91,7 +91,7 @@ def _cluster(tmp: Path) -> Iterator[SimpleNamespace]:
                 env=_env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
         from distributed import Client
 
-        with Client(address, timeout="60s") as client:
+        with Client(address, timeout=f"{GUARD_S:.0f}s") as client:
             client.wait_for_workers(2, timeout=GUARD_S)
         yield SimpleNamespace(address=address, scheduler=procs[0], workers=procs[1:])
     finally:
@@ -103,7 +103,7 @@ def _cluster(tmp: Path) -> Iterator[SimpleNamespace]:
 
 def _kill(proc: subprocess.Popen) -> None:
     os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(30)
+    proc.wait(GUARD_S)
 
 
 def _journal_rows(tmp: Path, out: Path, count: int, child: subprocess.Popen) -> Path:

@@ -5,7 +5,7 @@ import io
 import json
 import os
 import shutil
-import time
+import tracemalloc
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
@@ -33,6 +33,7 @@ from pinodual.models.loading import (
     load_urdf_file,
     package_dirs,
 )
+from pinodual.study import experiments
 from pinodual.study.animation import record_run
 from pinodual.study.experiments import load_experiment, run_experiment
 from pinodual.study.metrics import run_metrics, task_metrics
@@ -46,6 +47,36 @@ GOOD_DH = "[[joints]]\na = 0.1\nalpha = 0.5\nd = 0.2\nlower = -1.0\nupper = 1.0\
 BIG = "9" * 400  # a TOML integer too large for a float
 STUDY_ARM = DualArm.baxter(offset=(0.0, -0.5, 0.0))
 SMALL_MESH = "robots/panda_description/meshes/collision/link7.stl"
+
+
+def _traced(call):
+    """(what ``call`` returned, its ``tracemalloc`` peak [bytes])."""
+    tracemalloc.start()
+    try:
+        return call(), tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def _counted(monkeypatch, owner, name):
+    """Count the calls of ``owner.name`` while the test runs (it still does its work)."""
+    calls = []
+    real = getattr(owner, name)
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, counted)
+    return calls
+
+
+@pytest.fixture
+def pinocchio_builds(monkeypatch):
+    """The URDF texts handed to Pinocchio's parser while the test runs."""
+    import pinocchio as pin
+
+    return _counted(monkeypatch, pin, "buildModelFromXML")
 
 
 def _cli(args):
@@ -138,14 +169,19 @@ URDF_REFUSED = [
 
 @pytest.mark.parametrize(("text", "fragment"), [c[1:] for c in URDF_REFUSED],
                          ids=[c[0] for c in URDF_REFUSED])
-def test_urdf_screening_refuses(text, fragment):
-    start = time.perf_counter()
-    with pytest.raises(ModelError) as info:
-        load_model_from_string(text, source="m.urdf")
-    message = str(info.value)
+def test_urdf_screening_refuses(text, fragment, pinocchio_builds):
+    def refuse():
+        with pytest.raises(ModelError) as info:
+            load_model_from_string(text, source="m.urdf")
+        return str(info.value)
+
+    message, peak = _traced(refuse)
     assert fragment in message and message.startswith("m.urdf: ")
     assert "\n" not in message
-    assert time.perf_counter() - start < 2.0
+    assert pinocchio_builds == []
+    # the texts are at most 50 kB (the 32 MiB one is refused on its length, before it is
+    # decoded or copied): decoding and screening hold a few copies of them at most
+    assert peak < 1 << 20, peak
 
 
 URDF_ACCEPTED = [
@@ -217,15 +253,19 @@ JOINT_REFUSED = [
 
 @pytest.mark.parametrize(("text", "fragment"), [c[1:] for c in JOINT_REFUSED],
                          ids=[c[0] for c in JOINT_REFUSED])
-def test_joint_checks_refuse_before_pinocchio(text, fragment):
-    start = time.perf_counter()
-    with pytest.raises(ModelError) as info:
-        load_model_from_string(text, source="m.urdf")
-    assert fragment in str(info.value) and str(info.value).startswith("m.urdf: ")
-    assert time.perf_counter() - start < 2.0
+def test_joint_checks_refuse_before_pinocchio(text, fragment, pinocchio_builds):
+    def refuse():
+        with pytest.raises(ModelError) as info:
+            load_model_from_string(text, source="m.urdf")
+        return str(info.value)
+
+    message, peak = _traced(refuse)
+    assert fragment in message and message.startswith("m.urdf: ")
+    assert pinocchio_builds == []
+    assert peak < 1 << 20, peak  # the largest text (1000 joints) is 113 kB
 
 
-def test_500_joints_per_arm_is_refused_fast():
+def test_500_joints_per_arm_are_refused_before_pinocchio(pinocchio_builds):
     table = DHTable.from_toml_string(GOOD_DH)
     rows = "".join(table.to_toml().split("\n", 2)[2] for _ in range(64))
     big = DHTable.from_toml_string(rows)
@@ -233,16 +273,16 @@ def test_500_joints_per_arm_is_refused_fast():
     from pinodual.models.urdf import ArmPlacement
 
     text = multi_arm_urdf([ArmPlacement(big, f"{c}_") for c in "abcdefgh"])  # 8 x 66 joints
-    start = time.perf_counter()
     with pytest.raises(ModelError, match="the URDF has 528 joints; at most 256"):
         load_model_from_string(text)
-    assert time.perf_counter() - start < 2.0
+    assert pinocchio_builds == []
 
 
-def test_joint_at_the_cap_and_equal_limits_load():
+def test_joint_at_the_cap_and_equal_limits_load(pinocchio_builds):
     assert load_model_from_string(_fixed_joints(MAX_URDF_JOINTS - 18)).nq == 14
     text = _set(GOOD_URDF, "a_joint1", "limit", lower="0.5", upper="0.5")
     assert load_model_from_string(text).lowerPositionLimit[0] == 0.5
+    assert len(pinocchio_builds) == 2  # what the refusals above are counted with
 
 
 # --- meshes ---------------------------------------------------------------------------
@@ -539,18 +579,25 @@ MUTATED = [
 
 @pytest.mark.parametrize(("where", "value", "fragment"), [c[1:] for c in MUTATED],
                          ids=[c[0] for c in MUTATED])
-def test_resolved_validates_changed_data_before_any_allocation(where, value, fragment):
+def test_resolved_validates_changed_data_before_any_allocation(where, value, fragment,
+                                                                monkeypatch):
+    arms = _counted(monkeypatch, experiments, "make_arm")
     exp = _loaded()
     node = exp.data
     for step in where[:-1]:
         node = node[step]
     node[where[-1]] = value
     for call in (lambda: exp.resolved("nipid"), lambda: run_experiment(exp, "nipid")):
-        start = time.perf_counter()
-        with pytest.raises(ConfigError) as info:
-            call()
-        assert fragment in str(info.value)
-        assert time.perf_counter() - start < 1.0
+        def refuse(call=call):
+            with pytest.raises(ConfigError) as info:
+                call()
+            return str(info.value)
+
+        message, peak = _traced(refuse)
+        assert fragment in message
+        # refused on the configuration (a few kB), before an arm is built or a step taken:
+        # the 1e11 steps of duration-1e9 would take terabytes of results
+        assert arms == [] and peak < 1 << 20, (arms, peak)
 
 
 DURATION_OVERRIDES = [
@@ -567,12 +614,18 @@ DURATION_OVERRIDES = [
 
 @pytest.mark.parametrize(("duration", "fragment"), [c[1:] for c in DURATION_OVERRIDES],
                          ids=[c[0] for c in DURATION_OVERRIDES])
-def test_run_experiment_checks_the_duration_override(duration, fragment):
-    start = time.perf_counter()
-    with pytest.raises(ConfigError) as info:
-        run_experiment(_loaded(), "fixed", duration=duration)
-    assert fragment in str(info.value)
-    assert time.perf_counter() - start < 1.0
+def test_run_experiment_checks_the_duration_override(duration, fragment, monkeypatch):
+    arms = _counted(monkeypatch, experiments, "make_arm")
+    exp = _loaded()
+
+    def refuse():
+        with pytest.raises(ConfigError) as info:
+            run_experiment(exp, "fixed", duration=duration)
+        return str(info.value)
+
+    message, peak = _traced(refuse)
+    assert fragment in message
+    assert arms == [] and peak < 1 << 20, (arms, peak)  # as in the test above
 
 
 @pytest.mark.parametrize("seed", [-1, 2**64, 10**400, True, 1.5])
@@ -696,13 +749,18 @@ ANIMATE_REFUSED = [
 
 @pytest.mark.parametrize("spec_fragment", [c[1:] for c in ANIMATE_REFUSED],
                          ids=[c[0] for c in ANIMATE_REFUSED])
-def test_animate_refuses(tmp_path, spec_fragment):
+def test_animate_refuses(tmp_path, spec_fragment, monkeypatch):
+    from pinodual.viz.scene import Recorder
+
+    frames = _counted(monkeypatch, Recorder, "animate")
     spec, fragment = spec_fragment
     folder = _run_folder(tmp_path, **spec)
     out = tmp_path / "a.html"
-    start = time.perf_counter()
-    line = _assert_cli_refuses(["animate", folder, "--out", out], tmp_path, fragment)
-    assert time.perf_counter() - start < 10.0
+    line, peak = _traced(
+        lambda: _assert_cli_refuses(["animate", folder, "--out", out], tmp_path, fragment))
+    # refused before any frame is computed (the 3e10 frames of t-1e9 would take 224 GiB);
+    # reading the small run folder and building its arms stays well under 16 MiB
+    assert frames == [] and peak < 16 << 20, (len(frames), peak)
     assert "root:" not in line  # nothing of /etc/passwd
     with pytest.raises((ResultsError, VisualizationError, ModelError)) as info:
         record_run(folder, out)
@@ -779,15 +837,22 @@ RECORD_REFUSED = [
 
 @pytest.mark.parametrize(("kw", "fragment"), [c[1:] for c in RECORD_REFUSED],
                          ids=[c[0] for c in RECORD_REFUSED])
-def test_record_refuses_before_building_the_scene(tmp_path, kw, fragment):
+def test_record_refuses_before_building_the_scene(tmp_path, kw, fragment, monkeypatch):
+    from pinodual.viz import recording
+
+    scenes = _counted(monkeypatch, recording, "Recorder")
     args = {"t": [0.0, 1.0], "q": np.tile(STUDY_ARM.q0, (2, 1)), "fps": 30.0}
     args.update(kw)
     out = tmp_path / "a.html"
-    start = time.perf_counter()
-    with pytest.raises(VisualizationError) as info:
-        record(STUDY_ARM, args.pop("t"), args.pop("q"), out, **args)
-    assert fragment in str(info.value)
-    assert time.perf_counter() - start < 1.0
+
+    def refuse():
+        with pytest.raises(VisualizationError) as info:
+            record(STUDY_ARM, args.pop("t"), args.pop("q"), out, **args)
+        return str(info.value)
+
+    message, peak = _traced(refuse)
+    assert fragment in message
+    assert scenes == [] and peak < 1 << 20, (scenes, peak)  # the inputs are a few kB
     assert not out.exists()
 
 

@@ -1,6 +1,6 @@
 """Library calls with bad arguments raise a PinodualError with one clear line."""
 
-import time
+import tracemalloc
 
 import numpy as np
 import pinocchio as pin
@@ -172,14 +172,19 @@ def test_bad_argument_raises_one_clear_line(call, exc, fragment):
 
 
 def test_too_long_a_simulation_is_refused_before_allocating():
-    t0 = time.perf_counter()
-    with pytest.raises(OptionError, match="steps"):
-        pd.simulate(_stack(), duration=1e9, dt=0.01)
     big = pd.TaskStack([_rel(), pd.PostureTask(ARM, ARM.q0, pd.FixedGain(1.0)),
                         pd.JointTask(ARM, range(14), ARM.q0, pd.FixedGain(1.0))])
-    with pytest.raises(OptionError, match="GiB"):
-        pd.simulate(big, duration=9e4, dt=0.01)  # 9 M steps of 778 bytes: 6.5 GiB
-    assert time.perf_counter() - t0 < 1.0
+    tracemalloc.start()
+    try:
+        with pytest.raises(OptionError, match="steps"):
+            pd.simulate(_stack(), duration=1e9, dt=0.01)  # 1e11 steps
+        with pytest.raises(OptionError, match="GiB"):
+            pd.simulate(big, duration=9e4, dt=0.01)  # 9 M steps of 778 bytes: 6.5 GiB
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    # nothing of the results is allocated: under 16 MiB against 6.5 GiB for the smaller one
+    assert peak < 16 << 20, peak
 
 
 def test_a_stack_accepts_any_iterable_of_levels():

@@ -9,7 +9,7 @@ valid neighbours of those calls give the right answer.
 """
 
 import math
-import time
+import tracemalloc
 
 import numpy as np
 import pinocchio as pin
@@ -433,9 +433,15 @@ def test_sizes_at_their_caps_work_and_are_checked_before_allocating():
     assert gain(np.zeros(MAX_DIM), 0.01).shape == (MAX_DIM,)
     report = check_task_jacobian(_posture(), ARM.q0 + 0.1, directions=0)
     assert report.ok and report.directions == ARM.nv
-    t0 = time.perf_counter()
     for call in (lambda: AdaptiveGain(10**12),
                  lambda: check_task_jacobian(_posture(), ARM.q0, directions=10**12)):
-        with pytest.raises(pd.PinodualError):
-            call()
-    assert time.perf_counter() - t0 < 1.0
+        tracemalloc.start()
+        try:
+            with pytest.raises(pd.PinodualError):
+                call()
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        # 10**12 components or directions would take terabytes (the gain at the cap, 10 000
+        # components, takes about 0.25 MB): the refusal allocates nothing of that size
+        assert peak < 1 << 20, peak

@@ -576,7 +576,7 @@ def test_cli_refuses_a_fifo_input_without_blocking(tmp_path, command):
     args = (["urdf", "--dh", str(fifo), "--out", str(tmp_path / "m.urdf")] if command == "urdf"
             else _run_args(fifo, tmp_path / "out"))
     proc = subprocess.run([sys.executable, "-m", "pinodual", *args], capture_output=True,
-                          text=True, timeout=60)
+                          text=True, timeout=120)
     assert proc.returncode == 2
     assert_one_line(proc.stderr, fragment=f"{fifo}: is a FIFO, not a regular file")
     assert sorted(os.listdir(tmp_path)) == ["pipe"]

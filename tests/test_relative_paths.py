@@ -323,7 +323,7 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(10)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+            proc.wait(120)
 
 
 @pytest.fixture(scope="module")
@@ -345,7 +345,7 @@ def worker_elsewhere(tmp_path_factory):
              "--scheduler-file", str(scheduler_file), "--no-dashboard",
              "--dashboard-address", "127.0.0.1:0"],
             env=_env(), stdout=logs[0], stderr=subprocess.STDOUT, start_new_session=True))
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while not scheduler_file.is_file() or not scheduler_file.read_text().strip():
             assert time.monotonic() < deadline, "the scheduler did not start"
             assert procs[0].poll() is None, (tmp / "scheduler.log").read_text()
@@ -358,8 +358,8 @@ def worker_elsewhere(tmp_path_factory):
             start_new_session=True))
         from distributed import Client
 
-        with Client(address, timeout="30s") as client:
-            client.wait_for_workers(1, timeout=60)
+        with Client(address, timeout="120s") as client:
+            client.wait_for_workers(1, timeout=120)
         yield address
     finally:
         for proc in reversed(procs):

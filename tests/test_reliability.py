@@ -136,7 +136,22 @@ def test_fuzz_urdf(tmp_path_factory, text):
         DualArm.from_urdf(path)
 
 
-def test_urdf_with_doctype_entities_is_refused_quickly(tmp_path):
+def test_urdf_with_doctype_entities_is_refused_before_parsing(tmp_path, monkeypatch):
+    from lxml import etree
+
+    parsed, built = [], []
+    fromstring, build = etree.fromstring, pin.buildModelFromXML
+
+    def parse(*args, **kwargs):
+        parsed.append(args)
+        return fromstring(*args, **kwargs)
+
+    def build_model(*args):
+        built.append(args)
+        return build(*args)
+
+    monkeypatch.setattr(etree, "fromstring", parse)
+    monkeypatch.setattr(pin, "buildModelFromXML", build_model)
     laughs = ('<?xml version="1.0"?>\n<!DOCTYPE robot [\n<!ENTITY a "lol">\n'
               + "".join(f'<!ENTITY {c * 2} "{("&" + c + ";") * 10}">\n' for c in "bcdefghij")
               + "]>\n")
@@ -146,13 +161,17 @@ def test_urdf_with_doctype_entities_is_refused_quickly(tmp_path):
            + str(secret) + '">]>\n')
     body = GOOD_URDF.split("?>", 1)[1].replace('<robot name="dual_baxter">',
                                                '<robot name="dual_baxter"><!-- &x; -->', 1)
+    path = tmp_path / "evil.urdf"
     for head in (laughs, xxe):
-        path = tmp_path / "evil.urdf"
         path.write_text(head + body)
-        start = time.perf_counter()
-        with pytest.raises(ModelError, match="DOCTYPE"):
+        with pytest.raises(ModelError, match="DOCTYPE") as info:
             DualArm.from_urdf(path)
-        assert time.perf_counter() - start < 1.0
+        # no XML parser saw it: no entity was expanded (10**9 "lol"s) or read
+        assert parsed == [] and built == [], (len(parsed), len(built))
+        assert "do not read" not in str(info.value)
+    path.write_text(GOOD_URDF)  # what the counts above would have seen
+    DualArm.from_urdf(path)
+    assert parsed and built
 
 
 def test_urdf_without_frames_names_missing_and_existing():
@@ -321,7 +340,7 @@ def test_interrupted_reproduce_leaves_previous_results(tmp_path):
         try:
             partial = _partial_at_work(tmp_path, proc)
             proc.send_signal(signal.SIGTERM)
-            proc.wait(60)
+            proc.wait(120)
         finally:
             if proc.poll() is None:
                 proc.kill()

@@ -1,9 +1,12 @@
 """Sizes checked before anything is allocated, and the folders meshes may come from.
 
-Each size case is one test: the refusal (or the read) must take well under its
-generous time bound and under 1 GiB, measured on a child process of its own
-(``resource.getrusage(RUSAGE_CHILDREN)`` read by a wrapper that runs only that
-command) or with ``tracemalloc`` in this process.
+Each size case is one test: the refusal (or the read) must stay under 1 GiB, measured on
+a child process of its own (``resource.getrusage(RUSAGE_CHILDREN)`` read by a wrapper that
+runs only that command), or under a bound well below what building the refused object would
+take, measured with ``tracemalloc`` in this process. No case bounds the time it takes (a
+loaded machine may take any time); where a time bound stood for "before anything is built",
+the case checks the work instead: the memory, what was computed or drawn, what was
+written.
 """
 
 from __future__ import annotations
@@ -12,7 +15,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 import tracemalloc
 from pathlib import Path
 
@@ -41,13 +43,12 @@ WRAPPER = """
 import resource, subprocess, sys
 proc = subprocess.run(sys.argv[1:], capture_output=True, text=True)
 use = resource.getrusage(resource.RUSAGE_CHILDREN)
-sys.stdout.write(repr((proc.returncode, proc.stdout, proc.stderr, use.ru_utime + use.ru_stime,
-                       use.ru_maxrss * 1024)))
+sys.stdout.write(repr((proc.returncode, proc.stdout, proc.stderr, use.ru_maxrss * 1024)))
 """
 
 
-def _measured(*command: str, cwd: Path | None = None) -> tuple[int, str, str, float, int]:
-    """(exit status, stdout, stderr, CPU seconds, peak resident bytes) of one command.
+def _measured(*command: str, cwd: Path | None = None) -> tuple[int, str, str, int]:
+    """(exit status, stdout, stderr, peak resident bytes) of one command.
 
     A wrapper process runs only ``command``, so its RUSAGE_CHILDREN holds that
     command alone (not the other children this test session has waited for).
@@ -55,12 +56,30 @@ def _measured(*command: str, cwd: Path | None = None) -> tuple[int, str, str, fl
     out = subprocess.run([sys.executable, "-c", WRAPPER, *command], capture_output=True,
                          text=True, timeout=600, cwd=cwd)
     assert out.returncode == 0, out.stderr
-    code, stdout, stderr, cpu, rss = eval(out.stdout)  # the wrapper's own repr
-    return code, stdout, stderr, cpu, rss
+    code, stdout, stderr, rss = eval(out.stdout)  # the wrapper's own repr
+    return code, stdout, stderr, rss
 
 
-def _pinodual(*args: str, cwd: Path | None = None) -> tuple[int, str, str, float, int]:
+def _pinodual(*args: str, cwd: Path | None = None) -> tuple[int, str, str, int]:
     return _measured(sys.executable, "-m", "pinodual", *[str(a) for a in args], cwd=cwd)
+
+
+FIGURES_CHILD = """
+import sys
+import matplotlib.figure
+figures = 0
+init = matplotlib.figure.Figure.__init__
+def counted(self, *args, **kwargs):
+    global figures
+    figures += 1
+    init(self, *args, **kwargs)
+matplotlib.figure.Figure.__init__ = counted
+from pinodual.cli import main
+code = main(sys.argv[1:])
+print("figures made:", figures)
+raise SystemExit(code)
+"""
+"""``pinodual ARGS``, then one stdout line with the number of matplotlib figures it made."""
 
 
 def _one_error_line(stderr: str, fragment: str) -> str:
@@ -76,13 +95,12 @@ def _grid(parameters: dict[str, list[float]]) -> dict:
 
 
 def _in_process(call):
-    """(the exception ``call`` raised, seconds, tracemalloc peak bytes)."""
+    """(the exception ``call`` raised, tracemalloc peak bytes)."""
     tracemalloc.start()
-    start = time.perf_counter()
     try:
         with pytest.raises(ConfigError) as info:
             call()
-        return info.value, time.perf_counter() - start, tracemalloc.get_traced_memory()[1]
+        return info.value, tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
 
@@ -94,22 +112,25 @@ def test_a_grid_beyond_the_run_cap_is_refused_before_it_is_built(labels):
     params = {f"levels[{i}].tasks[0].K": [float(v) for v in range(10_000)]
               for i in range(labels - 1)}
     params["nipid.eta_p"] = [float(v) for v in range(10_000)]
-    error, seconds, peak = _in_process(lambda: sweep_from_dict(_grid(params), "big.toml"))
+    error, peak = _in_process(lambda: sweep_from_dict(_grid(params), "big.toml"))
     assert str(error) == f"big.toml: 'grid[0]': the sweep would have more than {MAX_RUNS} runs"
-    assert seconds < 1.0 and peak < 64 << 20, (seconds, peak)
+    # expanding the 10^8 runs took 7 GB before they were counted first; building runs takes
+    # about 2 kB each (test_a_parameter_of_more_than_10000_values_is_refused), so 64 MiB holds
+    # far fewer than the cap of a million
+    assert peak < 64 << 20, peak
 
 
-def test_the_cli_refuses_a_grid_of_10_to_the_12_runs_at_once(tmp_path):
+def test_the_cli_refuses_a_grid_of_10_to_the_12_runs_before_building_it(tmp_path):
     values = ", ".join(f"{v}.0" for v in range(10_000))
     text = ('[[grid]]\nexperiments = ["constant"]\ngains = ["fixed"]\n[grid.parameters]\n'
             + "".join(f'"levels[{i}].tasks[0].K" = [{values}]\n' for i in range(2))
             + f'"nipid.eta_p" = [{values}]\n')
     sweep = tmp_path / "big.toml"
     sweep.write_text(text)
-    code, _, err, cpu, rss = _pinodual("sweep", sweep, "--out", tmp_path / "out")
+    code, _, err, rss = _pinodual("sweep", sweep, "--out", tmp_path / "out")
     assert code == 2
     _one_error_line(err, f"the sweep would have more than {MAX_RUNS} runs")
-    assert cpu < 10.0 and rss < GIB, (cpu, rss)
+    assert rss < GIB, rss  # expanding 10^8 runs took 7 GB; these are 10^12
     assert sorted(p.name for p in tmp_path.iterdir()) == ["big.toml"]
 
 
@@ -129,31 +150,46 @@ def _big_csv(path: Path, size: int) -> int:
 
 CSV_CHILD = """
 import sys
+import pinodual.study.csv_target as csv_target
 from pinodual.study.csv_target import CsvPose, read_pose_csv
+rotations = 0
+rpy_matrix = csv_target.rpy_matrix
+def counted(*rpy):
+    global rotations
+    rotations += 1
+    return rpy_matrix(*rpy)
+csv_target.rpy_matrix = counted
 data = read_pose_csv(sys.argv[1])
 target = CsvPose(data)
+made = rotations
 samples = [target(0.01 * k) for k in range(1001)]
 print(data.shape[0])
 print(repr(data[123457].tolist()))
 print(repr(samples[500].pose.translation.tolist()))
+print(made, rotations)
 """
 
 
-def test_a_64_mib_csv_target_is_read_in_seconds_and_under_a_gib(tmp_path):
+def test_a_64_mib_csv_target_is_read_lazily_and_under_a_gib(tmp_path):
     path = tmp_path / "big.csv"
     n = _big_csv(path, MAX_CSV_BYTES)
     assert MAX_CSV_BYTES - (4 << 20) < path.stat().st_size <= MAX_CSV_BYTES
-    code, out, err, cpu, rss = _measured(sys.executable, "-c", CSV_CHILD, str(path))
+    code, out, err, rss = _measured(sys.executable, "-c", CSV_CHILD, str(path))
     assert code == 0, err
-    rows, row, at_5s = out.splitlines()
+    rows, row, at_5s, rotations = out.splitlines()
     with path.open() as fh:  # the file's own text of rows 123457 and 5000 (t = 5 s)
         lines = [line for k, line in enumerate(fh) if k - 1 in (5000, 123457)]
     assert int(rows) == n
     assert eval(row) == [float(x) for x in lines[1].split(",")]
     # at t = 5 s exactly the target is sample 5000 (s = 0 in the interpolation)
     assert eval(at_5s) == [float(x) for x in lines[0].split(",")[1:4]]
-    # it took > 115 s and 1.5 GB; numpy's reader and a target computed lazily
-    assert cpu < 20.0 and rss < GIB, (cpu, rss)
+    # it took > 115 s and 1.5 GB; numpy's reader and a target computed lazily: no rotation
+    # is made by reading and constructing, and each of the 1001 samples needs those of
+    # four CSV rows (k - 1 to k + 2; a few are made again after the bounded cache is
+    # cleared), against n (about a million) for all of them
+    made, reached = map(int, rotations.split())
+    assert made == 0 and 1001 <= reached <= 8 * 1001, (made, reached, n)
+    assert rss < GIB, rss
 
 
 def test_csv_target_rotations_are_computed_for_the_samples_reached(tmp_path):
@@ -187,17 +223,20 @@ def test_csv_target_rotations_are_computed_for_the_samples_reached(tmp_path):
 
 
 # --- names, strings and keys ---------------------------------------------------------------
-def test_a_900_kb_experiment_name_is_refused_at_once(tmp_path):
+def test_a_900_kb_experiment_name_is_refused_before_the_run(tmp_path):
     """It took over 110 s: matplotlib laid out the name in every figure title."""
     config = tmp_path / "long.toml"
     config.write_text(CONSTANT.replace('name = "constant"', f'name = "{"x" * 900_000}"'))
-    code, _, err, cpu, rss = _pinodual("run", config, "--gains", "fixed", "--out",
-                                       tmp_path / "out", "--duration", "0.05")
+    code, out, err, rss = _measured(sys.executable, "-c", FIGURES_CHILD, "run", str(config),
+                                    "--gains", "fixed", "--out", str(tmp_path / "out"),
+                                    "--duration", "0.05")
     assert code == 2
     line = _one_error_line(err, f"'name': must be at most {MAX_NAME_CHARS} characters, "
                                 "got 900000")
     assert "xxxxxxxxxx" not in line
-    assert cpu < 10.0 and rss < GIB, (cpu, rss)
+    # refused before the run: no figure was made, so no title laid out
+    assert out.splitlines()[-1] == "figures made: 0", out
+    assert rss < GIB, rss
     assert not (tmp_path / "out").exists()
     config.write_text(CONSTANT.replace('name = "constant"', f'name = "{"x" * MAX_NAME_CHARS}"'))
     assert load_experiment(config).name == "x" * MAX_NAME_CHARS
@@ -212,9 +251,10 @@ def test_a_900_kb_experiment_name_is_refused_at_once(tmp_path):
 def test_long_strings_in_an_experiment_are_refused_naming_the_key(tmp_path, old, new, key):
     config = tmp_path / "e.toml"
     config.write_text(CONSTANT.replace(old, new, 1))
-    error, seconds, _ = _in_process(lambda: load_experiment(config))
+    error, peak = _in_process(lambda: load_experiment(config))
     assert error.key == key and "characters, got" in error.problem, str(error)
-    assert len(str(error)) < 300 and seconds < 1.0
+    # the file is at most 13 kB: a refusal that copies it a few times stays far below 16 MiB
+    assert len(str(error)) < 300 and peak < 16 << 20, (str(error), peak)
 
 
 def test_a_sweep_key_with_a_5000_digit_index_is_refused_before_any_conversion():
@@ -226,9 +266,9 @@ def test_a_sweep_key_with_a_5000_digit_index_is_refused_before_any_conversion():
         grid = {"experiments": ["constant"], "gains": ["fixed"]}
         top = {"grid": [grid]}
         (top if where == "set" else grid).update(data)
-        error, seconds, peak = _in_process(lambda top=top: sweep_from_dict(top, "s.toml"))
+        error, peak = _in_process(lambda top=top: sweep_from_dict(top, "s.toml"))
         assert "is beyond 10000" in str(error), str(error)
-        assert len(str(error)) < 300 and seconds < 1.0 and peak < 16 << 20, str(error)
+        assert len(str(error)) < 300 and peak < 16 << 20, str(error)
 
 
 @pytest.mark.parametrize("key, fragment", [
@@ -311,12 +351,12 @@ def test_animate_refuses_a_run_folder_whose_package_folder_widens_the_allow_list
         package_dir = str(tmp_path / "link-to-root")
     run = _tampered_run(tmp_path, urdf, package_dir)
     before = _files(tmp_path)
-    code, out, err, cpu, rss = _pinodual("animate", run, "--out", tmp_path / "a.html")
+    code, out, err, rss = _pinodual("animate", run, "--out", tmp_path / "a.html")
     assert code == 2
     line = _one_error_line(err, fragment)
     assert "'robot.package_dirs[0]'" in line and "root:" not in line + out
     assert _files(tmp_path) == before  # no HTML, nothing else
-    assert cpu < 20.0 and rss < GIB
+    assert rss < GIB, rss
 
 
 def test_package_folders_are_checked_wherever_they_are_given(tmp_path, monkeypatch):
@@ -390,9 +430,11 @@ VELOCITY = '[[constraints]]\ntype = "joint-velocity"\nname = "c{}"\n'
 def test_experiment_files_are_capped_in_size_and_counts(tmp_path, extra, key, fragment):
     config = tmp_path / "e.toml"
     config.write_text(CONSTANT.replace("[nipid]", extra + "[nipid]", 1))
-    error, seconds, _ = _in_process(lambda: load_experiment(config))
+    error, peak = _in_process(lambda: load_experiment(config))
     assert error.key == key and fragment in str(error), str(error)
-    assert seconds < 1.0
+    # of the file over 1 MiB at most 1 MiB + 1 byte is read; decoding or parsing it would
+    # hold a second copy and pass 2 MiB (the other two files are 6 kB)
+    assert peak < 2 << 20, peak
     # one fewer is accepted
     if key == "levels[2].tasks[62]":
         config.write_text(CONSTANT.replace(
@@ -404,9 +446,18 @@ def test_experiment_files_are_capped_in_size_and_counts(tmp_path, extra, key, fr
 
 def test_a_parameter_of_more_than_10000_values_is_refused():
     params = {"nipid.eta_p": [float(v) for v in range(10_001)]}
-    error, seconds, _ = _in_process(lambda: sweep_from_dict(_grid(params), "s.toml"))
+    error, peak = _in_process(lambda: sweep_from_dict(_grid(params), "s.toml"))
     assert "'grid[0].parameters.nipid.eta_p': must be a list of 1 to 10000 values" in str(error)
-    assert seconds < 1.0
+    # refused before the runs are built: building the 10 000 runs of one value fewer takes
+    # about 22 MB (a refusal about 0.1 MB)
+    tracemalloc.start()
+    try:
+        built = sweep_from_dict(_grid({"nipid.eta_p": params["nipid.eta_p"][:-1]}), "s.toml")
+        building = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert len(built.runs) == 10_000
+    assert peak < 2 << 20 and peak < building / 8, (peak, building)
 
 
 def test_a_mesh_file_over_256_mib_is_refused(tmp_path):

@@ -85,7 +85,7 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(10)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+            proc.wait(120)
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +103,7 @@ def dask_cluster(tmp_path_factory):
              # without it, the HTTP endpoints (health, metrics) listen on 0.0.0.0:8787
              "--dashboard-address", "127.0.0.1:0"],
             env=env, stdout=logs[0], stderr=subprocess.STDOUT, start_new_session=True))
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while not scheduler_file.is_file() or not scheduler_file.read_text().strip():
             assert time.monotonic() < deadline, "the scheduler did not start"
             assert procs[0].poll() is None, (tmp / "scheduler.log").read_text()
@@ -116,8 +116,8 @@ def dask_cluster(tmp_path_factory):
                 env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
         from distributed import Client
 
-        with Client(address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=60)
+        with Client(address, timeout="120s") as client:
+            client.wait_for_workers(2, timeout=120)
         yield SimpleNamespace(address=address, marker=marker, procs=procs)
     finally:
         for proc in reversed(procs):

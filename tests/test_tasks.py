@@ -279,5 +279,5 @@ def test_import_pinodual_is_light():
     code = ("import sys, pinodual; heavy = [m for m in ('numba', 'yourdfpy', 'trimesh', "
             "'matplotlib', 'pinocchio') if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=60, check=True).stdout.strip()
+                         timeout=120, check=True).stdout.strip()
     assert out == "[]", out

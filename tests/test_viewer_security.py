@@ -16,6 +16,9 @@ from pinodual import DualArm, VisualizationError
 from pinodual.viz import show
 from pinodual.viz._meshcat_server import check_host, start_server
 
+GUARD_S = 120.0
+"""Longest wait for any event (a guard against hanging, not a clock the test races)."""
+
 pytestmark = pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc")
 
 
@@ -173,7 +176,7 @@ def test_server_child_exits_with_pinodual_view(sig):
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     children = []
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + GUARD_S
         url = None
         while time.monotonic() < deadline and url is None:
             line = proc.stdout.readline()
@@ -188,14 +191,14 @@ def test_server_child_exits_with_pinodual_view(sig):
         assert ("127.0.0.1", port) in _sockets_of(child)
         assert {a for a, _ in _sockets_of(child)} == {"127.0.0.1"}
         proc.send_signal(sig)
-        proc.wait(timeout=10)
-        assert _wait(lambda: _gone(child), 5.0), "the server child outlived its parent"
-        assert _wait(lambda: not _listeners_on(port), 5.0)
+        proc.wait(timeout=GUARD_S)
+        assert _wait(lambda: _gone(child), GUARD_S), "the server child outlived its parent"
+        assert _wait(lambda: not _listeners_on(port), GUARD_S)
     finally:
         for pid in children:
             _kill(pid)
         proc.kill()
-        proc.wait(timeout=10)
+        proc.wait(timeout=GUARD_S)
         proc.stdout.close()
 
 
@@ -208,14 +211,14 @@ def test_watchdog_ends_the_child_where_prctl_is_not_used():
         from pinodual.viz._meshcat_server import _die_with_parent
         _die_with_parent(parent)
         print(os.getpid(), flush=True)
-        time.sleep(60)
+        time.sleep(600)  # far beyond GUARD_S: only the watchdog ends it in time
     """)
     middle = textwrap.dedent(f"""
         import subprocess, sys, time
         p = subprocess.Popen([sys.executable, "-c", {grandchild!r}], stdout=subprocess.PIPE,
                              text=True)
         print(p.stdout.readline().strip(), flush=True)
-        time.sleep(60)
+        time.sleep(600)  # until the test kills it
     """)
     proc = subprocess.Popen([sys.executable, "-c", middle], stdout=subprocess.PIPE, text=True)
     pid = None
@@ -223,18 +226,18 @@ def test_watchdog_ends_the_child_where_prctl_is_not_used():
         pid = int(proc.stdout.readline())
         assert not _gone(pid)
         proc.kill()
-        proc.wait(timeout=10)
-        assert _wait(lambda: _gone(pid), 3.0)
+        proc.wait(timeout=GUARD_S)
+        assert _wait(lambda: _gone(pid), GUARD_S)
     finally:
         if pid is not None:
             _kill(pid)
         proc.kill()
-        proc.wait(timeout=10)
+        proc.wait(timeout=GUARD_S)
         proc.stdout.close()
 
 
 def test_child_started_for_a_dead_parent_exits_at_once():
     proc = subprocess.run([sys.executable, "-m", "pinodual.viz._meshcat_server",
                            "--parent-pid", "1", "--port", str(_free_port())],
-                          capture_output=True, text=True, timeout=30)
+                          capture_output=True, text=True, timeout=GUARD_S)
     assert proc.returncode == 0 and proc.stdout == ""

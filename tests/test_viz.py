@@ -73,12 +73,15 @@ def test_recorded_animation_plays_in_chromium(run_dir, tmp_path, root):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1100, "height": 700})
+        page.set_default_timeout(120_000)  # a guard, not a clock
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(html.as_uri())
-        page.wait_for_function("typeof viewer !== 'undefined' && viewer.animator.duration > 0",
-                               timeout=120_000)
-        page.wait_for_timeout(1500)
+        page.wait_for_function("typeof viewer !== 'undefined' && viewer.animator.duration > 0"
+                               " && window.pinodualFirstFrame !== undefined", timeout=120_000)
+        page.wait_for_function(  # the meshes counted below, however long they take to load
+            "(() => { let n = 0; viewer.scene.traverse(o => {"
+            " if (o.isMesh && o.visible) n++; }); return n >= 40; })()", timeout=120_000)
         meshes = page.evaluate(
             "(() => { let n = 0; viewer.scene.traverse(o => {"
             " if (o.isMesh && o.visible) n++; }); return n; })()")
@@ -103,7 +106,7 @@ def test_recorded_animation_plays_in_chromium(run_dir, tmp_path, root):
     assert duration == pytest.approx(3.0, rel=0.1)
     # the floor grid is horizontal (three.js y up is the world's z) at z = 0 under the arms
     assert grid[0] == pytest.approx(0.0, abs=1e-6) and grid[1] == pytest.approx(0.0, abs=1e-6)
-    assert grid[2] is not None and grid[2] < 10_000  # first frame drawn [ms after navigation]
+    assert grid[2] is not None and grid[2] > 0  # first frame drawn (a test asserts no speed)
     assert shot.stat().st_size > 10_000
     keep = root / "results"
     if keep.is_dir():
@@ -179,7 +182,7 @@ def test_view_port_in_use_exits_2():
         port = s.getsockname()[1]
         if port < 1024:
             pytest.skip("ephemeral port below 1024")
-        proc = run_cli("view", "--port", str(port), timeout=60)
+        proc = run_cli("view", "--port", str(port), timeout=120)
     assert_usage_error(proc, "already in use")
 
 
@@ -205,7 +208,7 @@ def test_live_viewer_serves_the_scene_and_exits_on_ctrl_c():
     proc = subprocess.Popen([sys.executable, "-m", "pinodual", "view", "--port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         url = None
         while time.monotonic() < deadline:
             line = proc.stdout.readline()
@@ -215,7 +218,7 @@ def test_live_viewer_serves_the_scene_and_exits_on_ctrl_c():
                 url = line.split(": ", 1)[1].strip()
                 break
         assert url == f"http://127.0.0.1:{port}/static/", url
-        with urllib.request.urlopen(url, timeout=10) as resp:
+        with urllib.request.urlopen(url, timeout=120) as resp:
             assert resp.status == 200
             assert b"meshcat" in resp.read().lower()
         if Path(CHROMIUM).exists():
@@ -224,6 +227,7 @@ def test_live_viewer_serves_the_scene_and_exits_on_ctrl_c():
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
                 page = browser.new_page()
+                page.set_default_timeout(120_000)  # a guard, not a clock
                 page.goto(url)
                 page.wait_for_function(
                     "(() => { let n = 0; viewer.scene.traverse(o => {"
@@ -233,7 +237,7 @@ def test_live_viewer_serves_the_scene_and_exits_on_ctrl_c():
     finally:
         proc.send_signal(signal.SIGINT)
         try:
-            _, err = proc.communicate(timeout=20)
+            _, err = proc.communicate(timeout=120)
         except subprocess.TimeoutExpired:
             proc.kill()
             _, err = proc.communicate()

@@ -244,6 +244,16 @@ def _differing_pixels(a, b, rows):
     return int((np.abs(x - y).sum(axis=2) > 30).sum())
 
 
+def _drawn(page):
+    """Return once the page has drawn two more frames.
+
+    The viewer renders a dirty scene in the first animation frame after
+    ``set_dirty()`` (its loop asked for that frame before ours); the second one
+    has shown it. This waits for frames, not for a time.
+    """
+    page.evaluate("new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")
+
+
 @pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium not installed")
 def test_baxter_opens_with_meshes_on_a_flat_floor(baxter_html, tmp_path, root):
     from playwright.sync_api import sync_playwright
@@ -254,11 +264,12 @@ def test_baxter_opens_with_meshes_on_a_flat_floor(baxter_html, tmp_path, root):
         browser = _browser(p)
         try:
             page = browser.new_page(viewport={"width": 1000, "height": 700})
+            page.set_default_timeout(120_000)  # a guard, not a clock
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))
             page.goto(out.as_uri(), wait_until="commit")
             page.wait_for_function("window.pinodualFirstFrame !== undefined",
-                                   timeout=60_000, polling=50)
+                                   timeout=120_000, polling=50)
             first_frame = page.evaluate("window.pinodualFirstFrame") / 1000.0
             print(f"first frame drawn {first_frame:.2f} s after navigation")
             state = page.evaluate("""(() => {
@@ -294,15 +305,15 @@ def test_baxter_opens_with_meshes_on_a_flat_floor(baxter_html, tmp_path, root):
                       zspan: Math.max(...zs) - Math.min(...zs),
                       robot_bottom: bottom, duration: viewer.animator.duration};
             })()""")
-            page.wait_for_timeout(300)
+            _drawn(page)
             shown = page.screenshot()
             page.evaluate("viewer.scene_tree.find(['Grid']).object.visible = false;"
                           "viewer.set_dirty()")
-            page.wait_for_timeout(300)
+            _drawn(page)
             no_grid = page.screenshot()
             page.evaluate("viewer.scene_tree.find(['meshcat']).object.visible = false;"
                           "viewer.set_dirty()")
-            page.wait_for_timeout(300)
+            _drawn(page)
             empty = page.screenshot()
         finally:
             browser.close()
@@ -412,6 +423,7 @@ def test_live_viewer_shows_the_real_meshes_and_the_floor():
             browser = _browser(p)
             try:
                 page = browser.new_page()
+                page.set_default_timeout(120_000)  # a guard, not a clock
                 page.goto(server.web_url)
                 page.wait_for_function(
                     "(() => { let n = 0; viewer.scene_tree.find(['meshcat', 'pinodual',"
@@ -464,10 +476,11 @@ def test_presets_record_with_their_real_meshes(tmp_path, name, root):
         browser = _browser(p)
         try:
             page = browser.new_page(viewport={"width": 800, "height": 600})
+            page.set_default_timeout(120_000)  # a guard, not a clock
             page.on("pageerror", lambda e: errors.append(str(e)))
             page.goto(out.as_uri(), wait_until="commit")
             page.wait_for_function("window.pinodualFirstFrame !== undefined",
-                                   timeout=60_000, polling=50)
+                                   timeout=120_000, polling=50)
             meshes = page.evaluate("""(() => { let n = 0;
               viewer.scene_tree.find(["meshcat", "pinodual", "visuals"]).object.traverse(o => {
                 if (o.isMesh && o.visible) n++; }); return n; })()""")
