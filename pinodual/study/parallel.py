@@ -401,7 +401,15 @@ def _address(client: Any) -> str:
 
 
 def _reason(exc: BaseException) -> str:
-    """One short phrase for an exception raised by Dask's client."""
+    """One short phrase for an exception raised by Dask's client.
+
+    A closed or refused connection (the scheduler went away while a result was
+    being fetched) is :data:`_CLOSED`, whichever step of the fetch it broke.
+    """
+    from distributed.comm.core import CommClosedError
+
+    if isinstance(exc, (CommClosedError, OSError)):
+        return _CLOSED
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}"[:160] if text else type(exc).__name__
 
