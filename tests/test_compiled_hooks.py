@@ -11,7 +11,7 @@ import pinodual as pd
 from pinodual import errors
 from pinodual.control.compiled import compiled_gain, compiled_terms
 from pinodual.control.gains import GainProvider
-from pinodual.control.gains.provider import KernelGain
+from pinodual.control.gains.provider import KernelGain, default_command_writer
 from pinodual.control.tasks import Task
 from pinodual.control.tasks.task import KernelTerms
 from pinodual.errors import GainError
@@ -262,3 +262,128 @@ def test_descriptions_check_their_arguments():
         KernelGain.compiled(proportional, np.zeros(2, dtype=np.float32))
     with pytest.raises(errors.ArgumentTypeError, match="must be a function"):
         compiled_terms(3)
+
+
+class Returns(GainProvider):
+    """Returns whatever it is told to (a command of any type and shape)."""
+
+    def __init__(self, command):
+        self.command = command
+
+    def __call__(self, error, dt):
+        return self.command(error) if callable(self.command) else self.command
+
+
+class Raises(GainProvider):
+    def __init__(self, exc):
+        self.exc = exc
+
+    def __call__(self, error, dt):
+        raise self.exc
+
+
+class _Sub(np.ndarray):
+    """An ndarray subclass (a command of another type than ndarray)."""
+
+
+def _rows(n=6, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.normal(size=n), rng.normal(size=n)
+
+
+def test_the_bound_command_writer_is_command_into_bit_for_bit():
+    """default_command_writer: the same u and out = xd + u as command_into, for arrays of
+    float64 and of other types (a list, ints, float32, a 0-stride view, a subclass)."""
+    e, xd = _rows()
+    commands = [lambda err: 3.0 * err, lambda err: list(0.7 * err), lambda err: np.arange(6),
+                lambda err: (1.3 * err).astype(np.float32), lambda err: err,
+                lambda err: np.broadcast_to(np.float64(0.1), (6,)),
+                lambda err: err.view(_Sub) * 2.0]
+    for command in commands:
+        gain = Returns(command)
+        out, u = np.full(6, np.nan), np.full(6, np.nan)
+        write = default_command_writer(gain, e, xd, out, u)
+        assert write is not None
+        write(0.01)
+        out_ref, u_ref = np.full(6, np.nan), np.full(6, np.nan)
+        gain.command_into(e, 0.01, xd, out_ref, u_ref)
+        assert out.tobytes() == out_ref.tobytes() and u.tobytes() == u_ref.tobytes()
+
+
+def test_the_bound_command_writer_raises_command_intos_errors():
+    e, xd = _rows()
+    bad = [Returns(np.zeros(5)), Returns(np.zeros((6, 1))), Returns(1.0), Returns("abc"),
+           Returns(["a"] * 6), Returns([np.zeros(2), 1.0]), Returns(None),
+           Raises(TypeError("inside")), Raises(ValueError("inside"))]
+    for gain in bad:
+        with pytest.raises(GainError) as expected:
+            gain.command_into(e, 0.01, xd, np.zeros(6), np.zeros(6))
+        write = default_command_writer(gain, e, xd, np.zeros(6), np.zeros(6))
+        assert write is not None
+        with pytest.raises(GainError) as raised:
+            write(0.01)
+        assert str(raised.value) == str(expected.value)
+        assert raised.value.__cause__ is None and raised.value.__suppress_context__ \
+            == expected.value.__suppress_context__
+    # other errors of the provider pass through, as from command_into
+    with pytest.raises(KeyError, match="inside"):
+        default_command_writer(Raises(KeyError("inside")), e, xd, np.zeros(6), np.zeros(6))(0.1)
+    # the rows are checked once, at binding
+    gain = PlainProportional(2.0)
+    for args in ((np.zeros(5), xd, np.zeros(6), np.zeros(6)),
+                 (e, xd, np.zeros(6, dtype=np.float32), np.zeros(6)),
+                 (e, xd, np.zeros(6), [0.0] * 6), (e.reshape(2, 3), xd.reshape(2, 3),
+                                                   np.zeros((2, 3)), np.zeros((2, 3)))):
+        with pytest.raises(GainError, match=r"PlainProportional: .* has shape"):
+            default_command_writer(gain, *args)
+
+
+def test_providers_that_override_command_into_or_kernel_gain_are_not_bound(arm):
+    e, xd = _rows()
+    rows = (e, xd, np.zeros(6), np.zeros(6))
+
+    class OwnCommand(PlainProportional):
+        def command_into(self, error, dt, feedforward, out, u):
+            super().command_into(error, dt, feedforward, out, u)
+
+    class OwnKernel(PlainProportional):
+        def kernel_gain(self, dim):
+            return None
+
+    assert default_command_writer(PlainProportional(2.0), *rows) is not None
+    for gain in (OwnCommand(2.0), OwnKernel(2.0), Proportional(2.0)):
+        assert default_command_writer(gain, *rows) is None
+    for name in ("command_into", "kernel_gain"):
+        gain = PlainProportional(2.0)
+        setattr(gain, name, getattr(gain, name))  # replaced on the instance
+        assert default_command_writer(gain, *rows) is None
+    T23 = arm.relative_placement(arm.q0 + 0.1)
+    for gain, bound in ((PlainProportional(2.0), True), (OwnCommand(2.0), False),
+                        (OwnKernel(2.0), False)):
+        stack = pd.TaskStack([pd.RelativePoseTask(arm, T23, gain)])
+        assert stack.compiled == [False]
+        assert (stack._external[0][7] is not None) is bound
+        assert stack._external[0][-1] is True  # its command is computed in Python
+
+
+def test_a_plain_provider_in_a_stack_is_fixed_gain_bit_for_bit_over_20_steps(arm):
+    """qdot, errors and commands of 20 steps, through velocity and velocity_at; a provider
+    shared by two tasks steps in task order, as command_into did."""
+    T23, T12 = arm.relative_placement(arm.q0 + 0.1), arm.hand_a_placement(arm.q0 + 0.2)
+    shared = PlainProportional(1.5)
+    for g1, g2, r1, r2 in ((pd.FixedGain(2.0), PlainProportional(3.0), pd.FixedGain(2.0),
+                            pd.FixedGain(3.0)),
+                           (shared, shared, pd.FixedGain(1.5), pd.FixedGain(1.5))):
+        user = pd.TaskStack([pd.RelativePoseTask(arm, T23, g1), pd.FramePoseTask(arm, T12, g2)])
+        ref = pd.TaskStack([pd.RelativePoseTask(arm, T23, r1), pd.FramePoseTask(arm, T12, r2)])
+        assert user._external[-1][7] is not None
+        q = arm.q0.copy()
+        for k in range(20):
+            v, v_ref = user.velocity(q, k * 0.01, 0.01), ref.velocity(q, k * 0.01, 0.01)
+            assert v.tobytes() == v_ref.tobytes()
+            for a, b in zip(user.commands, ref.commands, strict=True):
+                assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+            state = arm.state(q, user.frames)
+            assert user.velocity_at(state, k * 0.01, 0.01).tobytes() == \
+                ref.velocity_at(state, k * 0.01, 0.01).tobytes()
+            q = q + v * 0.01

@@ -10,7 +10,9 @@ every provider for :meth:`~pinodual.GainProvider.kernel_gain`, and writes one
   keeps the default one, by the same copy bound to its rows here,
   :func:`~pinodual.control.tasks.task.default_terms_writer`);
 - its command is computed there when its provider describes itself, else by
-  :meth:`~pinodual.GainProvider.command_into` after the compiled terms; a
+  :meth:`~pinodual.GainProvider.command_into` after the compiled terms (for a
+  provider that keeps the default one, by the same step bound to the task's rows
+  here, :func:`~pinodual.control.gains.provider.default_command_writer`); a
   provider applied in Python for one task is so for all its tasks, so that it
   steps in task order.
 
@@ -28,12 +30,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinodual.control.gains.kernels import NIPID_PARAMS
+from pinodual.control.gains.provider import default_command_writer
 from pinodual.control.plan import GAIN, TASK, Header, Item, PlanWriter, Workspace
 from pinodual.control.tasks.task import default_terms_writer
 from pinodual.exceptions import DimensionError
 from pinodual.kinematics.state import KinematicState
 
 if TYPE_CHECKING:
+    from pinodual.control.gains.provider import CommandWriter
     from pinodual.control.tasks.targets import Trajectory
     from pinodual.control.tasks.task import Task, TermsWriter
 
@@ -47,10 +51,14 @@ StackItem = tuple["Task", NDArray[np.float64], NDArray[np.float64], NDArray[np.f
 level, u), every array a view of the stack's workspace."""
 
 External = tuple["Task", NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                 NDArray[np.float64], NDArray[np.float64], "TermsWriter | None", bool, bool]
+                 NDArray[np.float64], NDArray[np.float64], "TermsWriter | None",
+                 "CommandWriter | None", bool, bool]
 """Per task not wholly in the compiled step: (task, e, J, xd, r, u, for a task that keeps the
 default ``terms_into`` the :func:`~pinodual.control.tasks.task.default_terms_writer` bound to
-its rows (else ``None``), whether its terms are computed in Python, whether its command is)."""
+its rows (else ``None``), for a provider applied in Python that keeps the default
+``command_into`` the :func:`~pinodual.control.gains.provider.default_command_writer` bound to
+the task's rows (else ``None``), whether its terms are computed in Python, whether its
+command is)."""
 
 
 class StepPlan(NamedTuple):
@@ -117,7 +125,8 @@ def plan_step(items: Sequence[StackItem], offsets: NDArray[np.int64], ws: Worksp
                     weighted=int(sw != 0.0))
         if ts is None or gs is None:
             write = default_terms_writer(task, e, J, xd) if ts is None else None
-            external.append((task, e, J, xd, r, u, write, ts is None, gs is None))
+            command = default_command_writer(task.gain, e, xd, r, u) if gs is None else None
+            external.append((task, e, J, xd, r, u, write, command, ts is None, gs is None))
         if ts is None:
             pass
         elif ts.kind == "frame":

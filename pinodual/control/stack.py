@@ -314,10 +314,8 @@ class TaskStack:
         self._joint_data: pin.Data | None = None
         self._plan = np.zeros(HEADER, dtype=np.int64)
         self._pinned: list[object] = []
-        self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64],
-                                  NDArray[np.float64]]] = []
-        # per task not wholly in the compiled step (planner.External)
-        self._external: list[External] = []
+        self._dynamic: list[tuple[str, Trajectory, NDArray[np.float64], NDArray[np.float64]]] = []
+        self._external: list[External] = []  # per task not wholly in the compiled step
         self._build_plan(self.state)
 
     def _build_plan(self, state: KinematicState) -> None:
@@ -429,12 +427,14 @@ class TaskStack:
 
     def _run_external(self, state: KinematicState, t: float, dt: float) -> None:
         """The terms and commands outside the compiled step, in task order."""
-        for task, e, J, xd, r, u, write, python_terms, python_gain in self._external:
+        for task, e, J, xd, r, u, write, command, python_terms, python_gain in self._external:
             if write is not None:  # the default terms_into, bound to the rows when planned
                 write(state, t)
             elif python_terms:
                 task.terms_into(state, t, e, J, xd)
-            if python_gain:
+            if command is not None:  # the default command_into, bound likewise
+                command(dt)
+            elif python_gain:
                 task.gain.command_into(e, dt, xd, r, u)
 
     def velocity_at(self, state: KinematicState, t: float, dt: float) -> NDArray[np.float64]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
@@ -14,7 +14,10 @@ from pinodual.exceptions import ArgumentTypeError, GainError
 if TYPE_CHECKING:
     from pinodual.control.compiled import CompiledGain
 
-__all__ = ["GainProvider", "KernelGain"]
+__all__ = ["CommandWriter", "GainProvider", "KernelGain", "default_command_writer"]
+
+_ndarray = np.ndarray
+_F64 = np.dtype(np.float64)
 
 
 class KernelGain(NamedTuple):
@@ -86,7 +89,8 @@ class GainProvider(ABC):
     - :attr:`dim`: the error dimension the provider is built for, or ``None``
       for any (a task checks it against its own dimension);
     - :meth:`command_into`: the stack's fast path, writing u and
-      ``feedforward + u`` into the stack's buffers;
+      ``feedforward + u`` into the stack's buffers (a stack runs the default one
+      as :func:`default_command_writer`, bound to the task's rows);
     - :meth:`log_state`: internal state to record at every step
       (:func:`pinodual.simulate` stores it in ``Result.gain_state``);
     - :meth:`command_scaled`: told the factor of each step in which a
@@ -172,7 +176,8 @@ class GainProvider(ABC):
         """How the stack's compiled step applies this provider to ``dim`` rows, or ``None``.
 
         ``None`` (the default, and what every user provider inherits) means the
-        stack calls :meth:`command_into` at each step. A user provider returns
+        stack calls :meth:`command_into` at each step (the default one as
+        :func:`default_command_writer`, bound to the task's rows). A user provider returns
         ``KernelGain.compiled(function, state)`` to have the stack's compiled step
         run its compiled gain function (docs/api.md, "A compiled user gain");
         :meth:`command_into` then runs it too.
@@ -197,3 +202,57 @@ class GainProvider(ABC):
         shape (dim, 3).
         """
         return {}
+
+
+CommandWriter = Callable[[float], None]
+"""``command(dt)``: a provider's command for a step of ``dt`` [s], into rows bound to it."""
+
+_DEFAULTS = ("command_into", "kernel_gain")
+
+
+def default_command_writer(provider: GainProvider, error: NDArray[np.float64],
+                           feedforward: NDArray[np.float64], out: NDArray[np.float64],
+                           u: NDArray[np.float64]) -> CommandWriter | None:
+    """The default :meth:`GainProvider.command_into` with its rows bound, or ``None``.
+
+    For a provider that keeps :class:`GainProvider`'s ``command_into`` and
+    ``kernel_gain`` (its class overrides neither and its instance replaces
+    neither), ``command(dt)`` is ``provider.command_into(error, dt, feedforward,
+    out, u)``: it calls ``provider(error, dt)``, raises the same errors for a
+    command that is not numbers or not of the shape of ``error``, and writes the
+    same ``u`` and ``out = feedforward + u``, with the rows' shapes checked here,
+    once, instead of at every call. A :class:`~pinodual.TaskStack` binds one to
+    each such provider's rows of each task when it plans its step; ``None`` for
+    any other provider (the stack then calls its ``command_into``).
+
+    Raises:
+        GainError: A row buffer is not a 1-D float64 array of the shape of ``error``.
+
+    """
+    cls = type(provider)
+    if any(getattr(cls, name) is not getattr(GainProvider, name) or name in vars(provider)
+           for name in _DEFAULTS):
+        return None
+    shape = np.shape(error)
+    for what, buf in (("error", error), ("feed-forward", feedforward), ("output", out),
+                      ("command", u)):
+        if (type(buf) is not _ndarray or buf.dtype != np.float64 or buf.ndim != 1
+                or buf.shape != shape):
+            raise GainError(f"{cls.__name__}: {what} has shape {np.shape(buf)}, expected "
+                            f"{shape} (1-D float64)")
+    asarray, add = np.asarray, np.add
+
+    def command(dt: float) -> None:
+        try:
+            c = provider(error, dt)
+            if type(c) is not _ndarray or c.dtype is not _F64:
+                c = asarray(c, dtype=float)
+        except (TypeError, ValueError):
+            raise GainError(f"{type(provider).__name__} returned a command that is not "
+                            "numbers") from None
+        if c.shape != shape:
+            raise GainError(f"{type(provider).__name__} returned a command of shape "
+                            f"{c.shape} for an error of shape {shape}")
+        u[...] = c  # shapes equal, c float64: np.copyto(u, c), without its argument parsing
+        add(feedforward, c, out)
+    return command
