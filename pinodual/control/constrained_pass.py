@@ -16,7 +16,7 @@ active set it returns).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,21 +29,18 @@ from pinodual.kinematics.state import KinematicState
 __all__ = ["ConstrainedStep", "constrain"]
 
 
-@dataclass(frozen=True)
-class ConstrainedStep:
-    """What :func:`constrain` did to one step's qdot.
+class ConstrainedStep(NamedTuple):
+    """What :func:`constrain` did to a step's qdot when the rows bound.
 
     Attributes:
         qdot: The joint velocity [rad/s] meeting every constraint row.
         active: The active bounds to guess first at the next step (None: none).
-        constrained: Whether the rows bound, so the levels were solved under them.
         relaxed: Whether the solver had to relax rows it could not meet together.
 
     """
 
     qdot: NDArray[np.float64]
     active: NDArray[np.int8] | None
-    constrained: bool
     relaxed: bool
 
 
@@ -52,8 +49,8 @@ def constrain(solver: ConstrainedSolver, takes_bounds: bool,
               qdot: NDArray[np.float64], dt: float, J: NDArray[np.float64],
               r: NDArray[np.float64], offsets: NDArray[np.int64],
               level_slices: Sequence[slice], rcond: float, try_equalities: bool,
-              guess: NDArray[np.int8] | None) -> ConstrainedStep:
-    """The equality-only ``qdot`` [rad/s] if it meets every row, else the constrained one.
+              guess: NDArray[np.int8] | None) -> ConstrainedStep | None:
+    """None when the equality-only ``qdot`` [rad/s] meets every row, else the constrained one.
 
     ``J`` and ``r`` are the stack's stacked Jacobians (in world axes, per
     docs/conventions.md) and right-hand sides, ``offsets`` and ``level_slices``
@@ -61,22 +58,28 @@ def constrain(solver: ConstrainedSolver, takes_bounds: bool,
     ``try_equalities`` whether the solver should try the equality-only optimum
     first and ``guess`` the previous step's active bounds.
     """
-    first = guess if guess is not None else np.zeros(qdot.shape[0], np.int8)
     bounds = merged_joint_bounds(constraints, state, dt) if takes_bounds else None
     result = None
     if bounds is not None:
         lb, ub = bounds
         if bounds_hold(lb, ub, qdot):
-            return ConstrainedStep(qdot, None, False, False)
-        result = solver.solve_bounds(J, r, offsets, lb, ub, rcond, try_equalities, first)
+            return None
+        result = solver.solve_bounds(J, r, offsets, lb, ub, rcond, try_equalities,
+                                     _first_guess(guess, qdot))
     if result is None:
         rows = [c.rows(state, dt) for c in constraints]
         if bounds is None and all(rows_hold(x.A, x.lower, x.upper, qdot) for x in rows):
-            return ConstrainedStep(qdot, None, False, False)
+            return None
         C = np.vstack([x.A for x in rows])
         lower = np.concatenate([x.lower for x in rows])
         upper = np.concatenate([x.upper for x in rows])
         levels = [(J[sl], r[sl]) for sl in level_slices]
-        result = solver.solve(levels, C, lower, upper, rcond, try_equalities, first)
+        result = solver.solve(levels, C, lower, upper, rcond, try_equalities,
+                              _first_guess(guess, qdot))
     active = result.active if result.active.shape == qdot.shape else None
-    return ConstrainedStep(result.qdot, active, True, bool(result.relaxed))
+    return ConstrainedStep(result.qdot, active, bool(result.relaxed))
+
+
+def _first_guess(guess: NDArray[np.int8] | None, qdot: NDArray[np.float64]) -> NDArray[np.int8]:
+    """The previous step's active bounds, or none held (formed only when a row binds)."""
+    return guess if guess is not None else np.zeros(qdot.shape[0], np.int8)

@@ -537,7 +537,10 @@ class TaskStack:
         step = constrain(self._constrained, self._takes_bounds, self.constraints, state, qdot,
                          dt, self._J, self._r, self._offsets, self._level_slices, self.rcond,
                          not (self._siciliano and self.damping == 0.0), self._guess)
-        self.constrained_steps += int(step.constrained)
+        if step is None:  # every row holds
+            self._guess = None
+            return qdot
+        self.constrained_steps += 1
         self.relaxed_steps += int(step.relaxed)
         self._guess = step.active
         return step.qdot
