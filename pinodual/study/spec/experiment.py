@@ -39,7 +39,7 @@ __all__ = ["Experiment", "ExperimentSpec", "experiment_from_dict", "gain_section
 
 def gain_sections() -> tuple[str, ...]:
     """The file sections of the registered gain providers, in registration order."""
-    return tuple(dict.fromkeys(k.section for k in GAIN_PROVIDERS if k.section is not None))
+    return tuple(kind.section for kind in _section_readers() if kind.section is not None)
 
 
 def _read_levels(data: Any, src: str, dt: float, base: Path) -> list[dict[str, Any]]:

@@ -27,6 +27,7 @@ from pinodual.control.tasks import FrameTask, JointTask, PostureTask, Task
 from pinodual.exceptions import ConfigError
 from pinodual.kinematics.frames import frame_pose
 from pinodual.models.dual_arm import DualArm
+from pinodual.models.paper_frames import resolve_frame
 from pinodual.study.spec.registry import Kind, Registry
 from pinodual.study.spec.targets import build_target, read_target, target_kind
 from pinodual.study.spec.values import (
@@ -161,11 +162,6 @@ def read_task(data: Any, key: str, ctx: TableContext) -> dict[str, Any]:
     return out
 
 
-def frame_name(arm: DualArm, frame: str | int) -> str:
-    """A frame of a file: a name, or the paper's number 1..4 through ``arm.frames``."""
-    return arm.frames[frame] if isinstance(frame, int) else frame
-
-
 # --- frame ------------------------------------------------------------------------------
 def _read_frame(t: Mapping[str, Any], key: str, ctx: TableContext
                 ) -> tuple[dict[str, Any], str]:
@@ -184,8 +180,8 @@ def _read_frame(t: Mapping[str, Any], key: str, ctx: TableContext
 
 def _build_frame(arm: DualArm, spec: TaskSpec, gain: GainProvider) -> Task:
     o = spec.options
-    frame = frame_name(arm, o["frame"])
-    reference = frame_name(arm, o["reference"]) if "reference" in o else None
+    frame = resolve_frame(arm.frames, o["frame"])
+    reference = resolve_frame(arm.frames, o["reference"]) if "reference" in o else None
     initial = pin.SE3.Identity()
     if target_kind(o["target"]).needs_initial:
         frames = [frame] if reference is None else [frame, reference]
